@@ -1,0 +1,18 @@
+"""PHARL: physically aligned representations for fall risk analysis (reference implementation).
+
+Where each part of the paper lives:
+  data/        §4.1 datasets: SimFall generator, real-dataset readers, splits, windows, clip cache
+  physics/     §3.4 outcome extraction: humanoid, retargeting, simulation, contact descriptors, window labels
+  motion.py    3D motion contract and skeleton adapters (DESIGN §6)
+  learning/    §3.3 objectives, encoder, views, memory bank, sampler, trainer
+  evaluation/  §4.2 metrics, §4.6 representation analysis, tables and figures
+"""
+import os as _os
+
+# Headless rendering: set once, before anything imports mujoco.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+_os.environ.setdefault("PYOPENGL_PLATFORM", _os.environ["MUJOCO_GL"])
+
+from .config import Config, ConfigError, load_config  # noqa: E402
+
+__all__ = ["Config", "ConfigError", "load_config"]

@@ -1,0 +1,46 @@
+import pytest
+
+from pharl_lib.config import ConfigError, load_config
+from pharl_lib import seeding
+
+
+def test_profiles_resolve_and_differ(monkeypatch):
+    monkeypatch.delenv("PHARL_PROFILE", raising=False)
+    smoke, cpu, paper = (load_config(p) for p in ("smoke", "cpu", "paper"))
+    assert sum(map(sum, smoke.simfall.counts.values())) < sum(map(sum, cpu.simfall.counts.values()))
+    # the paper profile reproduces Table 1's counts
+    assert paper.simfall.counts == {"caucafall": [50, 50], "gmdcsa24": [79, 81], "le2i": [130, 60], "urfd": [60, 40]}
+    assert paper.train.width_mult == 1.0 and paper.train.epochs == 100
+
+
+def test_env_override(monkeypatch):
+    monkeypatch.setenv("PHARL_PROFILE", "smoke")
+    assert load_config("paper").profile == "smoke"
+
+
+def test_bad_values_name_the_field(monkeypatch):
+    monkeypatch.delenv("PHARL_PROFILE", raising=False)
+    with pytest.raises(ConfigError, match="windows.length_s"):
+        load_config("smoke", {"windows": {"length_s": -1.0}})
+    with pytest.raises(ConfigError, match="physics.boundary_velocity"):
+        load_config("smoke", {"physics": {"boundary_velocity": "sideways"}})
+    with pytest.raises(ConfigError, match="train.nonexistent"):
+        load_config("smoke", {"train": {"nonexistent": 1}})
+    with pytest.raises(ConfigError, match="profile"):
+        load_config("huge")
+    with pytest.raises(ConfigError, match="train.epochs"):
+        load_config("smoke", {"train": {"epochs": "many"}})
+
+
+def test_section_hash_tracks_only_its_sections(monkeypatch):
+    monkeypatch.delenv("PHARL_PROFILE", raising=False)
+    a = load_config("smoke")
+    b = load_config("smoke", {"train": {"epochs": 5}})
+    assert a.section_hash("simfall") == b.section_hash("simfall")
+    assert a.section_hash("train") != b.section_hash("train")
+
+
+def test_seeding_is_keyed_and_repeatable():
+    assert seeding.rng(0, "a").random() == seeding.rng(0, "a").random()
+    assert seeding.rng(0, "a").random() != seeding.rng(0, "b").random()
+    assert seeding.derive_seed(1, "x") == seeding.derive_seed(1, "x")
