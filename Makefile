@@ -1,0 +1,57 @@
+# PHARL artifact: the front door. `make paper` and `make test` are the only commands anyone needs;
+# every target builds the environment from environment.lock first.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PROFILE ?= cpu
+DATASETS ?= simfall
+NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
+export MUJOCO_GL := egl
+
+.PHONY: help env test unit nbval smoke paper lab lock clean
+
+help:  ## list the targets
+	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-7s %s\n", $$1, $$2}'
+	@echo "  variables: PROFILE=smoke|cpu|paper (default cpu), DATASETS=simfall,le2i,urfd,caucafall,gmdcsa24"
+	@echo "             dataset roots: PHARL_DATA_LE2I=... PHARL_DATA_URFD=... PHARL_DATA_CAUCAFALL=... PHARL_DATA_GMDCSA24=..."
+
+$(VENV)/.stamp: environment.lock
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check -r environment.lock
+	touch $@
+
+env: $(VENV)/.stamp  ## create .venv from environment.lock
+
+test: unit nbval  ## unit tests, then every notebook under nbval in the smoke profile
+
+unit: env
+	$(PY) -m pytest tests
+
+nbval: env
+	PHARL_PROFILE=smoke PHARL_FIGURES=$(CURDIR)/artifacts/smoke-figures \
+	  $(PY) -m pytest --nbval-lax --nbval-current-env --nbval-cell-timeout=1200 notebooks
+
+smoke: env  ## run every notebook in the smoke profile (copies under artifacts/, notebooks/ untouched)
+	@mkdir -p artifacts/smoke-notebooks
+	@for nb in $(NOTEBOOKS); do \
+	  echo "== $$nb (smoke)"; \
+	  PHARL_PROFILE=smoke PHARL_FIGURES=$(CURDIR)/artifacts/smoke-figures \
+	    $(PY) -m papermill --no-progress-bar $$nb artifacts/smoke-notebooks/$$(basename $$nb) -p datasets $(DATASETS) || exit 1; \
+	done
+
+paper: env  ## rebuild every table and figure: notebooks run in order, in place, in PROFILE
+	@for nb in $(NOTEBOOKS); do \
+	  echo "== $$nb ($(PROFILE))"; \
+	  PHARL_PROFILE=$(PROFILE) $(PY) -m papermill $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
+	done
+
+lab: env  ## open JupyterLab on the notebooks
+	$(VENV)/bin/jupyter lab notebooks
+
+lock:  ## re-pin environment.lock from the current .venv (torch without its +cpu tag)
+	{ head -n 2 environment.lock; $(VENV)/bin/pip freeze --exclude-editable | sed 's/^torch==\(.*\)+cpu$$/torch==\1/'; } > environment.lock.new
+	mv environment.lock.new environment.lock
+
+clean:  ## remove generated artifacts (keeps .venv, notebooks and figures)
+	rm -rf artifacts

@@ -1,0 +1,572 @@
+"""Post-hoc evaluation of an embedding against physics-derived outcomes (paper §4.2, §4.6).
+
+Inputs are window embeddings ``emb`` (N, D) and a ``windows.csv`` frame with the columns ``split``,
+``traj_id``, ``fall`` and a label column (one of the label modes) in {0 Supported, 1 Trunk, 2 Head}.
+
+How each metric reads the paper (§4.2, Eq. 8):
+
+* **Severity axis** ``v = (mu_Head - mu_Supported) / ||mu_Head - mu_Supported||`` with the class centroids
+  taken over the *train-split* windows; the projection score is ``s_i = z_i . v`` (no re-centring, no
+  re-normalisation of ``z``). The axis is fitted once and held fixed for the test split and the bootstrap.
+* **Spearman rho**: Pearson correlation of the (average-tie) ranks of ``s`` and of the ordinal labels,
+  test windows (``scipy.stats.spearmanr``).
+* **Kendall tau**: tau-b between ``s`` and the labels (ties in both handled; ``scipy.stats.kendalltau``).
+* **POA (macro)**: for each class pair a < b present in the split, the fraction of cross-class instance
+  pairs (i in a, j in b) ordered correctly, ``s_i < s_j``, ties counted 0.5; macro = mean over those pairs
+  of classes. ``poa_macro`` is the exact value over *all* cross-class pairs (a Mann-Whitney U from
+  mid-ranks, O(n log n)); ``poa_macro_sampled`` is the paper's sampled estimate (``poa_pairs`` pairs in all,
+  split evenly over the class pairs, i and j drawn uniformly with replacement from their classes).
+* **Binary Contact AP / AUC**: a logistic-regression linear probe on standardised train embeddings for
+  contact (Trunk or Head) vs Supported, scored on test windows (decision function), AP and ROC-AUC.
+* **Fall Detection AUC**: the same probe recipe on the window's trajectory-level ``fall`` flag.
+* **PCR** (Physics Consistency Ratio), "ratio of inter-class to intra-class embedding distances defined by
+  y_phys": ``PCR = mean_{i != j, y_i != y_j} ||z_i - z_j|| / mean_{i != j, y_i = y_j} ||z_i - z_j||`` over
+  the test windows, Euclidean distance, all unordered pairs pooled (not averaged per class). PCR > 1 means
+  windows of different outcome categories lie further apart than windows of the same category.
+* **Bootstrap CIs**: test trajectories resampled with replacement (``bootstrap`` times), every metric
+  recomputed on the resampled windows (a trajectory drawn twice contributes its windows twice; for PCR
+  two copies of the same window are not counted as a zero-distance pair); the axis
+  and both probes stay fixed; percentile 95% interval; resamples where a metric is undefined (e.g. a single
+  class) are dropped for that metric and counted in ``n_valid``.
+* **Cross-video k-NN consistency** (§4.6): a class-balanced database (each class subsampled to the smallest
+  class size), queries = all windows of the split, cosine similarity, neighbours from the query's own video
+  (trajectory) excluded before taking up to the top k; neighbour-class counts summed per query class and
+  row-normalised; the diagonal is the consistency.
+
+Every random choice takes a generator from :func:`pharl_lib.seeding.rng`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from ..seeding import rng
+
+CLASS_NAMES = ("Supported", "Trunk", "Head")
+SUPPORTED, TRUNK, HEAD = 0, 1, 2
+
+# The seven metrics in the paper's priority order (Table 2 column order).
+METRICS = ("spearman_rho", "poa_macro", "contact_ap", "contact_auc", "fall_auc", "pcr", "kendall_tau")
+METRIC_LABELS = {
+    "spearman_rho": r"Spearman $\rho$",
+    "poa_macro": "POA (Macro)",
+    "poa_macro_sampled": "POA (Macro, sampled)",
+    "contact_ap": "Binary Contact AP",
+    "contact_auc": "Binary Contact AUC",
+    "fall_auc": "Fall Detection AUC",
+    "pcr": "PCR",
+    "kendall_tau": r"Kendall $\tau$",
+}
+# Fixed linear-probe settings (deterministic: lbfgs on standardised features).
+PROBE_SETTINGS = dict(C=1.0, solver="lbfgs", max_iter=2000, tol=1e-6)
+
+
+class MetricError(ValueError):
+    """A metric is undefined for this input (empty split, a single class, constant scores, ...)."""
+
+
+# ----------------------------------------------------------------------------------------------- helpers
+
+def _as_labels(y) -> np.ndarray:
+    y = np.asarray(y)
+    if y.ndim != 1:
+        raise MetricError(f"labels must be 1-D, got shape {y.shape}")
+    if y.size and not np.all(np.isin(y, (0, 1, 2))):
+        raise MetricError(f"labels must be in {{0, 1, 2}}, got {sorted(set(np.unique(y).tolist()))}")
+    return y.astype(np.int64)
+
+
+def _need_two_classes(y: np.ndarray, what: str) -> np.ndarray:
+    if y.size == 0:
+        raise MetricError(f"{what}: empty split (no windows)")
+    present = np.unique(y)
+    if present.size < 2:
+        raise MetricError(f"{what}: single-class split (only class {int(present[0])}); the metric is undefined")
+    return present
+
+
+def _scores_1d(s, n: int | None = None) -> np.ndarray:
+    s = np.asarray(s, dtype=np.float64)
+    if s.ndim != 1:
+        raise MetricError(f"scores must be 1-D, got shape {s.shape}")
+    if n is not None and s.shape[0] != n:
+        raise MetricError(f"scores ({s.shape[0]}) and labels ({n}) differ in length")
+    if not np.all(np.isfinite(s)):
+        raise MetricError("scores contain NaN or inf")
+    return s
+
+
+# ----------------------------------------------------------------------------------------- severity axis
+
+def severity_axis(emb_train, y_train) -> np.ndarray:
+    """Unit vector from the train-split Supported centroid to the Head centroid (Eq. 8)."""
+    z = np.asarray(emb_train, dtype=np.float64)
+    y = _as_labels(y_train)
+    if z.ndim != 2 or z.shape[0] != y.shape[0]:
+        raise MetricError(f"embeddings {z.shape} and labels {y.shape} do not match")
+    for c in (SUPPORTED, HEAD):
+        if not np.any(y == c):
+            raise MetricError(f"severity axis: no {CLASS_NAMES[c]} windows in the train split")
+    d = z[y == HEAD].mean(0) - z[y == SUPPORTED].mean(0)
+    norm = np.linalg.norm(d)
+    if not norm > 1e-12:
+        raise MetricError("severity axis: Head and Supported centroids coincide")
+    return d / norm
+
+
+def severity_scores(emb, axis) -> np.ndarray:
+    """Projection score ``s_i = z_i . v`` for every row of ``emb``."""
+    return np.asarray(emb, dtype=np.float64) @ np.asarray(axis, dtype=np.float64)
+
+
+def category_means(s, y) -> dict:
+    """Mean projection score per class present (keyed by class name) and the class counts."""
+    s, y = np.asarray(s, dtype=np.float64), _as_labels(y)
+    return {CLASS_NAMES[c]: {"mean": float(s[y == c].mean()), "n": int((y == c).sum())}
+            for c in range(3) if np.any(y == c)}
+
+
+# -------------------------------------------------------------------------------------- ordinal metrics
+
+def spearman_rho(s, y) -> float:
+    """Spearman's rank correlation between projection scores and ordinal labels."""
+    y = _as_labels(y)
+    s = _scores_1d(s, y.size)
+    _need_two_classes(y, "Spearman rho")
+    if np.ptp(s) == 0:
+        raise MetricError("Spearman rho: scores are constant")
+    return float(stats.spearmanr(s, y).statistic)
+
+
+def kendall_tau_b(s, y) -> float:
+    """Kendall's tau-b between projection scores and ordinal labels."""
+    y = _as_labels(y)
+    s = _scores_1d(s, y.size)
+    _need_two_classes(y, "Kendall tau")
+    if np.ptp(s) == 0:
+        raise MetricError("Kendall tau: scores are constant")
+    return float(stats.kendalltau(s, y, variant="b").statistic)
+
+
+def poa_pairwise(s, y) -> dict:
+    """Exact pairwise ordering accuracy per class pair ``(a, b)``, a < b, both present.
+
+    ``P(s_i < s_j) + 0.5 P(s_i = s_j)`` over all i in a, j in b, from the mid-ranks of the pooled pair of
+    classes (Mann-Whitney U / (n_a n_b)), O(n log n).
+    """
+    y = _as_labels(y)
+    s = _scores_1d(s, y.size)
+    present = _need_two_classes(y, "POA")
+    out = {}
+    for ia, a in enumerate(present):
+        for b in present[ia + 1:]:
+            sa, sb = s[y == a], s[y == b]
+            ranks = stats.rankdata(np.concatenate([sa, sb]))  # mid-ranks: ties count 0.5
+            nb = sb.size
+            u_b = ranks[sa.size:].sum() - nb * (nb + 1) / 2.0  # pairs with s_a < s_b (+0.5 ties)
+            out[(int(a), int(b))] = float(u_b / (sa.size * nb))
+    return out
+
+
+def poa_macro(s, y) -> float:
+    """POA (macro): mean of :func:`poa_pairwise` over the class pairs present (exact, all pairs)."""
+    return float(np.mean(list(poa_pairwise(s, y).values())))
+
+
+def poa_macro_sampled(s, y, n_pairs: int, gen: np.random.Generator) -> float:
+    """The paper's sampled POA: ``n_pairs`` random cross-class pairs, split evenly over the class pairs."""
+    y = _as_labels(y)
+    s = _scores_1d(s, y.size)
+    present = _need_two_classes(y, "POA")
+    class_pairs = [(a, b) for ia, a in enumerate(present) for b in present[ia + 1:]]
+    per = max(1, int(n_pairs) // len(class_pairs))
+    accs = []
+    for a, b in class_pairs:
+        sa, sb = s[y == a], s[y == b]
+        i = gen.integers(0, sa.size, per)
+        j = gen.integers(0, sb.size, per)
+        accs.append(np.mean((sa[i] < sb[j]) + 0.5 * (sa[i] == sb[j])))
+    return float(np.mean(accs))
+
+
+# ------------------------------------------------------------------------------------------------ probes
+
+@dataclass
+class LinearProbe:
+    """A fitted logistic-regression probe on standardised features."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    model: Any
+
+    def scores(self, x) -> np.ndarray:
+        """Decision-function score (log-odds of the positive class) per row."""
+        x = (np.asarray(x, dtype=np.float64) - self.mean) / self.scale
+        return self.model.decision_function(x)
+
+
+def fit_linear_probe(x_train, t_train, what: str = "probe") -> LinearProbe:
+    """Fit a binary logistic-regression probe (fixed :data:`PROBE_SETTINGS`) on standardised features."""
+    from sklearn.linear_model import LogisticRegression
+
+    x = np.asarray(x_train, dtype=np.float64)
+    t = np.asarray(t_train).astype(np.int64)
+    if x.shape[0] == 0:
+        raise MetricError(f"{what}: empty train split")
+    if np.unique(t).size < 2:
+        raise MetricError(f"{what}: the train split has a single class ({int(t[0])}); cannot fit a probe")
+    mean = x.mean(0)
+    scale = x.std(0)
+    scale[scale < 1e-12] = 1.0
+    model = LogisticRegression(**PROBE_SETTINGS).fit((x - mean) / scale, t)
+    return LinearProbe(mean, scale, model)
+
+
+def _binary_check(t, scores, what):
+    t = np.asarray(t).astype(np.int64)
+    scores = _scores_1d(scores, t.size)
+    if t.size == 0:
+        raise MetricError(f"{what}: empty split (no windows)")
+    if np.unique(t).size < 2:
+        raise MetricError(f"{what}: single-class split (only class {int(t[0])}); the metric is undefined")
+    return t, scores
+
+
+def roc_auc(t, scores, what: str = "AUC") -> float:
+    from sklearn.metrics import roc_auc_score
+
+    t, scores = _binary_check(t, scores, what)
+    return float(roc_auc_score(t, scores))
+
+
+def average_precision(t, scores, what: str = "AP") -> float:
+    from sklearn.metrics import average_precision_score
+
+    t, scores = _binary_check(t, scores, what)
+    return float(average_precision_score(t, scores))
+
+
+# ---------------------------------------------------------------------------------------------------- PCR
+
+def _block_distance_sums(emb, y, groups, chunk: int = 1024):
+    """Sum of Euclidean distances between every pair of blocks (group, class), and block sizes.
+
+    Returns ``S`` (B, B) with ``S[p, q] = sum_{i in p, j in q} ||z_i - z_j||``, ``count`` (B,), the block's
+    class (B,) and group index (B,). Blocks with no windows are dropped.
+    """
+    z = np.asarray(emb, dtype=np.float64)
+    y = _as_labels(y)
+    g_codes, g_idx = np.unique(np.asarray(groups), return_inverse=True)
+    key = g_idx * 3 + y
+    blocks, b_idx = np.unique(key, return_inverse=True)
+    n, nb = z.shape[0], blocks.size
+    onehot = np.zeros((n, nb))
+    onehot[np.arange(n), b_idx] = 1.0
+    sq = np.einsum("ij,ij->i", z, z)
+    S = np.zeros((nb, nb))
+    for a in range(0, n, chunk):  # distance chunk (c, n), reduced to (c, B) then (B, B)
+        zc = z[a:a + chunk]
+        d2 = sq[a:a + chunk, None] + sq[None, :] - 2.0 * zc @ z.T
+        d = np.sqrt(np.maximum(d2, 0.0))
+        d[np.arange(zc.shape[0]), np.arange(a, a + zc.shape[0])] = 0.0
+        S += onehot[a:a + chunk].T @ (d @ onehot)
+    return S, onehot.sum(0), blocks % 3, blocks // 3
+
+
+def _pcr_from_blocks(S, count, bclass, w=None) -> float:
+    """PCR from block sums; ``w`` (B,) are per-block multiplicities (bootstrap), default 1."""
+    w = np.ones_like(count) if w is None else np.asarray(w, dtype=np.float64)
+    same = bclass[:, None] == bclass[None, :]
+    ww = np.outer(w, w)
+    wc = w * count
+    n_pairs = np.outer(wc, wc)
+    inter_sum, inter_n = (ww * S)[~same].sum(), n_pairs[~same].sum()
+    intra_sum = (ww * S)[same].sum()
+    # pairs of distinct original windows only, each weighted w_i w_j: copies of one window (a bootstrap
+    # duplicate) are not paired with each other, which would add zero distances and bias PCR upwards
+    intra_n = n_pairs[same].sum() - (w * w * count).sum()
+    if inter_n <= 0:
+        raise MetricError("PCR: single-class split; no inter-class pairs")
+    if intra_n <= 0 or intra_sum <= 0:
+        raise MetricError("PCR: no intra-class pairs with non-zero distance")
+    return float((inter_sum / inter_n) / (intra_sum / intra_n))
+
+
+def pcr(emb, y) -> float:
+    """Physics Consistency Ratio: mean inter-class / mean intra-class Euclidean distance (all pairs)."""
+    y = _as_labels(y)
+    _need_two_classes(y, "PCR")
+    S, count, bclass, _ = _block_distance_sums(emb, y, np.zeros(y.size, dtype=np.int64))
+    return _pcr_from_blocks(S, count, bclass)
+
+
+# ------------------------------------------------------------------------------------ k-NN neighbourhood
+
+def knn_consistency(emb, y, groups, k: int = 10, seed: int = 0, chunk: int = 2048) -> dict:
+    """Cross-video k-NN neighbourhood consistency (§4.6, Figure 6).
+
+    Database: every class present subsampled (without replacement) to the smallest class size. Queries: all
+    windows. Cosine similarity; database items from the query's own video (``groups``, e.g. ``traj_id``)
+    are excluded, then up to the top ``k`` remaining are taken. ``matrix[a, b]`` = share of class-``b``
+    neighbours among all neighbours retrieved for class-``a`` queries (row-normalised counts);
+    ``diagonal`` = its diagonal per class name; ``mean_diagonal`` = their mean.
+    """
+    z = np.asarray(emb, dtype=np.float64)
+    y = _as_labels(y)
+    groups = np.asarray(groups)
+    present = _need_two_classes(y, "k-NN consistency")
+    gen = rng(seed, "knn")
+    n_db = min(int((y == c).sum()) for c in present)
+    db = np.sort(np.concatenate([gen.choice(np.flatnonzero(y == c), n_db, replace=False) for c in present]))
+    zn = z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12)
+    counts = np.zeros((3, 3))
+    n_short = 0
+    kk = min(int(k), db.size)
+    for a in range(0, z.shape[0], chunk):  # similarity chunk (c, n_db)
+        sim = zn[a:a + chunk] @ zn[db].T
+        sim[groups[a:a + chunk, None] == groups[db][None, :]] = -np.inf
+        top = np.argsort(-sim, axis=1, kind="stable")[:, :kk]
+        valid = np.isfinite(np.take_along_axis(sim, top, axis=1))
+        n_short += int((valid.sum(1) < k).sum())
+        qy = np.repeat(y[a:a + chunk], kk).reshape(-1, kk)
+        np.add.at(counts, (qy[valid], y[db][top][valid]), 1.0)
+    rows = counts.sum(1, keepdims=True)
+    matrix = np.divide(counts, rows, out=np.full_like(counts, np.nan), where=rows > 0)
+    diag = {CLASS_NAMES[c]: float(matrix[c, c]) for c in present}
+    return {"matrix": matrix.tolist(), "diagonal": diag, "mean_diagonal": float(np.mean(list(diag.values()))),
+            "k": int(k), "db_per_class": int(n_db), "n_queries": int(z.shape[0]),
+            "queries_short_of_k": n_short, "classes": [CLASS_NAMES[c] for c in range(3)]}
+
+
+# --------------------------------------------------------------------------------------------- evaluate
+
+def _as_bool(values, col: str) -> np.ndarray:
+    """0/1 from bools, numbers or the strings true/false/1/0 (a CSV round trip)."""
+    v = pd.Series(values)
+    if not (pd.api.types.is_bool_dtype(v) or pd.api.types.is_numeric_dtype(v)):  # object or string dtype
+        m = v.astype(str).str.strip().str.lower().map({"true": 1, "false": 0, "1": 1, "0": 0, "1.0": 1, "0.0": 0})
+        if m.isna().any():
+            raise MetricError(f"column '{col}': not a boolean flag ({v[m.isna()].iloc[0]!r})")
+        return m.to_numpy(dtype=np.int64)
+    if v.isna().any():
+        raise MetricError(f"column '{col}' has missing values")
+    return v.astype(bool).to_numpy().astype(np.int64)
+
+
+def _cfg(cfg_eval, name, default):
+    if hasattr(cfg_eval, "evaluation"):  # a whole Config was passed
+        cfg_eval = cfg_eval.evaluation
+    if cfg_eval is None:
+        return default
+    if isinstance(cfg_eval, Mapping):
+        return cfg_eval.get(name, default)
+    return getattr(cfg_eval, name, default)
+
+
+def _test_metrics(s, y, contact_scores, fall_t, fall_scores, pcr_fn) -> dict:
+    """The seven metrics on one (possibly resampled) test set; undefined ones raise MetricError."""
+    out = {}
+    calls = {
+        "spearman_rho": lambda: spearman_rho(s, y),
+        "poa_macro": lambda: poa_macro(s, y),
+        "contact_ap": lambda: average_precision((y > 0).astype(int), contact_scores, "Binary Contact AP"),
+        "contact_auc": lambda: roc_auc((y > 0).astype(int), contact_scores, "Binary Contact AUC"),
+        "fall_auc": lambda: roc_auc(fall_t, fall_scores, "Fall Detection AUC"),
+        "pcr": pcr_fn,
+        "kendall_tau": lambda: kendall_tau_b(s, y),
+    }
+    for name in METRICS:
+        try:
+            out[name] = calls[name]()
+        except MetricError as e:
+            out[name] = e
+    return out
+
+
+def percentile_ci(values, level: float = 0.95) -> dict:
+    """Percentile interval of the finite ``values`` (NaN bounds when there are none)."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"lo": float("nan"), "hi": float("nan"), "n_valid": 0}
+    q = 100 * (1 - level) / 2
+    lo, hi = np.percentile(v, [q, 100 - q])
+    return {"lo": float(lo), "hi": float(hi), "n_valid": int(v.size)}
+
+
+def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=None, seed: int | None = None,
+             *, train_split: str = "train", test_split: str = "test", group_col: str = "traj_id",
+             fall_col: str = "fall", strict: bool = True, knn: bool = True) -> dict:
+    """All seven §4.2 metrics on ``test_split`` (+ bootstrap CIs), category means, k-NN consistency, counts.
+
+    ``emb`` row i is ``windows_df`` row i. The axis and the probes are fitted on ``train_split``.
+    ``cfg_eval`` is an :class:`~pharl_lib.config.EvalConfig`, a whole ``Config`` or a mapping, giving ``bootstrap``,
+    ``poa_pairs``, ``knn_k`` and ``seed`` (used when ``seed`` is None). With ``strict`` (default) an empty
+    or single-class split, or any undefined metric, raises :class:`MetricError`; with ``strict=False`` the
+    undefined metrics are NaN and their reasons are listed under ``"undefined"``.
+
+    Returns a JSON-serialisable dict: ``metrics`` (the seven, Table 2 order), ``poa_macro_sampled``,
+    ``poa_pairs`` (exact, per class pair), ``ci`` ({metric: {lo, hi, n_valid}}; the sampled POA is not
+    bootstrapped), ``category_means`` ({class: {mean, lo, hi, n}}), ``knn``, ``counts``, ``scores``
+    (test ``s``, labels, traj ids, for plots), ``axis``, ``settings``.
+    """
+    z = np.asarray(emb, dtype=np.float64)
+    if z.ndim != 2 or z.shape[0] != len(windows_df):
+        raise MetricError(f"embeddings {z.shape} do not match {len(windows_df)} windows")
+    for col in ("split", group_col, label_col, fall_col):
+        if col not in windows_df.columns:
+            raise MetricError(f"windows table has no column '{col}'")
+    if not np.all(np.isfinite(z)):
+        raise MetricError("embeddings contain NaN or inf")
+    seed = int(_cfg(cfg_eval, "seed", 0) if seed is None else seed)
+    n_boot = int(_cfg(cfg_eval, "bootstrap", 1000))
+    n_pairs = int(_cfg(cfg_eval, "poa_pairs", 100000))
+    knn_k = int(_cfg(cfg_eval, "knn_k", 10))
+
+    split = windows_df["split"].astype(str).to_numpy()
+    try:
+        y_all = _as_labels(windows_df[label_col].to_numpy())
+    except MetricError as e:
+        raise MetricError(f"column '{label_col}': {e}") from None
+    fall_all = _as_bool(windows_df[fall_col], fall_col)
+    tr, te = split == train_split, split == test_split
+    for name, m in ((train_split, tr), (test_split, te)):
+        if not m.any():
+            raise MetricError(f"split '{name}' is empty (no windows)")
+    if np.unique(y_all[te]).size < 2:
+        raise MetricError(f"split '{test_split}' has a single class "
+                          f"({CLASS_NAMES[int(y_all[te][0])]}) in '{label_col}'; the metrics are undefined")
+    if strict:
+        _need_two_classes(y_all[tr], f"split '{train_split}' ({label_col})")
+
+    undefined: dict[str, str] = {}
+    axis = severity_axis(z[tr], y_all[tr])  # needs Supported and Head in train: always strict
+    s = severity_scores(z[te], axis)
+    y = y_all[te]
+    groups = windows_df[group_col].astype(str).to_numpy()[te]
+
+    def probe_scores(target, what):
+        try:
+            return fit_linear_probe(z[tr], target[tr], what).scores(z[te])
+        except MetricError as e:
+            if strict:
+                raise
+            undefined[what] = str(e)
+            return None
+
+    contact_scores = probe_scores((y_all > 0).astype(np.int64), "Binary Contact probe")
+    fall_scores = probe_scores(fall_all, "Fall Detection probe")
+    fall_t = fall_all[te]
+
+    S, count, bclass, bgroup = _block_distance_sums(z[te], y, groups)
+
+    def metrics_on(s_, y_, cs_, ft_, fs_, w_blocks):
+        def pcr_fn():
+            return _pcr_from_blocks(S, count, bclass, w_blocks)
+        out = _test_metrics(s_, y_, cs_, ft_, fs_, pcr_fn)
+        for key, val in (("contact_ap", cs_), ("contact_auc", cs_), ("fall_auc", fs_)):
+            if val is None:
+                out[key] = MetricError("probe could not be fitted")
+        return out
+
+    point = metrics_on(s, y, contact_scores, fall_t, fall_scores, None)
+    metrics = {}
+    for name in METRICS:
+        v = point[name]
+        if isinstance(v, MetricError):
+            if strict:
+                raise MetricError(f"{METRIC_LABELS[name]}: {v}")
+            undefined.setdefault(name, str(v))
+            v = float("nan")
+        metrics[name] = float(v)
+
+    poa_pairs_exact = {f"{CLASS_NAMES[a]}<{CLASS_NAMES[b]}": v for (a, b), v in poa_pairwise(s, y).items()}
+    poa_sampled = poa_macro_sampled(s, y, n_pairs, rng(seed, "poa"))
+
+    # Bootstrap over test trajectories: indices of each trajectory's windows; the axis/probes stay fixed.
+    traj_codes, traj_of = np.unique(groups, return_inverse=True)
+    members = [np.flatnonzero(traj_of == t) for t in range(traj_codes.size)]
+    block_traj = bgroup  # both index np.unique(groups)
+    gen = rng(seed, "bootstrap")
+    boot = {name: np.full(n_boot, np.nan) for name in METRICS}
+    boot_means = np.full((n_boot, 3), np.nan)
+    for r in range(n_boot):
+        pick = gen.integers(0, traj_codes.size, traj_codes.size)
+        idx = np.concatenate([members[t] for t in pick])
+        mult = np.bincount(pick, minlength=traj_codes.size).astype(np.float64)
+        vals = metrics_on(s[idx], y[idx],
+                          None if contact_scores is None else contact_scores[idx],
+                          fall_t[idx], None if fall_scores is None else fall_scores[idx],
+                          mult[block_traj])
+        for name in METRICS:
+            v = vals[name]
+            if not isinstance(v, MetricError):
+                boot[name][r] = v
+        for c in range(3):
+            m = y[idx] == c
+            if m.any():
+                boot_means[r, c] = s[idx][m].mean()
+    ci = {name: percentile_ci(boot[name]) for name in METRICS}
+
+    cm = category_means(s, y)
+    for c in range(3):
+        if CLASS_NAMES[c] in cm:
+            cm[CLASS_NAMES[c]].update({k: v for k, v in percentile_ci(boot_means[:, c]).items() if k != "n_valid"})
+
+    def class_counts(mask):
+        return {CLASS_NAMES[c]: int((y_all[mask] == c).sum()) for c in range(3)}
+
+    counts = {
+        split_name: {"windows": int(m.sum()), "trajectories": int(np.unique(windows_df[group_col][m]).size),
+                     "classes": class_counts(m), "fall_windows": int(fall_all[m].sum())}
+        for split_name, m in ((name, split == name)
+                              for name in dict.fromkeys([train_split, test_split, *sorted(set(split))]))
+    }
+    result = {
+        "label_col": label_col, "test_split": test_split, "seed": seed,
+        "metrics": metrics,
+        "poa_macro_sampled": poa_sampled,
+        "poa_pairs": poa_pairs_exact,
+        "ci": ci,
+        "category_means": cm,
+        "counts": counts,
+        "axis": axis.tolist(),
+        "scores": {"s": s.tolist(), "y": y.tolist(), "traj_id": groups.tolist()},
+        "settings": {"bootstrap": n_boot, "poa_pairs": n_pairs, "knn_k": knn_k, "probe": dict(PROBE_SETTINGS),
+                     "ci_level": 0.95},
+        "undefined": undefined,
+    }
+    if knn:
+        result["knn"] = knn_consistency(z[te], y, groups, k=knn_k, seed=seed)
+    return result
+
+
+def metrics_row(result: dict, method: str | None = None, with_ci: bool = False) -> dict:
+    """One flat table row from :func:`evaluate`'s result (the seven metrics, optionally ``_lo``/``_hi``)."""
+    row = {"method": method} if method is not None else {}
+    for name in METRICS:
+        row[name] = result["metrics"][name]
+        if with_ci:
+            row[f"{name}_lo"] = result["ci"][name]["lo"]
+            row[f"{name}_hi"] = result["ci"][name]["hi"]
+    return row
+
+
+def knn_by_split(emb, windows_df: pd.DataFrame, label_col: str = "union", k: int = 10, seed: int = 0,
+                 splits=("train", "val", "test"), group_col: str = "traj_id") -> dict:
+    """:func:`knn_consistency` within each split ("for each split", §4.6); splits that are empty or have a
+    single class are left out."""
+    z = np.asarray(emb, dtype=np.float64)
+    y = _as_labels(windows_df[label_col].to_numpy())
+    split = windows_df["split"].astype(str).to_numpy()
+    groups = windows_df[group_col].astype(str).to_numpy()
+    out = {}
+    for name in splits:
+        m = split == name
+        if np.unique(y[m]).size >= 2:
+            out[name] = knn_consistency(z[m], y[m], groups[m], k=k, seed=seed)
+    return out

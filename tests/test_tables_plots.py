@@ -1,0 +1,157 @@
+"""Results tables (CSV -> LaTeX / Markdown with best/second marks) and figures (PDF + PNG)."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pharl_lib.evaluation import plots, tables
+from pharl_lib.evaluation.metrics import METRICS
+from pharl_lib.seeding import rng
+
+PAPER_ROWS = [  # three rows of the paper's Table 2
+    ("Vanilla", 0.2232, 0.6221, 0.4992, 0.7056, 0.7736, 1.0082, 0.1768),
+    ("SimSiam", 0.0396, 0.5199, 0.3792, 0.5819, 0.5667, 1.0390, 0.0315),
+    ("MGC", 0.2754, 0.6382, 0.6452, 0.7987, 0.8405, 1.0046, 0.2189),
+    ("PHARL", 0.4800, 0.7983, 0.6484, 0.8223, 0.8996, 1.0126, 0.3850),
+]
+
+
+def paper_df():
+    return pd.DataFrame(PAPER_ROWS, columns=["method", *METRICS])
+
+
+def test_format_with_ci_and_std():
+    assert tables.format_with_ci(0.48, 0.45, 0.51) == "0.4800 [0.4500, 0.5100]"
+    assert tables.format_with_ci(0.48, float("nan"), 0.5) == "0.4800"
+    assert tables.format_with_ci(float("nan"), 0.1, 0.2) == "n/a"
+    assert tables.format_with_ci(1.0126, 1.0, 1.02, digits=2) == "1.01 [1.00, 1.02]"
+    assert tables.format_with_std(0.5, 0.01) == "0.5000 ± 0.0100"
+
+
+def test_marks_like_table2():
+    marks = tables.rank_marks(paper_df())
+    assert marks.loc[3, "spearman_rho"] == "best" and marks.loc[2, "spearman_rho"] == "second"
+    assert marks.loc[1, "pcr"] == "best" and marks.loc[3, "pcr"] == "second"  # SimSiam best PCR, as in the paper
+    assert (marks["method"] == "").all()
+    assert (marks.loc[0] == "").all()  # Vanilla: never best or second
+    tex = tables.render_latex(paper_df(), caption="Performance comparison.", midrule_before=["PHARL"])
+    assert r"\textbf{0.4800}" in tex and r"\underline{0.2754}" in tex and r"\textbf{1.0390}" in tex
+    assert r"\underline{1.0126}" in tex and "0.2232 &" in tex and r"\textbf{0.2232}" not in tex
+    for piece in (r"\toprule", r"\midrule", r"\bottomrule", r"\multicolumn{2}{c}{Binary Contact}",
+                  r"\cmidrule(lr){4-5}", r"\caption{Performance comparison.}"):
+        assert piece in tex
+    assert tex.count(r"\midrule") == 2  # header rule + the one above PHARL
+    md = tables.render_markdown(paper_df())
+    assert "| PHARL | **0.4800** |" in md and "<u>0.2754</u>" in md and "**1.0390**" in md
+
+
+def test_directions_ties_and_ci_cells():
+    df = pd.DataFrame({"method": ["a", "b", "c", "d"], "loss": [0.3, 0.1, 0.2, 0.1], "acc": [0.9, 0.8, 0.9, 0.7],
+                       "note": ["x", "y", "z", "w"]})
+    m = tables.rank_marks(df, best={"loss": "min", "acc": "max"})
+    assert list(m["loss"]) == ["", "best", "second", "best"]  # tie shares bold
+    assert list(m["acc"]) == ["best", "second", "best", ""]
+    assert (m["note"] == "").all()
+    m2 = tables.rank_marks(df, best="min")
+    assert list(m2["acc"]) == ["", "second", "", "best"]
+    # values compared as displayed
+    m3 = tables.rank_marks(pd.DataFrame({"k": ["a", "b", "c"], "v": [0.50001, 0.50002, 0.4]}), digits=4)
+    assert list(m3["v"]) == ["best", "best", "second"]
+    with pytest.raises(ValueError, match="direction"):
+        tables.rank_marks(df, best={"loss": "up"})
+    ci = pd.DataFrame({"method": ["a", "b"], "pcr": [1.01, 1.02], "pcr_lo": [1.0, 1.01], "pcr_hi": [1.02, 1.03]})
+    tex = tables.render_latex(ci, float_env=False)
+    assert r"\textbf{1.0200 [1.0100, 1.0300]}" in tex and r"\underline{1.0100 [1.0000, 1.0200]}" in tex
+    assert "pcr\\_lo" not in tex and r"\begin{table}" not in tex
+    agg = tables.aggregate_seeds(pd.DataFrame({"method": ["p", "p", "v"], "pcr": [1.0, 1.2, 0.9]}))
+    assert agg["pcr"].tolist() == pytest.approx([1.1, 0.9]) and agg["pcr_std"].iloc[1] == 0.0
+    assert "1.1000 ± 0.1414" in tables.render_markdown(agg)
+
+
+def test_write_table_csv_is_canonical(artifacts, tmp_path):
+    files = tables.write_table(paper_df(), "table2", caption="Performance comparison (50% split & more).")
+    for key in ("csv", "tex", "md"):
+        assert files[key].exists() and files[key].parent == tmp_path / "figures"
+    back = pd.read_csv(files["csv"])
+    pd.testing.assert_frame_equal(back, paper_df())
+    tex = files["tex"].read_text()
+    assert tex.startswith("% generated from table2.csv") and r"\label{tab:table2}" in tex
+    assert r"50\% split \& more" in tex
+    assert str(tmp_path) not in tex + files["md"].read_text() and str(tmp_path) not in repr(files)
+    with pytest.raises(ValueError):
+        tables.write_table(paper_df(), "../escape")
+
+
+def test_results_table_from_evaluate_shape():
+    res = {"metrics": {m: 0.5 for m in METRICS}, "ci": {m: {"lo": 0.4, "hi": 0.6, "n_valid": 10} for m in METRICS},
+           "poa_macro_sampled": 0.51}
+    df = tables.results_table({"PHARL": res, "Vanilla": res}, with_ci=True)
+    assert list(df["method"]) == ["PHARL", "Vanilla"] and df["pcr_lo"].tolist() == [0.4, 0.4]
+    assert "0.5000 [0.4000, 0.6000]" in tables.render_markdown(df)
+
+
+def _check_saved(folder, name):
+    pdf, png = folder / f"{name}.pdf", folder / f"{name}.png"
+    assert pdf.read_bytes()[:4] == b"%PDF", name
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_plots_write_pdf_and_png(artifacts, tmp_path):
+    import matplotlib.pyplot as plt
+
+    out = tmp_path / "figures"
+    g = rng(0, "plots")
+    s = g.normal(size=120)
+    y = np.r_[np.zeros(60, int), np.ones(40, int), np.full(20, 2)]
+    plots.plot_severity_kde(s + 0.5 * y, y, name="kde", title="toy")
+    cm = {"Supported": {"mean": 0.0, "lo": -0.1, "hi": 0.1, "n": 60}, "Trunk": {"mean": 0.2, "lo": 0.1, "hi": 0.3},
+          "Head": {"mean": 0.5, "lo": 0.3, "hi": 0.6}}
+    plots.plot_category_means({"PHARL": cm, "Vanilla": cm}, name="means")
+    plots.plot_knn_consistency({"PHARL": {"diagonal": {"Supported": 0.5, "Trunk": 0.4, "Head": 0.3}, "k": 10}},
+                               name="knn")
+    log = tmp_path / "train_log.jsonl"
+    log.write_text("\n".join(json.dumps({"epoch": e, "loss": 2.0 / (e + 1), "loss_traj": 1.0 / (e + 1),
+                                         "loss_phys": 0.5, "val_loss": 2.2 / (e + 1), "lr": 1e-4})
+                             for e in range(4)) + "\n\n")
+    fig = plots.plot_loss_curves(log, name="loss")
+    labels = [line.get_label() for line in fig.axes[0].lines] + [line.get_label() for line in fig.axes[1].lines]
+    assert labels == ["loss", "loss_traj", "loss_phys", "val_loss"]
+    # the trainer's log.jsonl: event lines, terms motion/physics/var with val_ twins, counters and lr
+    trainer_log = [{"event": "start", "method": "pharl", "seed": 0}]
+    trainer_log += [{"epoch": e, "step": 3 * e, "loss": 3.0 - e, "motion": 2.0, "physics": 0.8, "var": 0.2,
+                     "used_anchors": 10, "lr": 1e-4, "lambda_phys": 1.0, "val_loss": 3.1 - e, "val_motion": 2.1,
+                     "val_physics": 0.9, "val_var": 0.1, "time_s": 1.0} for e in range(3)]
+    trainer_log.append({"event": "resume", "epoch": 3, "step": 9})
+    assert plots.loss_keys(trainer_log[1:]) == ["loss", "motion", "physics", "var", "val_loss", "val_motion",
+                                                "val_physics", "val_var"]
+    fig = plots.plot_loss_curves(trainer_log, name="loss_trainer")
+    assert [ln.get_label() for ln in fig.axes[1].lines] == ["val_loss", "val_motion", "val_physics", "val_var"]
+    assert list(fig.axes[0].lines[0].get_xdata()) == [0, 1, 2]  # the resume line adds no epoch
+    plots.plot_confusion([[50, 3, 1], [4, 20, 2], [0, 1, 9]], name="confusion")
+    recs = [{"source": "window", "boundary_frame": None, "group": "arm", "body": "hand_l", "t_start": 2.0,
+             "t_end": 2.3, "impulse": 5.0},
+            {"source": "continuation", "boundary_frame": 20, "group": "head", "body": "head", "t_start": 2.5,
+             "t_end": 2.6, "impulse": 3.0}]
+    w = pd.DataFrame({"start_s": np.arange(0, 4, 0.5), "end_s": np.arange(0, 4, 0.5) + 1.0,
+                      "union": [0, 0, 0, 1, 2, 2, 0, 0]})
+    plots.plot_contact_timeline(recs, w, fall_interval=(1.8, 2.8), name="timeline")
+    for name in ("kde", "means", "knn", "loss", "loss_trainer", "confusion", "timeline"):
+        _check_saved(out, name)
+    # save_figure: both formats, relative repr, byte-identical PDF on a second save
+    fig = plots.plot_severity_kde(s, y)
+    saved = plots.save_figure(fig, "again")
+    first = (out / "again.pdf").read_bytes()
+    plots.save_figure(fig, "again", close=True)
+    assert (out / "again.pdf").read_bytes() == first
+    assert [p.suffix for p in saved] == [".pdf", ".png"] and str(tmp_path) not in repr(saved)
+    with pytest.raises(ValueError):
+        plots.save_figure(fig, "sub/dir")
+    plt.close("all")
+
+
+def test_loss_log_errors_name_the_line(tmp_path):
+    bad = tmp_path / "log.jsonl"
+    bad.write_text('{"epoch": 0, "loss": 1}\nnot json\n')
+    with pytest.raises(ValueError, match="log.jsonl:2"):
+        plots.plot_loss_curves(bad)
