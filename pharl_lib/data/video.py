@@ -46,8 +46,36 @@ def probe_video(path: Path | str) -> dict:
         cap.release()
 
 
-def iter_frames(path: Path | str, size: tuple[int, int] | None = None):
-    """Yield (timestamp_s, RGB frame) for each decoded frame; ``size`` = (width, height) resizes."""
+class LazyFrame:
+    """A decoded frame whose resize + RGB conversion runs only when called (then cached).
+
+    Yielded by ``iter_frames(..., lazy=True)`` so a consumer that needs few of the decoded frames
+    (the clip cache) pays the conversion only for those; ``frame()`` equals the eager frame exactly.
+    """
+
+    __slots__ = ("_bgr", "_size", "_rgb")
+
+    def __init__(self, bgr: np.ndarray, size):
+        self._bgr, self._size, self._rgb = bgr, size, None
+
+    def __call__(self) -> np.ndarray:
+        if self._rgb is None:
+            self._rgb = _to_rgb(self._bgr, self._size)
+            self._bgr = None
+        return self._rgb
+
+
+def _to_rgb(bgr: np.ndarray, size) -> np.ndarray:
+    if size is not None and (bgr.shape[1], bgr.shape[0]) != tuple(size):
+        bgr = cv2.resize(bgr, tuple(size), interpolation=cv2.INTER_AREA)
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def iter_frames(path: Path | str, size: tuple[int, int] | None = None, lazy: bool = False):
+    """Yield (timestamp_s, RGB frame) for each decoded frame; ``size`` = (width, height) resizes.
+
+    ``lazy=True`` yields (timestamp_s, :class:`LazyFrame`) instead: call it for the frame.
+    """
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise VideoError(f"{path}: cannot open video")
@@ -61,9 +89,7 @@ def iter_frames(path: Path | str, size: tuple[int, int] | None = None):
             ts = cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
             if (ts <= 0 and i > 0) or not np.isfinite(ts):
                 ts = i / fps if fps > 0 else float(i)
-            if size is not None and (bgr.shape[1], bgr.shape[0]) != tuple(size):
-                bgr = cv2.resize(bgr, tuple(size), interpolation=cv2.INTER_AREA)
-            yield ts, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            yield ts, (LazyFrame(bgr, size) if lazy else _to_rgb(bgr, size))
             i += 1
     finally:
         cap.release()

@@ -1,0 +1,195 @@
+"""Clip cache: every window's frames decoded, resized and stored in one memory-mapped uint8 array.
+
+``clips.npy`` has shape (N_windows, F, H, W, 3) RGB, row i = ``windows`` row i, F = ``length_s * fps``,
+H × W = ``clips.height × clips.width``. Each video is decoded **once**, frames resized at decode time
+(:func:`pharl_lib.data.video.iter_frames`, ``lazy=True``: the resize and RGB conversion run only for
+frames some window sample uses); a frame is written straight into every (window, sample) slot it is
+the nearest frame of, so only the previous and the current decoded frame are in memory.
+The selection equals :func:`pharl_lib.data.windows.window_frame_indices` on the decoded timestamps.
+
+Atomic and resumable: the array is filled in ``.clips.partial.npy`` (``np.lib.format.open_memmap``)
+with a per-window status file (``.clips.status.npy``: 0 pending, 1 ok, 2 failed) saved, after a
+flush of the array, every ``CHECKPOINT_S`` seconds at a video boundary; a killed run resumes at the
+first video not checkpointed; the finished array is renamed onto
+``clips.npy``. Unreadable videos are recorded in ``clips_report.csv`` and their windows get
+``clip_ok = False`` in ``clips_windows.csv`` (their rows stay zero); the batch goes on.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..paths import write_csv, write_json
+from .video import VideoError, iter_frames
+from .windows import n_clip_frames
+
+CLIPS_FILE = "clips.npy"
+CHECKPOINT_S = 2.0      # flush the array + save the status at most this often (and at the end)
+
+
+def _key(windows: pd.DataFrame, F: int, H: int, W: int) -> str:
+    h = hashlib.sha256()
+    h.update(f"{F},{H},{W},{len(windows)}".encode())
+    for c in ("window_id", "traj_id", "start_s"):
+        h.update("\n".join(map(str, windows[c].tolist())).encode())
+    return h.hexdigest()[:16]
+
+
+def _save_status(path: Path, status: np.ndarray) -> None:
+    tmp = path.with_name(path.name + ".tmp.npy")
+    np.save(tmp, status)
+    os.replace(tmp, path)
+
+
+def _call_path_fn(fn, row) -> Path:
+    return Path(fn(row))
+
+
+def fill_video_clips(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path: Path, F: int, fps: float,
+                     size: tuple[int, int]) -> int:
+    """Decode ``path`` once and write the nearest frame of each sample time into ``out[rows[w], j]``.
+
+    Sample j of window w is at ``starts[w] + j / fps`` seconds after the first frame. Returns the number
+    of decoded frames. Raises :class:`VideoError` when the video cannot be decoded.
+    """
+    t = (starts[:, None] + np.arange(F)[None, :] / fps).ravel()          # (W*F,)
+    slot_row = np.repeat(rows, F)
+    slot_j = np.tile(np.arange(F), len(rows))
+    order = np.argsort(t, kind="stable")
+    t, slot_row, slot_j = t[order], slot_row[order], slot_j[order]
+    p = 0
+    n = len(t)
+    prev_frame = None
+    prev_rel = None
+    t_first = None
+    i = -1
+    for i, (ts, frame) in enumerate(iter_frames(path, size, lazy=True)):
+        if t_first is None:
+            t_first = ts
+        rel = ts - t_first
+        while p < n and t[p] <= rel:
+            use_prev = prev_frame is not None and (t[p] - prev_rel) <= (rel - t[p])
+            out[slot_row[p], slot_j[p]] = prev_frame() if use_prev else frame()
+            p += 1
+        prev_frame, prev_rel = frame, rel
+        if p >= n:
+            break
+    if prev_frame is None:
+        raise VideoError(f"{path}: no frame could be decoded")
+    while p < n:                      # samples after the last frame take the last frame
+        out[slot_row[p], slot_j[p]] = prev_frame()
+        p += 1
+    return i + 1
+
+
+def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, video_path_fn) -> Path:
+    """Fill ``out_dir/clips.npy`` for ``windows`` (see the module docstring); returns its path.
+
+    ``video_path_fn(index_row) -> path`` locates a trajectory's video (e.g.
+    ``lambda r: benchmark.video_path(r, cfg)``).
+    """
+    from tqdm.auto import tqdm
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    W, H = int(cfg.clips.width), int(cfg.clips.height)
+    F = n_clip_frames(cfg.windows)
+    fps = float(cfg.windows.fps)
+    windows = windows.reset_index(drop=True)
+    N = len(windows)
+    key = _key(windows, F, H, W)
+    final = out_dir / CLIPS_FILE
+    info_path = out_dir / "clips.json"
+    if final.exists() and info_path.exists():
+        try:
+            if json.loads(info_path.read_text()).get("key") == key:
+                return final
+        except ValueError:
+            pass
+    partial = out_dir / ".clips.partial.npy"
+    status_path = out_dir / ".clips.status.npy"
+    pkey_path = out_dir / ".clips.partial.json"
+    shape = (N, F, H, W, 3)
+    resume = (partial.exists() and status_path.exists() and pkey_path.exists()
+              and json.loads(pkey_path.read_text()).get("key") == key)
+    if resume:
+        mm = np.lib.format.open_memmap(partial, mode="r+")
+        status = np.load(status_path)
+        if mm.shape != shape or status.shape != (N,):
+            resume = False
+            del mm
+    if not resume:
+        mm = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=shape)
+        status = np.zeros(N, dtype=np.int8)
+        _save_status(status_path, status)
+        write_json(pkey_path, {"key": key, "shape": list(shape)})
+    report_path = out_dir / ".clips.partial_report.csv"
+    report = pd.read_csv(report_path).to_dict("records") if resume and report_path.exists() else []
+    by_traj = {r["traj_id"]: r for _, r in index.iterrows()}
+    groups = windows.groupby("traj_id", sort=False).indices
+    pending = [tid for tid, rows in groups.items() if (status[rows] == 0).any()]
+    last_ckpt = time.monotonic()
+    for tid in tqdm(pending, desc="clips", unit="video", disable=None):
+        rows = np.asarray(groups[tid], dtype=np.int64)
+        row = by_traj.get(tid)
+        if row is None:
+            report.append({"dataset": str(windows.loc[rows[0], "dataset"]), "file": "", "traj_id": tid,
+                           "reason": "trajectory not in the index", "action": "skipped"})
+            status[rows] = 2
+            _save_status(status_path, status)
+            write_csv(report_path, pd.DataFrame(report, columns=["dataset", "file", "traj_id", "reason", "action"]))
+            continue
+        try:
+            path = _call_path_fn(video_path_fn, row)
+            starts = windows.loc[rows, "start_s"].to_numpy(dtype=float)
+            fill_video_clips(mm, rows, starts, path, F, fps, (W, H))
+            status[rows] = 1
+        except Exception as exc:  # noqa: BLE001 (any decoder failure: record, go on)
+            reason = str(exc).split(": ", 1)[-1] if isinstance(exc, VideoError) else f"{type(exc).__name__}: {exc}"
+            report.append({"dataset": row["dataset"], "file": str(row["video"]), "traj_id": tid,
+                           "reason": f"unreadable video: {reason}", "action": "skipped"})
+            mm[rows] = 0
+            status[rows] = 2
+            write_csv(report_path, pd.DataFrame(report, columns=["dataset", "file", "traj_id", "reason", "action"]))
+        if time.monotonic() - last_ckpt >= CHECKPOINT_S:
+            mm.flush()
+            _save_status(status_path, status)
+            last_ckpt = time.monotonic()
+    mm.flush()
+    del mm
+    failed = set(windows.loc[status == 2, "traj_id"])
+    report = list({r["traj_id"]: r for r in report if r["traj_id"] in failed}.values())
+    ok = status == 1
+    wout = windows.copy()
+    wout["clip_ok"] = ok
+    write_csv(out_dir / "clips_windows.csv", wout)
+    write_csv(out_dir / "clips_report.csv",
+              pd.DataFrame(report, columns=["dataset", "file", "traj_id", "reason", "action"]))
+    os.replace(partial, final)
+    write_json(info_path, {"key": key, "shape": list(shape), "F": F, "fps": fps, "n_ok": int(ok.sum()),
+                           "n_failed": int((~ok).sum()), "bytes": int(final.stat().st_size)})
+    for p in (status_path, pkey_path, report_path):
+        if p.exists():
+            p.unlink()
+    return final
+
+
+def load_clips(path) -> np.memmap:
+    """The cache read-only, memory-mapped: uint8 (N_windows, F, H, W, 3). ``path`` = file or its folder."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CLIPS_FILE
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: clip cache not built")
+    return np.load(path, mmap_mode="r")
+
+
+def load_clip_status(out_dir) -> pd.DataFrame:
+    """``clips_windows.csv``: the windows with their ``clip_ok`` flag."""
+    return pd.read_csv(Path(out_dir) / "clips_windows.csv")
