@@ -1,0 +1,100 @@
+"""Physics-labelling speed: seconds of video labelled per CPU-second (target >= 10) and the simulation
+step rate against a bare ``mj_step`` loop on the same model (target ratio >= 0.5). Medians over repeats.
+
+Test motion: ``simulate.synthetic_fall`` (the de Leva humanoid standing, pushed, falling nearly limp, plus
+one that keeps standing), its site positions passed through the estimator-noise model - so the numbers
+do not need the SimFall generator.
+
+    .venv/bin/python benchmarks/bench_labels.py [--duration 6] [--repeats 3] [--profile cpu]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+import pharl_lib  # noqa: E402,F401  (MUJOCO_GL before mujoco)
+import mujoco  # noqa: E402
+
+from pharl_lib import load_config  # noqa: E402
+from pharl_lib import motion as M  # noqa: E402
+from pharl_lib.physics import retarget as RT  # noqa: E402
+from pharl_lib.physics import simulate as S  # noqa: E402
+
+
+def windows(T: int, fps: float, length_s: float, stride_s: float):
+    L, st = int(round(length_s * fps)), int(round(stride_s * fps))
+    return [(t0, t0 + L) for t0 in range(0, T - L + 1, st)]
+
+
+def bare_step_rate(model, qpos, qvel, ctrl, nstep: int) -> float:
+    """Steps per CPU-second of a plain Python ``mj_step`` loop (no control updates, no recording)."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    d.qvel[:] = qvel
+    d.ctrl[:] = ctrl
+    t = time.process_time()
+    for _ in range(nstep):
+        mujoco.mj_step(model, d)
+    return nstep / (time.process_time() - t)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=6.0, help="seconds of video per trajectory")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--profile", default="cpu")
+    args = ap.parse_args()
+    cfg = load_config(args.profile)
+    fps = 30.0
+    cases = [("backward", True), ("forward", True), ("left", True), ("backward", False)]
+    motions = []
+    for k, (direction, fall) in enumerate(cases):
+        sf = S.synthetic_fall(direction=direction, duration_s=args.duration, release_s=2.0, fps=fps, fall=fall,
+                              seed=k)
+        j, c = M.add_estimator_noise(sf["joints"], fps, sf["camera_pos"], cfg.motion.noise_level, cfg.motion.seed,
+                                     (f"bench-{k}",))
+        motions.append(M.validate_motion(j, c, fps, "synthetic+noise", name=f"bench-{k}"))
+    wins = windows(len(motions[0].joints), fps, cfg.windows.length_s, cfg.windows.stride_s)
+
+    speeds, ratios, ik_err = [], [], []
+    for _ in range(args.repeats):
+        video_s, cpu_s = 0.0, 0.0
+        for mot in motions:
+            t = time.process_time()
+            out = S.label_trajectory_contacts(mot, wins, cfg)
+            cpu_s += time.process_time() - t
+            video_s += mot.duration_s
+            ik_err.append(out["meta"]["fit_error_mean_m"])
+        speeds.append(video_s / cpu_s)
+        # step rate: the tracking rollout vs a bare mj_step loop, same model and start
+        mot = motions[0]
+        rt = RT.retarget(mot.joints, mot.conf, mot.fps)
+        run = S._Run(rt, S.SimParams(dt=cfg.physics.sim_dt), 1, 0.033)
+        ctrl = run._track_controls(run.p.dt)
+        d = mujoco.MjData(run.m_track)
+        q0 = S.lift_out_of_floor(run.m_track, d, run.ref[0])
+        s0 = S.make_state(run.m_track, d, q0, run.vel[0])
+        t = time.process_time()
+        S.mj_rollout.rollout(run.m_track, d, s0, ctrl[None], control_spec=S.TRACK_CTRL_SPEC)
+        ours = len(ctrl) / (time.process_time() - t)
+        bare = bare_step_rate(run.m_track, q0, run.vel[0], run.ctrl[0], len(ctrl))
+        ratios.append(ours / bare)
+    print(f"trajectories: {len(motions)} x {args.duration:.1f} s at {fps:.0f} fps, {len(wins)} windows each, "
+          f"horizon {cfg.physics.horizon_s} s, boundary velocity {cfg.physics.boundary_velocity}, "
+          f"noise level {cfg.motion.noise_level}, workers {cfg.physics.workers}")
+    print(f"labelling speed: {statistics.median(speeds):.1f} s of video per CPU-second "
+          f"(median of {args.repeats}; runs {', '.join(f'{s:.1f}' for s in speeds)}; target >= 10)")
+    print(f"step rate, tracking rollout / bare mj_step loop: {statistics.median(ratios):.2f} "
+          f"(median; runs {', '.join(f'{r:.2f}' for r in ratios)}; target >= 0.5)")
+    print(f"IK fit error on noisy joints (mean per joint): {1000 * float(np.median(ik_err)):.1f} mm")
+
+
+if __name__ == "__main__":
+    main()
