@@ -27,6 +27,10 @@ DATASETS = ("simfall", "le2i", "urfd", "caucafall", "gmdcsa24")
 SIMFALL_DOMAINS = ("caucafall", "gmdcsa24", "le2i", "urfd")
 
 
+# Fields that change how fast a stage runs, never what it writes: left out of stage keys.
+_NOT_HASHED = frozenset({"workers"})
+
+
 class ConfigError(ValueError):
     """A config value is invalid; the message names the field."""
 
@@ -144,7 +148,8 @@ class Config:
 
     def section_hash(self, *sections: str, extra: Any = None) -> str:
         """Short stable hash of the named sections (and ``extra``), used to key stage folders."""
-        payload = {s: dataclasses.asdict(getattr(self, s)) for s in sections}
+        payload = {s: {k: v for k, v in dataclasses.asdict(getattr(self, s)).items() if k not in _NOT_HASHED}
+                   for s in sections}
         payload["extra"] = extra
         blob = json.dumps(payload, sort_keys=True, default=str).encode()
         return hashlib.sha256(blob).hexdigest()[:12]

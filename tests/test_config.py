@@ -44,3 +44,10 @@ def test_seeding_is_keyed_and_repeatable():
     assert seeding.rng(0, "a").random() == seeding.rng(0, "a").random()
     assert seeding.rng(0, "a").random() != seeding.rng(0, "b").random()
     assert seeding.derive_seed(1, "x") == seeding.derive_seed(1, "x")
+
+
+def test_worker_count_does_not_change_stage_keys(monkeypatch):
+    monkeypatch.delenv("PHARL_PROFILE", raising=False)
+    a = load_config("smoke")
+    b = load_config("smoke", {"simfall": {"workers": 1}, "physics": {"workers": 1}})
+    assert a.section_hash("simfall", "physics") == b.section_hash("simfall", "physics")

@@ -1,0 +1,347 @@
+"""SimFall generator: simulate, render and write every trajectory; build the trajectory index (paper §4.1).
+
+Output under ``paths.stage_dir("simfall", cfg.section_hash("simfall"))``::
+
+    videos/<traj_id>.mp4      RGB video at the domain's fps (pharl_lib.data.video.write_video)
+    joints/<traj_id>.npz      joints float32 (T, 17, 3), conf float32 (T, 17) = 1, fps, source = "simfall-gt"
+    contacts/<traj_id>.json   {"records": [DESIGN §7 records], "meta": {scenario, seed, sim info, scene, timing, ...}}
+    index.csv                 DESIGN §5 columns + head_contact (one row per written trajectory, sorted by traj_id)
+    report.csv                traj_id, attempt, reason, action: every unstable / failed attempt
+    timing.csv                per trajectory seconds spent in simulation, rendering (+ noise) and encoding
+
+Trajectory ids are ``simfall-<domain>-NNNN`` (falls first, then daily activities); synthetic subjects
+group 5 falls + 5 daily activities (like CAUCAFall) and share a room. The index's ``meta`` JSON holds the
+domain, scenario kind / activity / direction / initiation / response, lighting, room, camera, noise level,
+``in_view`` (share of frames with pelvis, head and ankles inside the image) and the attempt used.
+
+Each trajectory is seeded by ``seeding.rng(cfg.simfall.seed, domain, index, attempt)``; an unstable
+simulation (``SimulationUnstable``) is retried with ``attempt + 1`` up to ``cfg.simfall.max_retries``
+times. The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
+Every file is written atomically and the contacts JSON last, so a trajectory whose three files exist is
+complete and a re-run skips it (resume). Work is spread over ``cfg.simfall.workers`` spawned processes,
+each building its own models and renderers (EGL contexts are not shared across processes).
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import json
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor, as_completed
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
+from pharl_lib import paths, seeding
+from pharl_lib.data.simfall.scene import aim_camera, focus_point, sample_scene
+
+DATASET = "simfall"
+DEFAULT_BACKEND = "pharl_lib.data.simfall.scenarios"
+SUBJECT_GROUP = 5            # like CAUCAFall: 5 falls + 5 daily activities per subject
+INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height", "fall",
+                 "fall_start", "fall_end", "split", "meta", "head_contact"]
+REPORT_COLUMNS = ["traj_id", "attempt", "reason", "action"]
+TIMING_COLUMNS = ["traj_id", "domain", "n_frames", "attempts", "sim_s", "render_s", "noise_s", "encode_s",
+                  "write_s", "total_s"]
+_SCENARIO_KEYS = ("kind", "activity", "direction", "initiation", "response")
+
+
+def simfall_root(cfg) -> Path:
+    """The SimFall artifact folder for ``cfg`` (the data root its index's ``video`` paths are relative to)."""
+    return paths.stage_dir(DATASET, cfg.section_hash("simfall"))
+
+
+def traj_id(domain: str, index: int) -> str:
+    return f"simfall-{domain}-{index:04d}"
+
+
+def plan_tasks(cfg) -> list[dict]:
+    """One task per trajectory: falls get indices 0..n_fall-1, daily activities n_fall..n_fall+n_adl-1."""
+    s = cfg.simfall
+    tasks = []
+    for domain in sorted(s.counts):
+        n_fall, n_adl = s.counts[domain]
+        for k in range(n_fall + n_adl):
+            fall = k < n_fall
+            j = k if fall else k - n_fall                # rank within its class
+            subj = j // SUBJECT_GROUP
+            tasks.append({"traj_id": traj_id(domain, k), "domain": domain, "index": k, "fall": fall,
+                          "subject": f"simfall-{domain}-s{subj:02d}", "subject_index": subj,
+                          "slot": j % SUBJECT_GROUP})
+    return tasks
+
+
+def _files(root: Path, tid: str) -> dict[str, Path]:
+    return {"video": root / "videos" / f"{tid}.mp4", "joints": root / "joints" / f"{tid}.npz",
+            "contacts": root / "contacts" / f"{tid}.json"}
+
+
+def _resolve_backend(backend):
+    return importlib.import_module(backend) if isinstance(backend, str) else backend
+
+
+def _to_dict(obj) -> dict:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.asdict(obj)
+    if isinstance(obj, dict):
+        return dict(obj)
+    return dict(vars(obj))
+
+
+def _jsonable(x):
+    """Round-trip through JSON (numpy scalars/arrays become plain numbers/lists)."""
+    return json.loads(json.dumps(x, default=paths._json_default))
+
+
+def _is_unstable(exc: BaseException, backend) -> bool:
+    cls = getattr(backend, "SimulationUnstable", None)
+    return (cls is not None and isinstance(exc, cls)) or type(exc).__name__ == "SimulationUnstable"
+
+
+def _load_model(backend, xml: str):
+    loader = getattr(backend, "load_model", None)
+    if loader is None:
+        try:
+            from pharl_lib.physics.humanoid import load_model as loader  # noqa: PLC0415
+        except ImportError:
+            loader = None
+    if loader is None:
+        import mujoco  # noqa: PLC0415
+        return mujoco.MjModel.from_xml_string(xml)
+    return loader(xml)
+
+
+def _call_sample_scenario(fn, domain, fall, r, scene, optional: dict):
+    """``fn(domain, fall, rng, scene, **those optional keywords its signature accepts)``.
+
+    Optional keywords offered: ``duration_s`` (cfg.simfall.duration_s), ``subject_rng`` (a generator per
+    synthetic subject, for a body that stays the same across the subject's trajectories) and ``slot``
+    (the trajectory's rank within its subject and class, 0..4, e.g. CAUCAFall's five falls / five ADLs).
+    """
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        params = {}
+    kw = {k: v for k, v in optional.items() if k in params}
+    return fn(domain, fall, r, scene, **kw)
+
+
+def _cached(root: Path, tid: str) -> dict | None:
+    f = _files(root, tid)
+    if not all(p.exists() for p in f.values()):
+        return None
+    try:
+        meta = paths.read_json(f["contacts"])["meta"]
+        return {"status": "cached", "row": meta["index_row"], "timing": meta["timing"],
+                "report": meta.get("attempts", [])}
+    except (OSError, KeyError, ValueError):
+        return None                                    # unreadable: regenerate
+
+
+def make_trajectory(task: dict, ctx: dict) -> dict:
+    """Simulate, render and write one trajectory (retrying unstable simulations); returns row, timing, report.
+
+    ``ctx``: root, seed, width, sim_dt, duration_s, max_retries, backend (module name or object).
+    """
+    from pharl_lib.data.simfall.render import FrameRenderer, add_camera_noise, in_view_fraction  # noqa: PLC0415
+    from pharl_lib.data.video import write_video  # noqa: PLC0415
+    import mujoco  # noqa: PLC0415
+
+    root = Path(ctx["root"])
+    tid, domain, index, fall = task["traj_id"], task["domain"], task["index"], task["fall"]
+    cached = _cached(root, tid)
+    if cached is not None:
+        return cached
+    backend = _resolve_backend(ctx["backend"])
+    seed, max_retries = int(ctx["seed"]), int(ctx["max_retries"])
+    report: list[dict] = []
+    t_start = time.perf_counter()
+    for attempt in range(max_retries + 1):
+        r = seeding.rng(seed, domain, index, attempt)
+        room_rng = seeding.rng(seed, domain, "room", task["subject_index"])
+        try:
+            scene = sample_scene(domain, ctx["width"], r, room_rng=room_rng)
+            scene.meta["duration_s"] = float(ctx["duration_s"])
+            t0 = time.perf_counter()
+            optional = {"duration_s": float(ctx["duration_s"]), "slot": task["slot"],
+                        "subject_rng": seeding.rng(seed, domain, "subject", task["subject_index"])}
+            scenario = _call_sample_scenario(backend.sample_scenario, domain, fall, r, scene, optional)
+            focus = focus_point(scene, getattr(scenario, "furniture", None))
+            if focus is not None:                      # the person acts at a chair / bed / sofa: keep it in view
+                aim_camera(scene, *focus)
+            result = backend.simulate(scenario, scene, sim_dt=ctx["sim_dt"])
+            sim_s = time.perf_counter() - t0
+        except Exception as exc:  # noqa: BLE001  (recorded, never stops the batch)
+            unstable = _is_unstable(exc, backend)
+            last = attempt == max_retries or not unstable
+            report.append({"traj_id": tid, "attempt": attempt, "reason": f"{type(exc).__name__}: {exc}",
+                           "action": ("retry" if not last else "dropped") if unstable else "failed"})
+            if last:
+                return {"status": "failed", "row": None, "timing": None, "report": report}
+            continue
+        break
+
+    try:
+        # ---- render
+        t0 = time.perf_counter()
+        qpos = np.asarray(result.qpos, dtype=np.float64)
+        model = _load_model(backend, result.model_xml)
+        data = mujoco.MjData(model)
+        renderer = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
+        try:
+            frames = renderer.render_trajectory(data, qpos)
+        finally:
+            renderer.close()
+        render_s = time.perf_counter() - t0
+        joints = np.asarray(result.joints, dtype=np.float32)
+        # share of frames with pelvis, head and both ankles inside the image (data holds the camera pose)
+        in_view = in_view_fraction(model, data, joints[:, [0, 10, 3, 6]], scene.width, scene.height) if len(joints) else 0.0
+        t0 = time.perf_counter()
+        frames = add_camera_noise(frames, seeding.rng(seed, domain, index, attempt, "noise"), scene.camera_noise,
+                                  night=scene.lighting == "night")
+        noise_s = time.perf_counter() - t0
+        # ---- encode
+        f = _files(root, tid)
+        t0 = time.perf_counter()
+        write_video(f["video"], frames, scene.fps)
+        encode_s = time.perf_counter() - t0
+        # ---- ground truth
+        t0 = time.perf_counter()
+        n = len(frames)
+        if joints.shape[0] != n:
+            raise ValueError(f"{tid}: joints have {joints.shape[0]} rows for {n} frames")
+        paths.write_npz(f["joints"], joints=joints, conf=np.ones(joints.shape[:2], dtype=np.float32),
+                        fps=np.float64(scene.fps), source=np.array("simfall-gt"))
+        records = _jsonable(list(result.contacts))
+        scen = _jsonable(_to_dict(scenario))
+        interval = result.fall_interval
+        fall_start, fall_end = (None, None) if interval is None else (int(interval[0]), int(interval[1]))
+        cam = scene.meta["camera"]
+        row_meta = {"domain": domain, **{k: scen[k] for k in _SCENARIO_KEYS if k in scen},
+                    "lighting": scene.lighting, "room": scene.meta["room"],
+                    "camera": {"mode": cam["mode"], "pos": cam["pos"], "target": cam["target"], "fovy": cam["fovy"]},
+                    "camera_noise": round(scene.camera_noise, 4), "in_view": round(in_view, 3), "attempt": attempt}
+        row = {"traj_id": tid, "dataset": DATASET, "subject": task["subject"], "video": f"videos/{tid}.mp4",
+               "fps": float(scene.fps), "n_frames": int(n), "width": int(scene.width), "height": int(scene.height),
+               "fall": bool(fall), "fall_start": fall_start, "fall_end": fall_end, "split": "",
+               "meta": json.dumps(row_meta, sort_keys=True),
+               "head_contact": any(rec.get("group") == "head" for rec in records)}
+        write_s = time.perf_counter() - t0
+        timing = {"traj_id": tid, "domain": domain, "n_frames": int(n), "attempts": attempt + 1,
+                  "sim_s": round(sim_s, 4), "render_s": round(render_s, 4), "noise_s": round(noise_s, 4),
+                  "encode_s": round(encode_s, 4), "write_s": round(write_s, 4),
+                  "total_s": round(time.perf_counter() - t_start, 4)}
+        meta = {"traj_id": tid, "scenario": scen,
+                "seed": {"seed": seed, "keys": [domain, index, attempt],
+                         "derived": seeding.derive_seed(seed, domain, index, attempt)},
+                "sim": {"n_steps": int(result.n_steps), "sim_seconds": float(result.sim_seconds),
+                        "sim_dt": float(ctx["sim_dt"]), "warnings": _jsonable(list(result.warnings or [])),
+                        **_jsonable(dict(getattr(result, "meta", None) or {}))},
+                "scene": _jsonable({k: v for k, v in dataclasses.asdict(scene).items()
+                                    if k not in ("asset_xml", "worldbody_xml")}),
+                "fall_interval": [fall_start, fall_end] if interval is not None else None,
+                "timing": timing, "attempts": report, "index_row": row}
+        paths.write_json(f["contacts"], {"records": records, "meta": meta})   # last: marks completion
+    except Exception as exc:  # noqa: BLE001
+        report.append({"traj_id": tid, "attempt": attempt, "reason": f"{type(exc).__name__}: {exc}",
+                       "action": "failed"})
+        return {"status": "failed", "row": None, "timing": None, "report": report}
+    return {"status": "done", "row": row, "timing": timing, "report": report}
+
+
+def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.DataFrame:
+    """Generate (or resume) the SimFall benchmark for ``cfg``; returns the trajectory index.
+
+    ``backend`` provides ``sample_scenario``, ``simulate`` and ``SimulationUnstable`` (and optionally
+    ``load_model``): a module name (the default, H1's ``scenarios``) or, for one worker, any object.
+    """
+    s = cfg.simfall
+    root = simfall_root(cfg)
+    ctx = {"root": str(root), "seed": int(s.seed), "width": int(s.width), "sim_dt": float(s.sim_dt),
+           "duration_s": float(s.duration_s), "max_retries": int(s.max_retries), "backend": backend}
+    tasks = plan_tasks(cfg)
+    results = []
+    todo = []
+    for t in tasks:                                    # resume: finished trajectories are read, not redone
+        c = _cached(root, t["traj_id"])
+        if c is None:
+            todo.append(t)
+        else:
+            results.append(c)
+    workers = max(1, min(int(s.workers), len(todo)))
+    bar = tqdm(total=len(tasks), initial=len(results), desc="simfall", unit="traj", disable=not progress)
+    try:
+        if workers == 1 or not isinstance(backend, str):
+            for t in todo:
+                results.append(make_trajectory(t, ctx))
+                bar.update(1)
+        else:
+            # spawn: each worker starts clean and makes its own EGL context; a crashed worker breaks the pool
+            # (BrokenProcessPool) instead of hanging it, and its trajectories are recorded as failed.
+            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+                futs = {ex.submit(make_trajectory, t, ctx): t for t in todo}
+                for fut in as_completed(futs):
+                    try:
+                        res = fut.result()
+                    except Exception as exc:  # noqa: BLE001
+                        res = {"status": "failed", "row": None, "timing": None,
+                               "report": [{"traj_id": futs[fut]["traj_id"], "attempt": -1,
+                                           "reason": f"worker: {type(exc).__name__}: {exc}", "action": "failed"}]}
+                    results.append(res)
+                    bar.update(1)
+    finally:
+        bar.close()
+
+    rows = [r["row"] for r in results if r["row"] is not None]
+    index = pd.DataFrame(rows, columns=INDEX_COLUMNS).sort_values("traj_id").reset_index(drop=True)
+    index = _typed_index(index)
+    report = pd.DataFrame([x for r in results for x in r["report"]], columns=REPORT_COLUMNS)
+    report = report.sort_values(["traj_id", "attempt"]).reset_index(drop=True)
+    timing = pd.DataFrame([r["timing"] for r in results if r["timing"] is not None], columns=TIMING_COLUMNS)
+    timing = timing.sort_values("traj_id").reset_index(drop=True)
+    paths.write_csv(root / "report.csv", report)
+    paths.write_csv(root / "timing.csv", timing)
+    paths.write_csv(root / "index.csv", index)
+    failed = [r["report"][-1]["traj_id"] for r in results if r["status"] == "failed"]
+    if failed:
+        warnings.warn(f"simfall: {len(failed)} trajectories could not be generated ({', '.join(failed[:5])}"
+                      f"{', ...' if len(failed) > 5 else ''}); see {paths.relpath(root / 'report.csv')}")
+    return index
+
+
+def _typed_index(df: pd.DataFrame) -> pd.DataFrame:
+    df = df.copy()
+    for c in ("traj_id", "dataset", "subject", "video", "split", "meta"):
+        df[c] = df[c].fillna("").astype(str)
+    for c in ("n_frames", "width", "height"):
+        df[c] = df[c].astype("int64")
+    df["fps"] = df["fps"].astype("float64")
+    for c in ("fall_start", "fall_end"):
+        df[c] = pd.to_numeric(df[c]).astype("Int64")
+    for c in ("fall", "head_contact"):
+        df[c] = df[c].map(lambda v: str(v).lower() in ("true", "1")).astype(bool)
+    return df[INDEX_COLUMNS]
+
+
+def read_simfall_index(path: Path | str) -> pd.DataFrame:
+    """Read an ``index.csv`` written by :func:`generate_simfall` with the index's dtypes."""
+    df = pd.read_csv(path, dtype={"traj_id": str, "dataset": str, "subject": str, "video": str, "split": str,
+                                  "meta": str}, keep_default_na=False, na_values={"fall_start": [""], "fall_end": [""]})
+    missing = [c for c in INDEX_COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"{path}: not a SimFall index (missing columns {missing})")
+    return _typed_index(df)
+
+
+def load_simfall_index(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.DataFrame:
+    """The SimFall index for ``cfg``, generating the benchmark first if its ``index.csv`` is missing."""
+    path = simfall_root(cfg) / "index.csv"
+    if path.exists():
+        return read_simfall_index(path)
+    return generate_simfall(cfg, backend=backend, progress=progress)
