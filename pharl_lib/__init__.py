@@ -8,10 +8,14 @@ Where each part of the paper lives:
   evaluation/  §4.2 metrics, §4.6 representation analysis, tables and figures
 """
 import os as _os
+import warnings as _warnings
 
 # Headless rendering: set once, before anything imports mujoco.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 _os.environ.setdefault("PYOPENGL_PLATFORM", _os.environ["MUJOCO_GL"])
+
+# tqdm.auto inside a kernel without ipywidgets: fall back to text bars quietly.
+_warnings.filterwarnings("ignore", message="IProgress not found")
 
 from .config import Config, ConfigError, load_config  # noqa: E402
 

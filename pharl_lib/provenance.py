@@ -34,3 +34,13 @@ def provenance(cfg: Config, sections: tuple[str, ...] = ()) -> dict:
     secs = sections or tuple(k for k in cfg.to_dict() if k != "profile")
     return {"profile": cfg.profile, "config": cfg.to_dict(), "config_hash": cfg.section_hash(*secs),
             "git_commit": git_commit(), "packages": package_versions()}
+
+
+def run_note(cfg: Config) -> str:
+    """The line a notebook's first output cell shows: profile, datasets, commit, date."""
+    import datetime as _dt
+
+    note = (f"profile {cfg.profile} · datasets {','.join(cfg.data.datasets)} · commit {git_commit()} · "
+            f"run {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}")
+    print(note)
+    return note

@@ -104,3 +104,12 @@ def read_video(path: Path | str, size: tuple[int, int] | None = None) -> tuple[n
         ts.append(t)
         frames.append(f)
     return np.stack(frames), np.asarray(ts, dtype=np.float64)
+
+
+def sample_frames(path: Path | str, k: int = 6, start_s: float = 0.0, end_s: float | None = None):
+    """``k`` frames evenly spread over [start_s, end_s] of a video: (frames (k, H, W, 3), times (k,))."""
+    frames, ts = read_video(path)
+    end_s = ts[-1] if end_s is None else min(end_s, ts[-1])
+    want = np.linspace(start_s, end_s, k)
+    idx = np.clip(np.searchsorted(ts, want), 0, len(ts) - 1)
+    return frames[idx], ts[idx]

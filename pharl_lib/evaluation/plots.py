@@ -401,3 +401,39 @@ def plot_contact_timeline(records: Sequence[Mapping], windows=None, label_col: s
         if title:
             ax.set_title(title, loc="left")
     return _finish(fig, name)
+
+
+# ------------------------------------------------------------------------------------- video frames
+
+def plot_frame_strip(frames: np.ndarray, times: Sequence[float], ax=None, title: str | None = None):
+    """A row of video frames (K, H, W, 3) uint8 with their times (s) under each, on one axes."""
+    frames = np.asarray(frames)
+    k, h, w, _ = frames.shape
+    pad = max(1, w // 32)
+    strip = np.full((h, k * w + (k - 1) * pad, 3), 255, dtype=np.uint8)
+    for i, f in enumerate(frames):
+        strip[:, i * (w + pad): i * (w + pad) + w] = f
+    fig, ax = _new(ax, (1.2 * k, 1.2 * h / w + 0.3))
+    with paper_style():
+        ax.imshow(strip)
+        ax.set_xticks([i * (w + pad) + w / 2 for i in range(k)], [f"{t:.1f} s" for t in times])
+        ax.set_yticks([])
+        for side in ("left", "bottom"):
+            ax.spines[side].set_visible(False)
+        ax.tick_params(length=0)
+        if title:
+            ax.set_title(title, loc="left")
+    return fig
+
+
+def plot_trajectory(frames: np.ndarray, times: Sequence[float], records: Sequence[Mapping], windows=None,
+                    label_col: str = "gt_union", duration_s: float | None = None, fall_interval=None,
+                    title: str | None = None, name: str | None = None):
+    """Frame strip above the contact timeline (and window-label strip) of one trajectory."""
+    with paper_style():
+        fig, (a0, a1) = plt.subplots(2, 1, figsize=(7.0, 3.2), gridspec_kw={"height_ratios": [1.1, 1.0]})
+    plot_frame_strip(frames, times, ax=a0, title=title)
+    plot_contact_timeline(records, windows, label_col=label_col, duration_s=duration_s,
+                          fall_interval=fall_interval, ax=a1)
+    fig.tight_layout()
+    return _finish(fig, name)
