@@ -177,7 +177,7 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
     return out
 
 
-def _read_contacts(folder: Path, traj_ids) -> dict:
+def read_contacts(folder: Path, traj_ids) -> dict:
     out = {}
     for tid in traj_ids:
         p = folder / f"{tid}.json"
@@ -196,12 +196,32 @@ def gt_labels(cfg: Config, index: pd.DataFrame, win: pd.DataFrame) -> pd.DataFra
     from .physics.labels import window_labels
 
     sim = index.dataset == "simfall"
-    raw = _read_contacts(simfall_root(cfg) / "contacts", index.traj_id[sim])
+    raw = read_contacts(simfall_root(cfg) / "contacts", index.traj_id[sim])
     fall = dict(zip(index.traj_id, index.fall.astype(bool)))
     fps = dict(zip(index.traj_id, index.fps.astype(float)))
     gt = gt_contacts({t: c["records"] for t, c in raw.items()}, win, fps, cfg.physics.horizon_s)
     out = window_labels(win[win.traj_id.isin(gt)], gt, fall, threshold=0.0, prefix="gt_")
     return out[[c for c in out.columns if c.startswith("gt_")]]
+
+
+def simfall_ground_truth(cfg: Config, index: pd.DataFrame, traj_ids=None) -> dict:
+    """SimFall ground truth per trajectory for the fidelity tools: ``{traj_id: {"joints", "fps",
+    "camera_pos", "records", "fall"}}`` (DESIGN §6-7 files written by the generator)."""
+    from .data.simfall.generate import simfall_root
+
+    root = simfall_root(cfg)
+    rows = index[index.dataset == "simfall"]
+    if traj_ids is not None:
+        rows = rows[rows.traj_id.isin(list(traj_ids))]
+    out = {}
+    for row in rows.itertuples(index=False):
+        j = np.load(root / "joints" / f"{row.traj_id}.npz")
+        meta = json.loads(row.meta) if isinstance(row.meta, str) else {}
+        out[row.traj_id] = {"joints": j["joints"], "fps": float(j["fps"]),
+                            "camera_pos": np.asarray(meta.get("camera", {}).get("pos", [3.0, 0.0, 1.5])),
+                            "records": paths.read_json(root / "contacts" / f"{row.traj_id}.json")["records"],
+                            "fall": bool(row.fall)}
+    return out
 
 
 def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True) -> pd.DataFrame:
@@ -216,7 +236,7 @@ def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True
     if dst.exists():
         return read_windows(dst)
     fall = dict(zip(index.traj_id, index.fall.astype(bool)))
-    lab = window_labels(win, _read_contacts(cdir, win.traj_id.unique()), fall,
+    lab = window_labels(win, read_contacts(cdir, win.traj_id.unique()), fall,
                         threshold=cfg.physics.impulse_threshold)
     if (index.dataset == "simfall").any():
         lab = lab.join(gt_labels(cfg, index, win))

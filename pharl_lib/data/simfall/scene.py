@@ -132,7 +132,7 @@ def _yaw_quat(yaw: float) -> tuple:
     return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
 
-def _look_at(pos: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def look_at(pos: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Camera x and y axes (MuJoCo cameras look along their -z) for a camera at ``pos`` aimed at ``target``."""
     fwd = target - pos
     fwd = fwd / np.linalg.norm(fwd)
@@ -261,7 +261,7 @@ def _place_camera(dom: dict, rng: np.random.Generator, hx: float, hy: float, are
         target = np.array([area[0], area[1], cam["target_z"]])
     target[:2] += rng.uniform(-0.25, 0.25, 2)                # aim jitter
     fovy = float(rng.uniform(*cam["fovy"]))
-    xax, yax = _look_at(pos, target)
+    xax, yax = look_at(pos, target)
     return {"mode": mode, "pos": pos, "target": target, "fovy": fovy, "xaxis": xax, "yaxis": yax}
 
 
@@ -306,7 +306,7 @@ def _aim(cam: dict, target_xy: np.ndarray, target_z: float | None) -> dict:
     target = np.array([target_xy[0], target_xy[1], target_z])
     if np.linalg.norm(target[:2] - pos[:2]) < 0.3:
         return cam
-    xax, yax = _look_at(pos, target)
+    xax, yax = look_at(pos, target)
     return {**cam, "target": target, "xaxis": xax, "yaxis": yax}
 
 
@@ -519,7 +519,7 @@ def aim_camera(scene: Scene, x: float, y: float, min_dist: float = 2.3) -> Scene
         tgt[2] = pos[2] + slope * float(np.linalg.norm(tgt[:2] - pos[:2]))
     if float(np.linalg.norm(tgt[:2] - pos[:2])) < 0.3:     # degenerate: keep the old aim
         return scene
-    xax, yax = _look_at(pos, tgt)
+    xax, yax = look_at(pos, tgt)
     line = (f'<camera name="cam" pos="{_vec(pos)}" xyaxes="{_vec(xax)} {_vec(yax)}" fovy="{_f(cam["fovy"])}"/>')
     lines = [line if ln.startswith('<camera name="cam"') else ln for ln in scene.worldbody_xml.split("\n")]
     scene.worldbody_xml = "\n".join(lines)
