@@ -1,0 +1,132 @@
+"""SimFall outcome calibration: simulate falls (no rendering) and print the outcome mix and impact speeds.
+
+Usage: python benchmarks/simfall_outcomes.py [--n 40] [--adl 10] [--seed 0] [--domains caucafall,gmdcsa24,le2i,urfd]
+
+Outcome per fall from the ground-truth contacts after the onset (paper hierarchy, impulse > 0):
+Head = a head contact, Trunk = a trunk (pelvis/abdomen/thorax) contact but no head, Supported = neither.
+Impact speeds are the largest approach speeds of the head's and the pelvis's contacts after the onset.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import pharl_lib  # noqa: E402,F401  (sets MUJOCO_GL)
+from pharl_lib.data.simfall.scenarios import (SimulationUnstable, minimal_scene, sample_scenario,  # noqa: E402
+                                              simulate)
+from pharl_lib.seeding import rng  # noqa: E402
+
+NAMES = {0: "Supported", 1: "Trunk", 2: "Head"}
+
+
+def fall_outcome(sc, contacts):
+    """(class, head speed, pelvis speed) from contacts starting after the onset; a body's impact speed is
+    the largest approach speed of its contacts."""
+    after = [c for c in contacts if c["t_start"] >= sc.onset_s]
+    first = {}
+    for c in after:
+        if c["body"] not in first or c["approach_speed"] > first[c["body"]]["approach_speed"]:
+            first[c["body"]] = c
+    groups = {c["group"] for c in after}
+    cls = 2 if "head" in groups else 1 if "trunk" in groups else 0
+    hs = first["head"]["approach_speed"] if "head" in first else None
+    ps = first["pelvis"]["approach_speed"] if "pelvis" in first else None
+    return cls, hs, ps
+
+
+def fall_direction(sc, r):
+    """Where the thorax moved from the onset to the first trunk or head strike (the end without one),
+    in the person's frame at the onset."""
+    fps = r.fps
+    f0 = min(int(sc.onset_s * fps), len(r.joints) - 1)
+    hits = [c["t_start"] for c in r.contacts if c["group"] in ("head", "trunk") and c["t_start"] >= sc.onset_s]
+    f1 = min(int(min(hits) * fps), len(r.joints) - 1) if hits else len(r.joints) - 1
+    dxy = r.joints[f1, 8, :2] - r.joints[f0, 8, :2]
+    h = sc.start[2] if sc.activity in ("stand", "walk") else None
+    if h is None:   # seated: heading from the pelvis-to-knee direction at the onset
+        v = (r.joints[f0, 2, :2] + r.joints[f0, 5, :2]) / 2 - r.joints[f0, 0, :2]
+        h = float(np.arctan2(v[1], v[0]))
+    fwd = np.array([np.cos(h), np.sin(h)])
+    left = np.array([-fwd[1], fwd[0]])
+    a, b = float(dxy @ fwd), float(dxy @ left)
+    if abs(a) >= abs(b):
+        return "forward" if a > 0 else "backward"
+    return "left" if b > 0 else "right"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=40)
+    ap.add_argument("--adl", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--domains", default="caucafall,gmdcsa24,le2i,urfd")
+    ap.add_argument("--verbose", action="store_true")
+    a = ap.parse_args(argv)
+    doms = a.domains.split(",")
+    mix, by_resp, hs, ps, walls, unstable = Counter(), {}, [], [], [], 0
+    dir_ok = Counter()
+    for i in range(a.n):
+        dom = doms[i % len(doms)]
+        scene = minimal_scene(dom)
+        sc = sample_scenario(dom, True, rng(a.seed, "bench", dom, i), scene)
+        try:
+            r = simulate(sc, scene)
+        except SimulationUnstable as e:
+            unstable += 1
+            print(f"unstable: {sc.initiation}/{sc.response}: {e}")
+            continue
+        walls.append(r.wall_seconds)
+        cls, h, p = fall_outcome(sc, r.contacts)
+        got = fall_direction(sc, r)
+        dir_ok[sc.direction, got == sc.direction] += 1
+        mix[cls] += 1
+        by_resp.setdefault(sc.response, Counter())[cls] += 1
+        if h is not None:
+            hs.append(h)
+        if p is not None:
+            ps.append(p)
+        if a.verbose:
+            print(f"{i:3d} {dom:9s} {sc.activity:9s} {sc.initiation:12s} {sc.direction:8s} {sc.response:12s} "
+                  f"-> {NAMES[cls]:9s} went {got:8s} head {h if h is None else round(h, 2)} pelvis {p if p is None else round(p, 2)}")
+    n = sum(mix.values())
+    print(f"falls simulated: {n} (unstable {unstable})")
+    for k in (2, 1, 0):
+        print(f"  {NAMES[k]:9s} {mix[k]:3d}  {100 * mix[k] / max(n, 1):5.1f} %")
+    for resp, c in sorted(by_resp.items()):
+        print(f"  response {resp:12s} " + "  ".join(f"{NAMES[k]} {c[k]}" for k in (2, 1, 0)))
+    for dname in ("forward", "backward", "left", "right"):
+        ok, bad = dir_ok[dname, True], dir_ok[dname, False]
+        if ok + bad:
+            print(f"  direction {dname:8s}: {ok}/{ok + bad} went that way")
+    for name, v in (("head", hs), ("pelvis", ps)):
+        if v:
+            q = np.quantile(v, [0.1, 0.25, 0.5, 0.75, 0.9])
+            inside = np.mean((np.array(v) >= 1.0) & (np.array(v) <= 5.0))
+            print(f"  {name} impact speed m/s (n={len(v)}): q10 {q[0]:.2f} q25 {q[1]:.2f} median {q[2]:.2f} "
+                  f"q75 {q[3]:.2f} q90 {q[4]:.2f}; in [1, 5]: {100 * inside:.0f} %")
+    adl_fast = 0
+    for i in range(a.adl):
+        dom = doms[i % len(doms)]
+        scene = minimal_scene(dom)
+        sc = sample_scenario(dom, False, rng(a.seed, "bench-adl", dom, i), scene)
+        r = simulate(sc, scene)
+        walls.append(r.wall_seconds)
+        v = [c["approach_speed"] for c in r.contacts if c["group"] in ("head", "trunk") and c["t_start"] > 0.05]
+        if v and max(v) > 1.0:
+            adl_fast += 1
+            print(f"  ADL {sc.activity}: trunk/head contact at {max(v):.2f} m/s")
+    print(f"ADLs simulated: {a.adl}; with a trunk/head contact faster than 1 m/s: {adl_fast}")
+    print(f"wall time per trajectory: mean {np.mean(walls):.3f} s, max {np.max(walls):.3f} s "
+          f"(6-s trajectories, dt 2 ms)")
+
+
+if __name__ == "__main__":
+    t0 = time.perf_counter()
+    main()
+    print(f"total {time.perf_counter() - t0:.1f} s")

@@ -1,0 +1,170 @@
+"""Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.scenarios`).
+
+A :class:`Motion` is a list of keyframes (time, pelvis pose in the person's frame, joint targets in
+degrees) interpolated with smoothstep, plus an optional walking overlay (pelvis advances, gait joint
+offsets). :class:`Controller` turns a motion into PD position targets (``data.ctrl``) and the pose of
+the mocap ``support`` body that the pelvis is softly welded to, and changes actuator gains and joint
+damping at events (limp, protective response). Nothing here decides contacts: they come from physics.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...physics.humanoid import ANKLE_HEIGHT, JOINT_NAMES
+
+JIDX = {j: i for i, j in enumerate(JOINT_NAMES)}
+STAND = {"l_shoulder_x": 6, "r_shoulder_x": 6, "l_elbow": 12, "r_elbow": 12}
+
+
+def yaw_pitch_roll_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    return np.array([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
+                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr])
+
+
+def _smooth(u):
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3 - 2 * u)
+
+
+@dataclass
+class Key:
+    """A keyframe: pelvis (forward, left, height) in the person frame (m), (roll, pitch, yaw) (deg), joints (deg)."""
+
+    t: float
+    pelvis: tuple
+    rpy: tuple = (0.0, 0.0, 0.0)
+    joints: dict = field(default_factory=lambda: dict(STAND))
+
+
+def joint_vector(joints: dict) -> np.ndarray:
+    """Joint-target dict (deg) -> actuator target vector (rad)."""
+    q = np.zeros(len(JOINT_NAMES))
+    for k, v in joints.items():
+        q[JIDX[k]] = np.radians(v)
+    return q
+
+
+def leg_pose(spec, ankle_deg: float, knee_deg: float, pitch_deg: float = 0.0) -> tuple[float, float, dict]:
+    """Planar leg kinematics with flat feet at x = 0: (hip forward offset, hip height, joint targets)."""
+    a, k = np.radians(ankle_deg), np.radians(knee_deg)
+    Ls, Lt = spec.segment_lengths["shank"], spec.segment_lengths["thigh"]
+    z = ANKLE_HEIGHT * spec.stature + Ls * np.cos(a) + Lt * np.cos(k - a)
+    x = Ls * np.sin(a) - Lt * np.sin(k - a)
+    hip = knee_deg - ankle_deg + pitch_deg
+    j = {}
+    for s in "lr":
+        j.update({f"{s}_hip_y": hip, f"{s}_knee": knee_deg, f"{s}_ankle_y": ankle_deg})
+    return float(x), float(z), j
+
+
+class Motion:
+    """Keyframed pelvis path and joint targets, with an optional walking overlay."""
+
+    def __init__(self, keys: list[Key], origin=(0.0, 0.0), heading: float = 0.0, walk=None, stature: float = 1.75):
+        self.keys = sorted(keys, key=lambda k: k.t)
+        self.t = np.array([k.t for k in self.keys])
+        self.P = np.array([k.pelvis for k in self.keys], dtype=float)
+        self.R = np.radians(np.array([k.rpy for k in self.keys], dtype=float))
+        self.Q = np.stack([joint_vector(k.joints) for k in self.keys])
+        self.origin = np.asarray(origin, dtype=float)
+        self.heading = float(heading)
+        self.walk = walk            # (t_start, t_end, speed, cycle_s, hip_amp_deg) or None
+        self.H = stature
+        c, s = np.cos(heading), np.sin(heading)
+        self.rot = np.array([[c, -s], [s, c]])
+        if walk is not None:   # distance table of the smooth speed profile
+            t0, t1, v = walk[0], walk[1], walk[2]
+            self._wt = np.linspace(t0, t1, 200)
+            sp = v * _smooth((self._wt - t0) / 0.5) * _smooth((t1 - self._wt) / 0.5)
+            self._wd = np.concatenate([[0.0], np.cumsum((sp[1:] + sp[:-1]) / 2 * np.diff(self._wt))])
+
+    def _interp(self, t):
+        i = int(np.searchsorted(self.t, t, side="right"))
+        if i <= 0:
+            return self.P[0], self.R[0], self.Q[0]
+        if i >= len(self.t):
+            return self.P[-1], self.R[-1], self.Q[-1]
+        u = _smooth((t - self.t[i - 1]) / max(self.t[i] - self.t[i - 1], 1e-6))
+        return ((1 - u) * self.P[i - 1] + u * self.P[i], (1 - u) * self.R[i - 1] + u * self.R[i],
+                (1 - u) * self.Q[i - 1] + u * self.Q[i])
+
+    def walk_state(self, t):
+        """(distance walked, amplitude in [0, 1], gait phase) at time t."""
+        if self.walk is None:
+            return 0.0, 0.0, 0.0
+        t0, t1 = self.walk[0], self.walk[1]
+        amp = float(_smooth((t - t0) / 0.5) * _smooth((t1 - t) / 0.5))
+        return float(np.interp(t, self._wt, self._wd)), amp, 2 * np.pi * max(t - t0, 0.0) / self.walk[3]
+
+    def at(self, t: float):
+        """(pelvis world position (3,), pelvis quaternion (4,), joint targets (nu,)) at time t."""
+        P, R, Q = self._interp(t)
+        Q = Q.copy()
+        d, amp, ph = self.walk_state(t)
+        fx, fy, z = P[0] + d, P[1], P[2]
+        if amp > 0:
+            A = np.radians(self.walk[4]) * amp
+            for s, off in (("l", 0.0), ("r", np.pi)):
+                p = ph + off
+                Q[JIDX[f"{s}_hip_y"]] += A * np.sin(p)
+                Q[JIDX[f"{s}_knee"]] += amp * np.radians(55) * max(0.0, np.cos(p - 0.4)) ** 2
+                Q[JIDX[f"{s}_ankle_y"]] += amp * np.radians(8) * np.sin(p + 0.5)
+                Q[JIDX[f"{s}_shoulder_y"]] += -0.7 * A * np.sin(p)
+            z = z - amp * 0.012 * self.H * (1 - np.cos(2 * ph)) / 2
+        xy = self.origin + self.rot @ np.array([fx, fy])
+        quat = yaw_pitch_roll_quat(self.heading + R[2], R[1], R[0])
+        return np.array([xy[0], xy[1], z]), quat, Q
+
+
+class Controller:
+    """PD targets, gains and the support weld for one simulation."""
+
+    def __init__(self, model, data, spec):
+        import mujoco
+
+        self.m, self.d, self.spec = model, data, spec
+        jn = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.actuator_trnid[i, 0]))
+              for i in range(model.nu)]
+        if tuple(jn) != JOINT_NAMES or list(model.jnt_qposadr[1:]) != list(range(7, 7 + model.nu)):
+            raise ValueError("actuators / joints are not in JOINT_NAMES tree order")
+        self.kp0 = model.actuator_gainprm[:, 0].copy()
+        self.kv0 = -model.actuator_biasprm[:, 2].copy()
+        self.damp0 = model.dof_damping.copy()
+        self.gain = np.ones(model.nu)
+        self.eq = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "support")
+        self.mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "support")])
+        self.body = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in
+                     ("pelvis", "thorax", "l_shank", "r_shank", "l_foot", "r_foot", "head")}
+        self.fwd = np.array([1.0, 0.0, 0.0])
+
+    def set_gains(self, mult) -> None:
+        """Actuator stiffness = mult x nominal (scalar or (nu,)); damping follows kv = KV_RATIO kp, floored."""
+        self.gain = np.broadcast_to(np.asarray(mult, dtype=float), (self.m.nu,)).copy()
+        kp = self.kp0 * self.gain
+        kv = self.kv0 * np.maximum(self.gain, 0.05)
+        self.m.actuator_gainprm[:, 0] = kp
+        self.m.actuator_biasprm[:, 1] = -kp
+        self.m.actuator_biasprm[:, 2] = -kv
+
+    def set_joint_damping(self, per_kgm: float) -> None:
+        """Passive hinge damping (N·m·s/rad) = per_kgm x mass x stature (limp bodies)."""
+        self.m.dof_damping[6:] = np.maximum(self.damp0[6:], per_kgm * self.spec.mass * self.spec.stature)
+
+    def support(self, on: bool, pos=None, quat=None) -> None:
+        if pos is not None:
+            self.d.mocap_pos[self.mocap] = pos
+            self.d.mocap_quat[self.mocap] = quat
+        self.d.eq_active[self.eq] = 1 if on else 0
+
+    def push(self, body: str, force) -> None:
+        self.d.xfrc_applied[self.body[body], :3] = force
+
+    def clear_pushes(self) -> None:
+        self.d.xfrc_applied[:] = 0.0
+

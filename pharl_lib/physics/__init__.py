@@ -1,0 +1,1 @@
+"""Paper §3.4 outcome extraction: humanoid, retargeting, simulation, contact descriptors, window labels."""
