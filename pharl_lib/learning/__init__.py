@@ -1,0 +1,23 @@
+"""Paper §3.3 and §4.4: encoder, augmented views, objectives (Eq. 3-7), memory bank, samplers, trainer.
+
+``model``       PHARLEncoder (ResNet-18 per frame, torchvision names), load_backbone_weights
+``views``       two_views / augment / to_model_input (batched, generator-driven)
+``objectives``  build_relations, motion_loss (Eq. 1/5), physics_loss (Eq. 7), variance_loss, lambda_phys_at
+``bank``        MemoryBank (FIFO with metadata, frozen mode)
+``sampler``     TrajectoryBatchSampler (plain / physics-stratified)
+``train``       MethodSpec registry, train_run, embed, load_encoder
+"""
+from .bank import MemoryBank
+from .model import PHARLEncoder, load_backbone_weights
+from .objectives import (Candidates, build_relations, lambda_phys_at, motion_loss, pharl_objective,
+                         physics_loss, variance_loss)
+from .sampler import TrajectoryBatchSampler
+from .train import (METHODS, MethodSpec, NonFiniteLoss, RunDirMismatch, embed, get_method, load_encoder,
+                    register_method, train_run)
+from .views import ViewConfig, augment, to_model_input, two_views
+
+__all__ = ["MemoryBank", "PHARLEncoder", "load_backbone_weights", "Candidates", "build_relations",
+           "lambda_phys_at", "motion_loss", "pharl_objective", "physics_loss", "variance_loss",
+           "TrajectoryBatchSampler", "METHODS", "MethodSpec", "NonFiniteLoss", "RunDirMismatch", "embed",
+           "get_method", "load_encoder", "register_method", "train_run", "ViewConfig", "augment",
+           "to_model_input", "two_views"]

@@ -1,0 +1,130 @@
+"""Augmented views of window clips (paper §3.3: "other views/windows from the same trajectory").
+
+Batched torch code on uint8 clip batches (B, F, H, W, 3), the layout of ``clips.npy``. One random draw
+per clip (the same crop, flip, colour change and temporal shift for every frame of a clip, different
+across clips), all from a ``torch.Generator``. Output: float (B, F, 3, H, W), ImageNet-normalised,
+ready for :class:`~pharl_lib.learning.model.PHARLEncoder`.
+
+Order of operations: temporal jitter (shift by up to ``temporal_jitter`` frames, edges clamped) ->
+random resized crop + horizontal flip (one ``affine_grid``/``grid_sample`` per clip, frames stacked as
+channels) -> colour jitter (brightness, contrast, saturation; with probability ``p_jitter``) and random
+grayscale, fused into one per-clip 3x3 colour map (no clamping between the jitter steps, unlike
+torchvision; one clamp to [0, 1] at the end) -> normalisation. The fused form keeps augmentation a
+few passes over the batch, so it is not the training bottleneck (benchmarks/bench_train.py).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from .model import IMAGENET_MEAN, IMAGENET_STD
+
+_LUMA = (0.299, 0.587, 0.114)
+
+
+@dataclass(frozen=True)
+class ViewConfig:
+    crop_scale: tuple = (0.4, 1.0)       # area fraction of the random resized crop
+    crop_ratio: tuple = (3 / 4, 4 / 3)   # aspect-ratio range (relative to the clip's own aspect)
+    p_flip: float = 0.5
+    brightness: float = 0.4
+    contrast: float = 0.4
+    saturation: float = 0.4
+    p_jitter: float = 0.8
+    p_gray: float = 0.2
+    temporal_jitter: int = 1             # max frame shift (each way), edges clamped
+
+
+def _as_tensor(clips) -> torch.Tensor:
+    if isinstance(clips, np.ndarray):
+        arr = np.ascontiguousarray(clips)
+        clips = torch.from_numpy(arr if arr.flags.writeable else arr.copy())
+    if clips.dtype != torch.uint8 or clips.dim() != 5 or clips.shape[-1] != 3:
+        raise ValueError(f"expected uint8 clips (B, F, H, W, 3), got {clips.dtype} {tuple(clips.shape)}")
+    return clips
+
+
+def _normalise(x: torch.Tensor) -> torch.Tensor:   # (B, F, 3, H, W) in [0, 1] -> normalised
+    mean = torch.tensor(IMAGENET_MEAN, dtype=x.dtype).view(1, 1, 3, 1, 1)
+    std = torch.tensor(IMAGENET_STD, dtype=x.dtype).view(1, 1, 3, 1, 1)
+    return (x - mean) / std
+
+
+def to_model_input(clips) -> torch.Tensor:
+    """No augmentation: uint8 (B, F, H, W, 3) -> float normalised (B, F, 3, H, W)."""
+    x = _as_tensor(clips).permute(0, 1, 4, 2, 3).float().div_(255.0)   # (B, F, 3, H, W)
+    return _normalise(x)
+
+
+def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig()) -> torch.Tensor:
+    """One augmented view per clip: uint8 (B, F, H, W, 3) -> float normalised (B, F, 3, H, W)."""
+    x = _as_tensor(clips)
+    b, f, h, w, _ = x.shape
+    # every random number in one draw (deterministic per generator): column j of r is one parameter
+    r = torch.rand(b, 11, generator=g)                                                        # (B, 11)
+    k = cfg.temporal_jitter
+    shift = (r[:, 0] * (2 * k + 1)).floor().long().clamp_(max=2 * k) - k                      # (B,) in [-k, k]
+    area = cfg.crop_scale[0] + (cfg.crop_scale[1] - cfg.crop_scale[0]) * r[:, 1]              # (B,)
+    lr0, lr1 = math.log(cfg.crop_ratio[0]), math.log(cfg.crop_ratio[1])
+    log_r = lr0 + (lr1 - lr0) * r[:, 2]                                                       # (B,)
+    cx_u, cy_u = r[:, 3], r[:, 4]                                                             # (B,)
+    flip = r[:, 5] < cfg.p_flip                                                               # (B,)
+    do_jit = (r[:, 6] < cfg.p_jitter).float()                                                 # (B,)
+    bri = 1 + do_jit * cfg.brightness * (2 * r[:, 7] - 1)                                     # (B,) 1 if no jitter
+    con = 1 + do_jit * cfg.contrast * (2 * r[:, 8] - 1)                                       # (B,)
+    sat = 1 + do_jit * cfg.saturation * (2 * r[:, 9] - 1)                                     # (B,)
+    gray = r[:, 10] < cfg.p_gray                                                              # (B,)
+
+    # temporal jitter: frame index t -> clamp(t + shift)
+    if cfg.temporal_jitter > 0 and f > 1:
+        t_idx = (torch.arange(f).view(1, f) + shift.view(b, 1)).clamp_(0, f - 1)              # (B, F)
+        flat = (torch.arange(b).view(b, 1) * f + t_idx).view(-1)                              # (B*F,)
+        x = x.reshape(b * f, h, w, 3).index_select(0, flat).view(b, f, h, w, 3)               # (B, F, H, W, 3)
+
+    # uint8 channels-last -> float channels-first in one pass
+    x = torch.empty(b, f, 3, h, w).copy_(x.permute(0, 1, 4, 2, 3))                            # (B, F, 3, H, W) 0..255
+
+    # random resized crop + flip as one affine warp per clip (normalised coordinates in [-1, 1])
+    ratio = torch.exp(log_r)
+    sw = torch.sqrt(area * ratio).clamp(max=1.0)                                              # (B,) width fraction
+    sh = torch.sqrt(area / ratio).clamp(max=1.0)                                              # (B,) height fraction
+    cx = (2 * cx_u - 1) * (1 - sw)                                                            # (B,) centre x
+    cy = (2 * cy_u - 1) * (1 - sh)                                                            # (B,) centre y
+    sx = torch.where(flip, -sw, sw)
+    theta = torch.zeros(b, 2, 3)
+    theta[:, 0, 0], theta[:, 0, 2], theta[:, 1, 1], theta[:, 1, 2] = sx, cx, sh, cy          # (B, 2, 3)
+    grid = F.affine_grid(theta, [b, f * 3, h, w], align_corners=False)                        # (B, H, W, 2)
+    x = F.grid_sample(x.reshape(b, f * 3, h, w), grid, mode="bilinear", padding_mode="border",
+                      align_corners=False).view(b, f, 3, h * w)                               # (B, F, 3, HW)
+
+    # colour jitter + grayscale as one affine colour map per clip (brightness b, contrast c, saturation
+    # s; no clamping between the three): x -> c*b*S x + (1-c)*b*m0, with S = s*I + (1-s)*1 luma^T
+    # (grayscale: S = 1 luma^T) and m0 the clip's mean gray level; then clamp to [0, 1].
+    luma = torch.tensor(_LUMA)                                                                # (3,)
+    gray_mat = torch.ones(3, 1) * luma.view(1, 3)                                             # (3, 3) rows = luma
+    sat_mat = sat.view(b, 1, 1) * torch.eye(3) + (1 - sat).view(b, 1, 1) * gray_mat           # (B, 3, 3)
+    sat_mat = torch.where(gray.view(b, 1, 1), gray_mat.expand(b, 3, 3), sat_mat)
+    m0 = (x.mean(dim=(1, 3)) @ luma) / 255.0                                                  # (B,) mean gray in [0, 1]
+    # fold the ImageNet normalisation in: rows of the map scaled by 1/std, bias shifted by -mean/std,
+    # and the [0, 1] clamp becomes a per-channel clamp in normalised units (one baddbmm + one clamp)
+    mean, std = torch.tensor(IMAGENET_MEAN), torch.tensor(IMAGENET_STD)                       # (3,)
+    a = (con * bri / 255.0).view(b, 1, 1) * sat_mat / std.view(1, 3, 1)                       # (B, 3, 3) for 0..255
+    bias = (((1 - con) * bri * m0).view(b, 1) - mean.view(1, 3)) / std.view(1, 3)             # (B, 3)
+    a_f = a.view(b, 1, 3, 3).expand(b, f, 3, 3).reshape(b * f, 3, 3)                          # (B*F, 3, 3)
+    bias_f = bias.view(b, 1, 3, 1).expand(b, f, 3, 1).reshape(b * f, 3, 1)                    # (B*F, 3, 1)
+    x = torch.baddbmm(bias_f, a_f, x.reshape(b * f, 3, h * w))                                # (B*F, 3, HW)
+    lo, hi = (-mean / std).tolist(), ((1 - mean) / std).tolist()
+    for c in range(3):   # per-channel scalar clamps (a broadcast tensor clamp is ~2x slower on CPU)
+        x[:, c].clamp_(lo[c], hi[c])
+    return x.view(b, f, 3, h, w)                                                              # (B, F, 3, H, W)
+
+
+def two_views(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig()) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two independently augmented views of each clip, each float (B, F, 3, H, W)."""
+    x = _as_tensor(clips)
+    v = augment(torch.cat([x, x]), g, cfg)                                                    # (2B, F, 3, H, W)
+    return v[: x.shape[0]], v[x.shape[0]:]

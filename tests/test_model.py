@@ -1,0 +1,125 @@
+"""Encoder: torchvision ResNet-18 parameter names, parameter count, shapes, weight loading; views."""
+import pytest
+import torch
+
+from pharl_lib.learning.model import PHARLEncoder, backbone_param_count, load_backbone_weights, stage_widths
+from pharl_lib.learning.views import ViewConfig, augment, to_model_input, two_views
+from pharl_lib.seeding import torch_generator
+
+# torchvision.models.resnet18().state_dict() keys without fc.weight / fc.bias, written out by module
+_CONVS = ["conv1"]
+_BNS = ["bn1"]
+for _layer in (1, 2, 3, 4):
+    for _blk in (0, 1):
+        _p = f"layer{_layer}.{_blk}"
+        _CONVS += [f"{_p}.conv1", f"{_p}.conv2"]
+        _BNS += [f"{_p}.bn1", f"{_p}.bn2"]
+        if _layer > 1 and _blk == 0:
+            _CONVS.append(f"{_p}.downsample.0")
+            _BNS.append(f"{_p}.downsample.1")
+EXPECTED_MODULES = """conv1 bn1
+layer1.0.conv1 layer1.0.bn1 layer1.0.conv2 layer1.0.bn2 layer1.1.conv1 layer1.1.bn1 layer1.1.conv2 layer1.1.bn2
+layer2.0.conv1 layer2.0.bn1 layer2.0.conv2 layer2.0.bn2 layer2.0.downsample.0 layer2.0.downsample.1
+layer2.1.conv1 layer2.1.bn1 layer2.1.conv2 layer2.1.bn2
+layer3.0.conv1 layer3.0.bn1 layer3.0.conv2 layer3.0.bn2 layer3.0.downsample.0 layer3.0.downsample.1
+layer3.1.conv1 layer3.1.bn1 layer3.1.conv2 layer3.1.bn2
+layer4.0.conv1 layer4.0.bn1 layer4.0.conv2 layer4.0.bn2 layer4.0.downsample.0 layer4.0.downsample.1
+layer4.1.conv1 layer4.1.bn1 layer4.1.conv2 layer4.1.bn2""".split()
+EXPECTED_KEYS = sorted([f"{c}.weight" for c in _CONVS]
+                       + [f"{b}.{s}" for b in _BNS for s in ("weight", "bias", "running_mean", "running_var",
+                                                              "num_batches_tracked")])
+
+
+def test_written_module_list_is_consistent():
+    assert sorted(EXPECTED_MODULES) == sorted(_CONVS + _BNS)
+    assert len(EXPECTED_KEYS) == 120   # torchvision resnet18 has 122 keys including fc.weight, fc.bias
+
+
+def test_backbone_keys_match_torchvision_and_param_count():
+    model = PHARLEncoder(width_mult=1.0, embed_dim=128)
+    assert sorted(model.backbone.state_dict().keys()) == EXPECTED_KEYS
+    assert backbone_param_count(model) == 11_176_512          # torchvision 11,689,512 minus fc (513,000)
+    assert stage_widths(1.0) == (64, 128, 256, 512)
+    assert tuple(model.backbone.layer4[1].conv2.weight.shape) == (512, 512, 3, 3)
+    assert all(k.startswith(("backbone.", "head.")) for k in model.state_dict())
+
+
+def test_load_backbone_weights_roundtrip(tmp_path):
+    src = PHARLEncoder(width_mult=0.125)
+    state = {k: v.clone() for k, v in src.backbone.state_dict().items()}
+    state["fc.weight"] = torch.zeros(1000, 64)          # torchvision files carry fc; it is ignored
+    state["fc.bias"] = torch.zeros(1000)
+    torch.save(state, tmp_path / "r18.pt")
+    dst = load_backbone_weights(PHARLEncoder(width_mult=0.125), tmp_path / "r18.pt")
+    for k, v in src.backbone.state_dict().items():
+        assert torch.equal(dst.backbone.state_dict()[k], v)
+    with pytest.raises(ValueError, match="shape mismatch"):
+        load_backbone_weights(PHARLEncoder(width_mult=0.25), state)
+
+
+def test_forward_shapes_normalised_uint8_and_float():
+    model = PHARLEncoder(width_mult=0.125, embed_dim=16).eval()
+    u8 = torch.randint(0, 256, (3, 4, 3, 24, 32), dtype=torch.uint8)
+    z = model(u8)
+    assert z.shape == (3, 16)
+    assert torch.allclose(z.norm(dim=1), torch.ones(3), atol=1e-5)
+    assert model.features(u8).shape == (3, 64)
+    # uint8 input is normalised internally like views.to_model_input
+    x = to_model_input(u8.permute(0, 1, 3, 4, 2))
+    assert torch.allclose(model(x), z, atol=1e-5)
+    with pytest.raises(ValueError):
+        model(torch.zeros(3, 4, 24, 32, 3))
+
+
+def test_temporal_average_pooling():
+    model = PHARLEncoder(width_mult=0.125).eval()
+    frames = torch.randn(2, 3, 3, 16, 16)
+    per_frame = model.backbone(frames.reshape(6, 3, 16, 16)).view(2, 3, -1).mean(1)
+    assert torch.allclose(model.features(frames), per_frame, atol=1e-6)
+    # frame order does not matter
+    assert torch.allclose(model.features(frames.flip(1)), per_frame, atol=1e-5)
+
+
+def test_views_shapes_dtypes_determinism():
+    clips = torch.randint(0, 256, (5, 4, 12, 16, 3), dtype=torch.uint8)
+    v1, v2 = two_views(clips, torch_generator(0, "views"))
+    assert v1.shape == v2.shape == (5, 4, 3, 12, 16) and v1.dtype == torch.float32
+    w1, w2 = two_views(clips.numpy(), torch_generator(0, "views"))
+    assert torch.equal(v1, w1) and torch.equal(v2, w2)
+    assert not torch.equal(v1, v2)
+    u1, _ = two_views(clips, torch_generator(1, "views"))
+    assert not torch.equal(u1, v1)
+    assert torch.isfinite(v1).all()
+
+
+def test_views_same_augmentation_across_frames():
+    # a clip whose frames are identical stays identical across frames (same crop/colour for every
+    # frame); different clips get different augmentations
+    frame = torch.randint(0, 256, (1, 1, 12, 16, 3), dtype=torch.uint8)
+    clips = frame.expand(4, 3, 12, 16, 3).contiguous()
+    v = augment(clips, torch_generator(2, "v"))
+    assert torch.allclose(v[:, 0], v[:, 1]) and torch.allclose(v[:, 0], v[:, 2])
+    assert not torch.allclose(v[0], v[1])
+
+
+def test_views_identity_config_equals_plain_input():
+    cfg = ViewConfig(crop_scale=(1.0, 1.0), crop_ratio=(1.0, 1.0), p_flip=0.0, p_jitter=0.0, p_gray=0.0,
+                     temporal_jitter=0)
+    clips = torch.randint(0, 256, (2, 3, 8, 10, 3), dtype=torch.uint8)
+    assert torch.allclose(augment(clips, torch_generator(0, "i"), cfg), to_model_input(clips), atol=1e-5)
+    # flip only
+    cfg_f = ViewConfig(crop_scale=(1.0, 1.0), crop_ratio=(1.0, 1.0), p_flip=1.0, p_jitter=0.0, p_gray=0.0,
+                       temporal_jitter=0)
+    assert torch.allclose(augment(clips, torch_generator(0, "i"), cfg_f), to_model_input(clips).flip(-1), atol=1e-5)
+
+
+def test_views_grayscale_and_value_range():
+    from pharl_lib.learning.model import IMAGENET_MEAN, IMAGENET_STD
+    clips = torch.randint(0, 256, (3, 2, 8, 10, 3), dtype=torch.uint8)
+    v = augment(clips, torch_generator(0, "g"), ViewConfig(p_gray=1.0))
+    mean = torch.tensor(IMAGENET_MEAN).view(1, 1, 3, 1, 1)
+    std = torch.tensor(IMAGENET_STD).view(1, 1, 3, 1, 1)
+    rgb = v * std + mean                                       # back to [0, 1]
+    assert torch.allclose(rgb[:, :, 0], rgb[:, :, 1], atol=1e-5)
+    assert torch.allclose(rgb[:, :, 1], rgb[:, :, 2], atol=1e-5)
+    assert rgb.min() >= -1e-5 and rgb.max() <= 1 + 1e-5
