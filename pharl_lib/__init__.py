@@ -13,6 +13,9 @@ import warnings as _warnings
 # Headless rendering: set once, before anything imports mujoco.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 _os.environ.setdefault("PYOPENGL_PLATFORM", _os.environ["MUJOCO_GL"])
+# OpenMP threads that spin while waiting stall torch ~8x when another process shares the 2 cores
+# (measured: 2.9 s vs 0.39 s per forward+backward); passive waiting costs nothing when idle.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 # tqdm.auto inside a kernel without ipywidgets: fall back to text bars quietly.
 _warnings.filterwarnings("ignore", message="IProgress not found")
