@@ -77,6 +77,18 @@ def plan_tasks(cfg) -> list[dict]:
     return tasks
 
 
+def site_of(domain: str, task: dict, seed: int) -> tuple[int, int]:
+    """(room, camera mount) of a trajectory: rooms recur across a domain's trajectories (or one per
+    subject), and each room has a few fixed mounts, as in the real datasets."""
+    from pharl_lib.data.simfall.scene import DOMAINS  # noqa: PLC0415
+
+    dom = DOMAINS[domain]
+    n_rooms = dom.get("n_rooms")
+    room = task["subject_index"] if n_rooms is None else task["subject_index"] % int(n_rooms)
+    mount = int(seeding.rng(seed, domain, "mount-pick", task["index"]).integers(int(dom.get("n_mounts", 1))))
+    return int(room), mount
+
+
 def _files(root: Path, tid: str) -> dict[str, Path]:
     return {"video": root / "videos" / f"{tid}.mp4", "joints": root / "joints" / f"{tid}.npz",
             "contacts": root / "contacts" / f"{tid}.json"}
@@ -164,9 +176,11 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
     t_start = time.perf_counter()
     for attempt in range(max_retries + 1):
         r = seeding.rng(seed, domain, index, attempt)
-        room_rng = seeding.rng(seed, domain, "room", task["subject_index"])
+        room, mount = site_of(domain, task, seed)
+        room_rng = seeding.rng(seed, domain, "room", room)
+        camera_rng = seeding.rng(seed, domain, "mount", room, mount)
         try:
-            scene = sample_scene(domain, ctx["width"], r, room_rng=room_rng)
+            scene = sample_scene(domain, ctx["width"], r, room_rng=room_rng, camera_rng=camera_rng)
             scene.meta["duration_s"] = float(ctx["duration_s"])
             t0 = time.perf_counter()
             optional = {"duration_s": float(ctx["duration_s"]), "slot": task["slot"],

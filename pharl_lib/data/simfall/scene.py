@@ -36,10 +36,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# Per-domain parameters. Camera ``mode``: "corner" (high corner, looking down), "level" (about 1 m high,
+# Per-domain parameters. Like the real datasets, a domain films in a few rooms (``n_rooms``; None: one
+# room per synthetic subject, as CAUCAFall and GMDCSA-24 film each subject at home) from a few fixed
+# camera mounts per room (``n_mounts``): backgrounds recur across trajectories, so telling trajectories
+# apart by the room alone is no shortcut. Camera ``mode``: "corner" (high corner, looking down), "level" (about 1 m high,
 # parallel to the floor), "orbit" (any azimuth around the activity area, varied height), "wall".
 DOMAINS: dict[str, dict] = {
     "le2i": {
+        "n_rooms": 4, "n_mounts": 2,
         "fps": 25.0, "aspects": [(4, 3)], "aspect_p": [1.0],
         "rooms": ["coffee_room", "home", "office", "lecture_room"],
         "room_half": ((2.6, 3.4), (2.4, 3.2)),
@@ -49,6 +53,7 @@ DOMAINS: dict[str, dict] = {
                       "office": ["table", "chair", "chair"], "lecture_room": ["table", "table", "chair", "chair"]},
     },
     "urfd": {
+        "n_rooms": 2, "n_mounts": 2,
         "fps": 30.0, "aspects": [(4, 3)], "aspect_p": [1.0],
         "rooms": ["office", "home"],
         "room_half": ((3.6, 4.4), (3.0, 3.8)),
@@ -58,6 +63,7 @@ DOMAINS: dict[str, dict] = {
         "furniture": {"office": ["chair", "table"], "home": ["bed", "chair"]},
     },
     "caucafall": {
+        "n_rooms": None, "n_mounts": 5,
         "fps": 20.0, "aspects": [(4, 3)], "aspect_p": [1.0],
         "rooms": ["home"],
         "room_half": ((2.8, 3.6), (2.8, 3.6)),
@@ -67,6 +73,7 @@ DOMAINS: dict[str, dict] = {
         "furniture": {"home": ["chair", "sofa", "table"]},
     },
     "gmdcsa24": {
+        "n_rooms": 4, "n_mounts": 1,
         "fps": 30.0, "night_fps": 15.0, "aspects": [(16, 9), (4, 3)], "aspect_p": [0.5, 0.5],
         "rooms": ["bedroom"],
         "room_half": ((2.8, 3.4), (2.6, 3.2)),
@@ -351,11 +358,12 @@ def _plan_path(dom, rng, hx, hy, area, heading0, cam, footprints, aspect, n_cand
 
 
 def sample_scene(domain: str, width: int, rng: np.random.Generator,
-                 room_rng: np.random.Generator | None = None) -> Scene:
+                 room_rng: np.random.Generator | None = None,
+                 camera_rng: np.random.Generator | None = None) -> Scene:
     """Draw one scene of ``domain`` rendered ``width`` px wide (height from the domain's aspect ratio).
 
-    ``room_rng`` (default: ``rng``) draws the room: kind, size, textures and furniture; ``rng`` draws the
-    start area, camera pose, lighting and noise level.
+    ``room_rng`` (default: ``rng``) draws the room: kind, size, textures and furniture; ``camera_rng``
+    (default: ``rng``) the camera mount; ``rng`` the start area, aim, lighting and noise level.
     """
     if domain not in DOMAINS:
         raise ValueError(f"unknown SimFall domain {domain!r}; expected one of {sorted(DOMAINS)}")
@@ -378,7 +386,7 @@ def sample_scene(domain: str, width: int, rng: np.random.Generator,
     height = _even(width * ah / aw)
     area = np.array([rng.uniform(-0.4, 0.4) * hx / 3, rng.uniform(-0.4, 0.4) * hy / 3])
     heading = float(rng.uniform(-np.pi, np.pi))
-    cam = _place_camera(dom, rng, hx, hy, area)
+    cam = _place_camera(dom, rng if camera_rng is None else camera_rng, hx, hy, area)
     night = bool(rng.random() < dom["night_p"])
     lighting = "night" if night else "day"
     fps = float(dom.get("night_fps", dom["fps"]) if night else dom["fps"])
