@@ -19,6 +19,8 @@ help:  ## list the targets
 $(VENV)/.stamp: environment.lock
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check -r environment.lock
+	@# make pharl_lib importable from any working directory (notebook kernels run in notebooks/)
+	$(PY) -c "import site, sys; open(site.getsitepackages()[0] + '/pharl.pth', 'w').write(sys.argv[1] + '\n')" "$(CURDIR)"
 	touch $@
 
 env: $(VENV)/.stamp  ## create .venv from environment.lock

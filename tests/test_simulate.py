@@ -159,3 +159,52 @@ def test_fidelity_sensitivity_on_a_subset(fall, cfg):
     t = F.sensitivity(gt, wdf, cfg, "boundary_velocity", ["zero", "finite-difference"], modes=("continuation",),
                       noise_level=0.0)
     assert set(t["value"]) == {"zero", "finite-difference"} and {"macro_f1", "kappa"} <= set(t.columns)
+
+
+def test_weak_assist_target_is_floor_consistent(fall):
+    """The posture weld (not-upright frames) pulls the root towards a pose whose lowest geom is at
+    ``weak_floor``, never towards the (noisy) estimated root height; upright frames keep the reference."""
+    from pharl_lib.physics import retarget as RT
+
+    rt = RT.retarget(fall["joints"], np.ones(fall["joints"].shape[:2]), 30.0, name="f")
+    p = S.SimParams(weak_assist=0.15, weak_floor=-0.05, weak_max_speed=None, lead_s=0.0)
+    run = S._Run(rt, p, 1, 0.033)
+    assert run.m_track.neq == 2 and not run.upright.all() and run.upright.any()
+    dt = 1.0 / 30.0                                    # one control step per frame
+    c = run._track_controls(dt)
+    nu = run.m_track.nu
+    eq, pos = c[:, nu:nu + 2], c[:, nu + 2:nu + 5]
+    n = min(len(c), len(run.ref))
+    up = run.upright[:n]
+    assert (eq[:n, 0] == up).all() and (eq[:n, 1] == ~up).all()      # exactly one weld active
+    np.testing.assert_allclose(pos[:n][up], run.ref[:n][up, :3])
+    q = run.ref[:n][~up].copy()
+    q[:, :3] = pos[:n][~up]
+    np.testing.assert_allclose(RT.lowest_points(run.m_track, q), -0.05, atol=1e-6)
+    # default SimParams: no second weld, mocap follows the reference
+    run0 = S._Run(rt, S.SimParams(lead_s=0.0), 1, 0.033)
+    c0 = run0._track_controls(dt)
+    assert run0.m_track.neq == 1
+    np.testing.assert_allclose(c0[:n, run0.m_track.nu + 1:run0.m_track.nu + 4], run0.ref[:n, :3])
+
+
+def test_label_trajectory_contacts_weak_assist_default_and_off(fall, cfg):
+    mot = M.validate_motion(fall["joints"], np.ones(fall["joints"].shape[:2]), 30, "test", "f")
+    on = S.label_trajectory_contacts(mot, [(45, 75)], cfg)
+    off = S.label_trajectory_contacts(mot, [(45, 75)], cfg, weak_assist=None)
+    assert on["meta"]["weak_assist"] == S.WEAK_ASSIST and off["meta"]["weak_assist"] is None
+    for out in (on, off):
+        groups = {r["group"] for r in out["records"] if r["source"] == "window"}
+        assert {"head", "trunk"} <= groups               # the limp fall still hits head and trunk
+
+
+def test_weak_weld_leaves_descent_to_physics(fall):
+    """With the default speed gate the posture weld is off while the reference root moves fast (the fall),
+    so the limp fall's head and trunk onsets stay within 0.1 s of the ground truth."""
+    from pharl_lib.physics import retarget as RT
+
+    rt = RT.retarget(fall["joints"], np.ones(fall["joints"].shape[:2]), 30.0, name="f")
+    run = S._Run(rt, S.SimParams(weak_assist=S.WEAK_ASSIST), 1, 0.033)
+    gate = run._weak_frames(len(run.ref), 1.0 / 30.0)
+    fast = np.linalg.norm(run.vel[:, :3], axis=1) >= S.WEAK_MAX_SPEED
+    assert fast.any() and not gate[fast].any() and gate[~fast].all()

@@ -11,8 +11,14 @@ For one trajectory, :func:`label_trajectory_contacts`:
    default 0.04 s; ``None`` = never assisted) - standing needs balance, a fall is left to physics. On the
    built-in limp falls (backward / forward / sideways) head and trunk onsets came within 0-60 ms of the
    ground truth and impulses within about 30 %; unassisted tracking was 100-700 ms late.
-   ``SimParams.weak_assist`` (off by default) adds a second, weak weld (e.g. 0.15 s) while the reference is
-   not upright, for protective / knee-first falls that an unbalanced PD body cannot hold.
+   ``SimParams.weak_assist`` adds a second, weak *posture* weld (0.15 s) while the reference is not upright
+   but settled (root slower than ``weak_max_speed`` = 0.5 m/s: lying, kneeling, on hands and knees), its
+   target root lowered so the lowest geom is ``weak_floor`` = 10 cm below the floor (the floor, not the
+   noisy estimated root height, decides the height; the weld only holds the posture an unbalanced PD body
+   cannot hold). Descents and impacts stay unassisted. Off in ``SimParams()``, on by default in
+   :func:`label_trajectory_contacts` (``weak_assist=None`` turns it off): on the cpu SimFall benchmark it
+   removed most Trunk labels the unassisted body invented by collapsing out of protective postures
+   (benchmarks/label_fidelity.py; union macro-F1 0.79 -> 0.84).
    Contacts -> records with ``source = "window"`` (times on the video clock);
 3. **continuations**: from every window boundary ``t1`` (frame) the reference state (lifted out of the floor
    if it penetrates) is simulated for ``horizon_s`` with targets frozen and no assist; boundary velocity
@@ -51,6 +57,12 @@ TRACK_CTRL_SPEC = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACT
                    | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
 CONT_CTRL_SPEC = mujoco.mjtState.mjSTATE_CTRL
 MAX_QVEL = 500.0
+# tracking-run posture weld while the reference is not upright (label_trajectory_contacts defaults; measured
+# on the cpu SimFall benchmark, benchmarks/label_fidelity.py): solref time constant (s) and the target z of
+# the lowest geom (m, below the floor so the floor, not the noisy estimated root height, decides the height)
+WEAK_ASSIST = 0.15
+WEAK_FLOOR = -0.10
+WEAK_MAX_SPEED = 0.5
 
 
 @dataclass(frozen=True)
@@ -65,6 +77,10 @@ class SimParams:
     root_assist: float | None = 0.04   # solref time constant of the support weld (None: unassisted)
     lead_s: float | None = None        # target lead (s); None: kv/kp for hinges, root_assist for the weld
     weak_assist: float | None = None   # solref time constant of a second, weak weld active while not upright
+    weak_floor: float | None = WEAK_FLOOR  # weak weld target: root moved so the lowest geom is at this z (None: as is)
+    weak_lead: bool = True             # weak weld target leads the reference by weak_assist (lead_s None only)
+    weak_max_speed: float | None = WEAK_MAX_SPEED  # weak weld only while the reference root is slower (m/s; None: always)
+    weak_continuations: bool = False   # continuations from settled, not-upright boundaries keep the weak weld
 
 
 def params_from_cfg(phys) -> SimParams:
@@ -253,6 +269,7 @@ class _Run:
         self.ctrl = _hinge_targets(self.m_track, self.ref)
         self.vel = _smooth(reference_velocity(self.m_track, self.ref, rt.fps), smooth_s * rt.fps)
         self.upright = upright_frames(self.ref, rt.spec.hip_height, rt.fps)
+        self._weak_root_cache = None
         self.warnings = 0
 
     # -- tracking ------------------------------------------------------------------------------------
@@ -270,18 +287,54 @@ class _Run:
         n = max(1, int(round(T / self.fps / dt)))
         i0, i1, a = self._interp(n, dt, self.p.lead_s if self.p.lead_s is not None else H.KV_RATIO)
         ctrl = (1 - a) * self.ctrl[i0] + a * self.ctrl[i1]
-        i0, i1, a = self._interp(n, dt, (self.p.root_assist or 0.0) if self.p.lead_s is None else self.p.lead_s)
-        pos = (1 - a) * self.ref[i0, :3] + a * self.ref[i1, :3]
-        q0, q1 = self.ref[i0, 3:7], self.ref[i1, 3:7]
-        quat = (1 - a) * q0 + a * q1
-        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         # the weld assists only while the reference is upright (standing / walking balance); it lets go as
         # soon as the reference starts to fall, so falls and impacts are left to physics and PD tracking
         up = self.upright[np.rint(np.clip(np.arange(n) * dt * self.fps, 0, T - 1)).astype(np.int64)]
+        weak = self.p.weak_assist is not None and self.m_track.neq > 1
+        lead = (self.p.root_assist or 0.0) if self.p.lead_s is None else self.p.lead_s
+        i0, i1, a = self._interp(n, dt, lead)
+        root = self.ref[:, :3]
+        if weak:
+            # the weak weld (not-upright frames only) pulls towards a floor-consistent root: the estimated
+            # root height of a lying / kneeling body is unreliable, the floor is known - so the weld never
+            # holds the body above the floor, only its posture (what the PD body alone cannot hold)
+            root = self._weak_root()
+            if self.p.lead_s is None and self.p.weak_lead:
+                # the weak weld lags by about its time constant: lead its target by that much
+                j0, j1, b = self._interp(n, dt, float(self.p.weak_assist))
+                i0, i1 = np.where(up, i0, j0), np.where(up, i1, j1)
+                a = np.where(up[:, None], a, b)
+        pos = (1 - a) * root[i0] + a * root[i1]
+        q0, q1 = self.ref[i0, 3:7], self.ref[i1, 3:7]
+        quat = (1 - a) * q0 + a * q1
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         eq = [(up & (self.p.root_assist is not None)).astype(np.float64)]
         if self.m_track.neq > 1:
-            eq.append((~up & (self.p.weak_assist is not None)).astype(np.float64))
+            eq.append((~up & self._weak_frames(n, dt) & (self.p.weak_assist is not None)).astype(np.float64))
         return np.concatenate([ctrl, np.stack(eq, axis=1), pos, quat], axis=1)
+
+    def _weak_root(self) -> np.ndarray:
+        """(T, 3) weak-weld root target per frame: the reference root, moved (not-upright frames) so that the
+        lowest geom is at ``weak_floor``."""
+        root = self.ref[:, :3]
+        if self.p.weak_floor is None:
+            return root
+        if self._weak_root_cache is None:
+            root = root.copy()
+            low = RT.lowest_points(self.m_track, self.ref)
+            root[~self.upright, 2] += self.p.weak_floor - low[~self.upright]
+            self._weak_root_cache = root
+        return self._weak_root_cache
+
+    def _weak_frames(self, n: int, dt: float) -> np.ndarray:
+        """(n,) bool per control step: the reference root is slow enough for the weak weld (settled
+        postures: lying, kneeling, on hands and knees) - a descent or an impact is left to physics."""
+        T = len(self.ref)
+        if self.p.weak_max_speed is None:
+            return np.ones(n, dtype=bool)
+        sp = np.linalg.norm(self.vel[:, :3], axis=1)
+        ok = sp < float(self.p.weak_max_speed)
+        return ok[np.rint(np.clip(np.arange(n) * dt * self.fps, 0, T - 1)).astype(np.int64)]
 
     def track(self) -> tuple[list[dict], dict]:
         info = {}
@@ -321,17 +374,26 @@ class _Run:
             d = datas[0]
             T = len(self.ref)
             states0, ctrls = [], []
+            weak = self.p.weak_continuations and self.p.weak_assist is not None and m.neq > 1
+            if weak:
+                settled = ~self.upright & self._weak_frames(T, 1.0 / self.fps)
+                wroot = self._weak_root()
             for b in todo:
                 i = int(min(max(b, 0), T - 1))
                 q = lift_out_of_floor(m, d, self.ref[i])
                 v = self.vel[i] if velocity == "finite-difference" else np.zeros(m.nv)
                 states0.append(make_state(m, d, q, v, t=0.0))
-                ctrls.append(self.ctrl[i])
+                c = self.ctrl[i]
+                if weak:
+                    # a settled posture keeps the tracking run's weak weld, its target frozen like the PD targets
+                    c = np.concatenate([c, [0.0, float(settled[i])], wroot[i], self.ref[i, 3:7]])
+                ctrls.append(c)
             nstep = max(1, int(round(horizon_s / dt)))
             _reset_warnings(datas)
             t = time.perf_counter()
+            spec = TRACK_CTRL_SPEC if weak else CONT_CTRL_SPEC
             states, sens = mj_rollout.rollout(m, datas, np.array(states0), np.array(ctrls)[:, None, :],
-                                              control_spec=CONT_CTRL_SPEC, nstep=nstep)
+                                              control_spec=spec, nstep=nstep)
             info["wall_s"] += time.perf_counter() - t
             info["steps"] += nstep * len(todo)
             n_warn, n_bad = _warnings(datas)
@@ -342,7 +404,7 @@ class _Run:
                 for k in range(len(todo)):
                     _reset_warnings([d])
                     st_k, se_k = mj_rollout.rollout(m, d, states0[k], ctrls[k][None, None, :],
-                                                    control_spec=CONT_CTRL_SPEC, nstep=nstep)
+                                                    control_spec=spec, nstep=nstep)
                     states[k], sens[k] = st_k[0], se_k[0]
                     if _warnings([d])[1]:
                         bad_items.add(k)
@@ -385,7 +447,9 @@ def boundary_frames_of(window_bounds_frames) -> list[int]:
 def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | None = None,
                               boundary_velocity: str | None = None, horizon_s: float | None = None,
                               root_assist: float | None = 0.04, smooth_s: float = 0.033,
-                              retargeted: RT.RetargetResult | None = None, params: SimParams | None = None) -> dict:
+                              retargeted: RT.RetargetResult | None = None, params: SimParams | None = None,
+                              weak_assist: float | None = WEAK_ASSIST, weak_floor: float | None = WEAK_FLOOR,
+                              weak_max_speed: float | None = WEAK_MAX_SPEED) -> dict:
     """One trajectory's contact descriptors: ``{"records": [...], "meta": {...}, "flags": [...]}``.
 
     ``motion``: a :class:`pharl_lib.motion.Motion` (or dict with joints/conf/fps). ``window_bounds_frames``:
@@ -393,6 +457,10 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
     ``physics`` section (``sim_dt, horizon_s, boundary_velocity, friction, solref_timeconst,
     perturbations, workers, seed``). ``boundary_velocity`` / ``horizon_s`` override the config (sensitivity
     analysis); ``params`` overrides the nominal physical setting; ``retargeted`` skips cleaning and IK.
+    ``weak_assist`` / ``weak_floor``: the posture weld of the tracking run while the reference is not upright
+    (:class:`SimParams`; default on: 0.15 s, only while the reference root is slower than 0.5 m/s, target
+    10 cm below the floor; ``weak_assist=None`` = the original unassisted run). Ignored when ``params`` is
+    given.
     """
     phys = getattr(cfg, "physics", cfg)
     c0 = time.process_time()
@@ -416,7 +484,8 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
     fit = float(np.nanmean(retargeted.fit_error)) if np.isfinite(retargeted.fit_error).any() else float("nan")
     if not fit < 0.15:
         flags.append({"reason": f"retargeting error too large (mean {fit:.3f} m)"})
-    base = params or replace(params_from_cfg(phys), root_assist=root_assist)
+    base = params or replace(params_from_cfg(phys), root_assist=root_assist, weak_assist=weak_assist,
+                             weak_floor=weak_floor, weak_max_speed=weak_max_speed)
     K = int(phys.perturbations)
     settings = [base] + [perturbed_params(base, k, phys.seed, name) for k in range(1, K + 1)]
     records: list[dict] = []
@@ -451,7 +520,9 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
         "humanoid": {"model": "de Leva 16-body", "stature": retargeted.stature, "mass": retargeted.mass,
                      "sex": retargeted.sex},
         "timestep": base.dt, "friction": base.friction, "solref_timeconst": base.solref_timeconst,
-        "root_assist": base.root_assist, "boundary_velocity": vel_mode, "horizon_s": horizon,
+        "root_assist": base.root_assist, "weak_assist": base.weak_assist, "weak_floor": base.weak_floor,
+        "weak_max_speed": base.weak_max_speed,
+        "boundary_velocity": vel_mode, "horizon_s": horizon,
         "boundary_frames": boundaries, "perturbations": K, "runs": runs_meta, "seed": int(phys.seed),
         "solver_warnings": warnings, "fit_error_mean_m": fit, "floor_shift_m": retargeted.floor_shift,
         "input_report": input_report, "sim_steps": steps, "sim_wall_s": wall,
