@@ -96,6 +96,9 @@ class PhysicsConfig:
     perturbations: int = 0                   # K perturbed simulations combined by majority
     friction: float = 1.0
     solref_timeconst: float = 0.02
+    posture_hold: float = 0.15               # s, weak posture weld while the reference is settled (0 = off)
+    posture_floor: float = -0.10             # m, that weld's target puts the lowest geom this far below the floor
+    posture_max_speed: float = 0.5           # m/s, the weld acts only while the reference root is slower
     workers: int = 2
     seed: int = 0
 

@@ -448,8 +448,7 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
                               boundary_velocity: str | None = None, horizon_s: float | None = None,
                               root_assist: float | None = 0.04, smooth_s: float = 0.033,
                               retargeted: RT.RetargetResult | None = None, params: SimParams | None = None,
-                              weak_assist: float | None = WEAK_ASSIST, weak_floor: float | None = WEAK_FLOOR,
-                              weak_max_speed: float | None = WEAK_MAX_SPEED) -> dict:
+                              weak_assist="config", weak_floor="config", weak_max_speed="config") -> dict:
     """One trajectory's contact descriptors: ``{"records": [...], "meta": {...}, "flags": [...]}``.
 
     ``motion``: a :class:`pharl_lib.motion.Motion` (or dict with joints/conf/fps). ``window_bounds_frames``:
@@ -460,9 +459,16 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
     ``weak_assist`` / ``weak_floor``: the posture weld of the tracking run while the reference is not upright
     (:class:`SimParams`; default on: 0.15 s, only while the reference root is slower than 0.5 m/s, target
     10 cm below the floor; ``weak_assist=None`` = the original unassisted run). Ignored when ``params`` is
-    given.
+    given. Left at ``"config"``, they come from ``physics.posture_hold`` (0 = off), ``posture_floor`` and
+    ``posture_max_speed`` (defaults :data:`WEAK_ASSIST`, :data:`WEAK_FLOOR`, :data:`WEAK_MAX_SPEED`).
     """
     phys = getattr(cfg, "physics", cfg)
+    if weak_assist == "config":
+        weak_assist = getattr(phys, "posture_hold", WEAK_ASSIST) or None
+    if weak_floor == "config":
+        weak_floor = getattr(phys, "posture_floor", WEAK_FLOOR)
+    if weak_max_speed == "config":
+        weak_max_speed = getattr(phys, "posture_max_speed", WEAK_MAX_SPEED)
     c0 = time.process_time()
     mot = _as_motion(motion)
     name = traj_id or mot.name or "motion"
