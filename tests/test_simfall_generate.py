@@ -96,7 +96,7 @@ def test_generate_writes_files_and_index(artifacts):
     assert index["fall"].tolist() == [True, False]
     assert index["head_contact"].tolist() == [True, False]
     assert index.loc[0, "fall_start"] == 5 and pd.isna(index.loc[1, "fall_start"])
-    assert index["subject"].nunique() == 1
+    assert index["subject"].nunique() == 2          # URFD records no subjects: one actor per trajectory
     for _, row in index.iterrows():
         tid = row["traj_id"]
         assert row["video"] == f"videos/{tid}.mp4"
@@ -209,3 +209,12 @@ def test_parallel_workers_match_serial(artifacts):
         a, _ = read_video(r1 / "videos" / f"{tid}.mp4")
         b, _ = read_video(r2 / "videos" / f"{tid}.mp4")
         np.testing.assert_array_equal(a, b)
+
+
+def test_subject_domains_group_five_falls_and_five_activities():
+    cfg = _cfg({"caucafall": [10, 10], "urfd": [3, 3]})
+    tasks = gen.plan_tasks(cfg)
+    cauca = [t["subject"] for t in tasks if t["domain"] == "caucafall"]
+    urfd = [t["subject"] for t in tasks if t["domain"] == "urfd"]
+    assert len(set(cauca)) == 2 and all(cauca.count(s) == 10 for s in set(cauca))
+    assert len(set(urfd)) == 6

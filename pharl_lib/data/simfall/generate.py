@@ -43,6 +43,7 @@ from pharl_lib.data.simfall.scene import aim_camera, focus_point, sample_scene
 
 DATASET = "simfall"
 DEFAULT_BACKEND = "pharl_lib.data.simfall.scenarios"
+SUBJECT_DOMAINS = ("caucafall", "gmdcsa24")
 SUBJECT_GROUP = 5            # like CAUCAFall: 5 falls + 5 daily activities per subject
 INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height", "fall",
                  "fall_start", "fall_end", "split", "meta", "head_contact"]
@@ -70,7 +71,9 @@ def plan_tasks(cfg) -> list[dict]:
         for k in range(n_fall + n_adl):
             fall = k < n_fall
             j = k if fall else k - n_fall                # rank within its class
-            subj = j // SUBJECT_GROUP
+            # CAUCAFall and GMDCSA-24 film subjects (5 falls + 5 activities each here); Le2i and URFD
+            # record no subject identities, so their twins give every trajectory its own actor
+            subj = j // SUBJECT_GROUP if domain in SUBJECT_DOMAINS else k
             tasks.append({"traj_id": traj_id(domain, k), "domain": domain, "index": k, "fall": fall,
                           "subject": f"simfall-{domain}-s{subj:02d}", "subject_index": subj,
                           "slot": j % SUBJECT_GROUP})
