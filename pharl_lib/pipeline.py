@@ -10,6 +10,7 @@ is resumable (finished files are skipped) and bad items are recorded in the stag
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import multiprocessing as mp
@@ -280,7 +281,7 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
 
     Writes ``metrics.json`` into the run folder and returns it.
     """
-    from .evaluation.metrics import evaluate
+    from .evaluation.metrics import evaluate, same_trajectory_nn_rate
     from .learning.train import embed, load_encoder, train_run
 
     index = benchmark(cfg, progress)
@@ -301,6 +302,11 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
         metrics[ckpt] = {
             split: evaluate(emb, lab, cfg.train.label_mode, cfg.evaluation, seed, test_split=split, strict=False)
             for split in ("test", "val")}
+        # how well the probes fit where they were trained, and whether windows cluster by trajectory
+        fit = dataclasses.replace(cfg.evaluation, bootstrap=0)
+        metrics[ckpt]["train"] = evaluate(emb, lab, cfg.train.label_mode, fit, seed, test_split="train",
+                                          strict=False, knn=False)
+        metrics[ckpt]["same_trajectory_nn"] = same_trajectory_nn_rate(emb, lab.traj_id.to_numpy())
     metrics["seconds"] = time.time() - t0
     paths.write_json(dst, metrics)
     return metrics

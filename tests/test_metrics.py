@@ -306,3 +306,18 @@ def test_evaluate_accepts_csv_round_trip_and_whole_config(tmp_path):
     bad.loc[0, "union"] = np.nan
     with pytest.raises(MetricError, match="column 'union'"):
         M.evaluate(z, bad, "union", cfg, 0)
+
+
+def test_same_trajectory_nn_rate_against_brute_force():
+    from pharl_lib.evaluation.metrics import same_trajectory_nn_rate
+
+    g = np.random.default_rng(3)
+    emb = g.normal(size=(40, 5))
+    traj = g.integers(0, 6, size=40)
+    z = emb / np.linalg.norm(emb, axis=1, keepdims=True)
+    want = np.mean([traj[max((j for j in range(40) if j != i), key=lambda j: z[i] @ z[j])] == traj[i]
+                    for i in range(40)])
+    assert same_trajectory_nn_rate(emb, traj) == pytest.approx(want)
+    # two tight clusters, one per trajectory: every neighbour is a sibling
+    pts = np.r_[np.tile([1.0, 0.0], (5, 1)), np.tile([0.0, 1.0], (5, 1))] + g.normal(scale=1e-3, size=(10, 2))
+    assert same_trajectory_nn_rate(pts, [0] * 5 + [1] * 5) == 1.0

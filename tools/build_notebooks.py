@@ -118,6 +118,27 @@ ci = tables.results_table({m: results[m][seeds[0]]["best"]["test"] for m in meth
 tables.write_table(ci, "03_pharl_vs_motion_ci", caption="Test metrics with trajectory-bootstrap 95% intervals (seed 0, best checkpoint).")
 display(Markdown(tables.render_markdown(ci)))'''),
     md("""
+### Generalisation or memorisation?
+
+A trajectory-contrastive encoder can satisfy its loss by recognising each trajectory (room, camera,
+actor) rather than the body's motion. Two diagnostics: the share of windows whose nearest neighbour in
+the embedding comes from their own trajectory, and the probes' AUC on the train split they were fitted
+on against the test split.
+"""),
+    code('''
+diag = pd.DataFrame([{
+    "method": m, "seed": s,
+    "same-trajectory nearest neighbour": r["best"]["same_trajectory_nn"],
+    "contact AUC train": r["best"]["train"]["metrics"]["contact_auc"],
+    "contact AUC test": r["best"]["test"]["metrics"]["contact_auc"],
+    "fall AUC train": r["best"]["train"]["metrics"]["fall_auc"],
+    "fall AUC test": r["best"]["test"]["metrics"]["fall_auc"],
+    "Spearman train": r["best"]["train"]["metrics"]["spearman_rho"],
+    "Spearman test": r["best"]["test"]["metrics"]["spearman_rho"]} for m, rs in results.items() for s, r in rs.items()])
+tables.write_table(diag.groupby("method", sort=False).mean(numeric_only=True).drop(columns="seed").reset_index(),
+                   "03_memorisation", best={}, caption="Memorisation diagnostics (best checkpoint, mean over seeds).")
+diag.groupby("method", sort=False).mean(numeric_only=True).drop(columns="seed").round(3)'''),
+    md("""
 ## Category means along the severity axis
 
 The axis runs from the train-split Supported centroid to the Head centroid (Eq. 8). The paper's claim is

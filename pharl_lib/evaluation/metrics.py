@@ -570,3 +570,22 @@ def knn_by_split(emb, windows_df: pd.DataFrame, label_col: str = "union", k: int
         if np.unique(y[m]).size >= 2:
             out[name] = knn_consistency(z[m], y[m], groups[m], k=k, seed=seed)
     return out
+
+
+def same_trajectory_nn_rate(emb, traj) -> float:
+    """Share of windows whose nearest neighbour (cosine, itself excluded) comes from its own trajectory.
+
+    A diagnostic of memorisation: near 1, the embedding mainly identifies trajectories (scene, actor),
+    which the trajectory-contrastive loss rewards but the severity axis cannot use across videos.
+    """
+    z = np.asarray(emb, dtype=np.float64)
+    z = z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12)
+    t = np.asarray(traj)
+    if len(t) < 2:
+        raise MetricError("need at least two windows")
+    hits = 0
+    for start in range(0, len(z), 1024):                     # (block, N) similarities, bounded memory
+        s = z[start:start + 1024] @ z.T
+        s[np.arange(len(s)), np.arange(start, start + len(s))] = -np.inf
+        hits += int((t[s.argmax(axis=1)] == t[start:start + len(s)]).sum())
+    return hits / len(z)
