@@ -1,6 +1,12 @@
 """SimFall outcome calibration: simulate falls (no rendering) and print the outcome mix and impact speeds.
 
 Usage: python benchmarks/simfall_outcomes.py [--n 40] [--adl 10] [--seed 0] [--domains caucafall,gmdcsa24,le2i,urfd]
+       python benchmarks/simfall_outcomes.py --generator [--profile cpu] [--adl 20] [--verbose]
+
+``--generator`` simulates the profile's own fall tasks (and the first ``--adl`` daily activities) with
+exactly the generator's seeding and scenes (generate.make_trajectory's first attempt, no rendering) and
+scores them as stats.trajectory_outcomes does (all "window" records, impulse > 0; head speed = the max
+approach speed of the head group, pelvis speed = the max of the pelvis body).
 
 Outcome per fall from the ground-truth contacts after the onset (paper hierarchy, impulse > 0):
 Head = a head contact, Trunk = a trunk (pelvis/abdomen/thorax) contact but no head, Supported = neither.
@@ -60,14 +66,105 @@ def fall_direction(sc, r):
     return "left" if b > 0 else "right"
 
 
+def stats_outcome(contacts):
+    """(class, head speed, pelvis speed) as stats.trajectory_outcomes scores a trajectory's records."""
+    from pharl_lib.data.simfall.stats import outcome_of  # noqa: PLC0415
+
+    recs = [c for c in contacts if c.get("source", "window") == "window"]
+    head = [c["approach_speed"] for c in recs if c["group"] == "head"]
+    pel = [c["approach_speed"] for c in recs if c["group"] == "trunk" and c["body"] == "pelvis"]
+    return outcome_of(recs), (max(head) if head else None), (max(pel) if pel else None)
+
+
+def _speed_line(name, v):
+    q = np.quantile(v, [0.1, 0.25, 0.5, 0.75, 0.9])
+    inside = np.mean((np.array(v) >= 1.0) & (np.array(v) <= 5.0))
+    print(f"  {name} impact speed m/s (n={len(v)}): q10 {q[0]:.2f} q25 {q[1]:.2f} median {q[2]:.2f} "
+          f"q75 {q[3]:.2f} q90 {q[4]:.2f}; in [1, 5]: {100 * inside:.0f} %")
+
+
+def main_generator(a):
+    """The profile's generated falls (and ADLs), seeded as generate.make_trajectory seeds attempt 0
+    (an unstable one is retried with the next attempt, as the generator does)."""
+    from pharl_lib import seeding  # noqa: PLC0415
+    from pharl_lib.config import load_config  # noqa: PLC0415
+    from pharl_lib.data.simfall.generate import plan_tasks, site_of  # noqa: PLC0415
+    from pharl_lib.data.simfall.scene import aim_camera, focus_point, sample_scene  # noqa: PLC0415
+
+    cfg = load_config(a.profile)
+    s = cfg.simfall
+    seed = int(s.seed)
+    tasks = plan_tasks(cfg)
+    falls = [t for t in tasks if t["fall"]]
+    adls = [t for t in tasks if not t["fall"]][:: max(1, len([t for t in tasks if not t["fall"]]) // max(a.adl, 1))][: a.adl]
+    mix, by_resp, hs, ps, walls, unstable = Counter(), {}, [], [], [], 0
+    adl_fast, adl_trunk, n_adl = 0, 0, 0
+    for task in falls + adls:
+        domain = task["domain"]
+        for attempt in range(int(s.max_retries) + 1):
+            r = seeding.rng(seed, domain, task["index"], attempt)
+            room, mount = site_of(domain, task, seed)
+            scene = sample_scene(domain, int(s.width), r, room_rng=seeding.rng(seed, domain, "room", room),
+                                 camera_rng=seeding.rng(seed, domain, "mount", room, mount))
+            sc = sample_scenario(domain, task["fall"], r, scene, duration_s=float(s.duration_s), slot=task["slot"],
+                                 subject_rng=seeding.rng(seed, domain, "subject", task["subject_index"]))
+            focus = focus_point(scene, getattr(sc, "furniture", None))
+            if focus is not None:
+                aim_camera(scene, *focus)
+            try:
+                res = simulate(sc, scene, sim_dt=float(s.sim_dt))
+                break
+            except SimulationUnstable as e:
+                unstable += 1
+                print(f"unstable: {task['traj_id']} attempt {attempt}: {e}")
+                res = None
+        if res is None:
+            continue
+        walls.append(res.wall_seconds)
+        cls, h, p = stats_outcome(res.contacts)
+        if task["fall"]:
+            mix[cls] += 1
+            by_resp.setdefault(sc.response, Counter())[cls] += 1
+            if h is not None:
+                hs.append(h)
+            if p is not None:
+                ps.append(p)
+            if a.verbose:
+                print(f"{task['traj_id']} {sc.activity:9s} {sc.initiation:12s} {sc.direction:8s} {sc.response:12s} "
+                      f"-> {NAMES[cls]:9s} head {h if h is None else round(h, 2)} pelvis {p if p is None else round(p, 2)}")
+        else:
+            n_adl += 1
+            v = [c["approach_speed"] for c in res.contacts if c["group"] in ("head", "trunk") and c["t_start"] > 0.05]
+            if cls > 0:
+                adl_trunk += 1
+            if v and max(v) > 1.0:
+                adl_fast += 1
+                print(f"  ADL {task['traj_id']} {sc.activity}: trunk/head contact at {max(v):.2f} m/s")
+    n = sum(mix.values())
+    print(f"profile {cfg.profile}: falls simulated {n} (unstable attempts {unstable})")
+    for k in (2, 1, 0):
+        print(f"  {NAMES[k]:9s} {mix[k]:3d}  {100 * mix[k] / max(n, 1):5.1f} %")
+    for resp, c in sorted(by_resp.items()):
+        print(f"  response {resp:12s} " + "  ".join(f"{NAMES[k]} {c[k]}" for k in (2, 1, 0)))
+    for name, v in (("head", hs), ("pelvis", ps)):
+        if v:
+            _speed_line(name, v)
+    print(f"ADLs simulated: {n_adl}; with a trunk/head contact: {adl_trunk}; faster than 1 m/s: {adl_fast}")
+    print(f"wall time per trajectory: mean {np.mean(walls):.3f} s")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
+    ap.add_argument("--generator", action="store_true", help="the profile's generated tasks (generator seeding)")
+    ap.add_argument("--profile", default="cpu")
     ap.add_argument("--n", type=int, default=40)
     ap.add_argument("--adl", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--domains", default="caucafall,gmdcsa24,le2i,urfd")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args(argv)
+    if a.generator:
+        return main_generator(a)
     doms = a.domains.split(",")
     mix, by_resp, hs, ps, walls, unstable = Counter(), {}, [], [], [], 0
     dir_ok = Counter()

@@ -98,3 +98,39 @@ def test_caucafall_slots_cover_its_activities_and_subject_keeps_body():
     assert falls[4].initiation == "from_sitting" and falls[4].activity == "sit_chair"
     assert [a.activity for a in adls] == list(CAUCA_ADLS)
     assert len({(s.stature, s.mass, s.sex, str(s.rgba)) for s in falls + adls}) == 1
+
+
+def test_neck_torque_is_capped_at_muscle_strength_after_onset():
+    import mujoco
+
+    from pharl_lib.data.simfall import scenarios as S
+    from pharl_lib.data.simfall.controller import Controller
+    from pharl_lib.physics.humanoid import DEFAULT_FLOOR, compose_model_xml, load_model
+
+    spec = build_humanoid(1.75, 75.0)
+    m = load_model(compose_model_xml(spec, DEFAULT_FLOOR, ""))
+    ctl = Controller(m, mujoco.MjData(m), spec)
+    fr0 = m.actuator_forcerange.copy()
+    ctl.set_torque_limit(S.NECK, S.NECK_TORQUE)
+    cap = S.NECK_TORQUE * 75.0 * 1.75
+    neck = [S.JIDX[j] for j in S.NECK]
+    assert 8.0 < cap < 30.0                                    # adult neck strength, N·m, above the head's weight
+    np.testing.assert_allclose(m.actuator_forcerange[neck], [[-cap, cap]] * 3)
+    rest = [i for i in range(m.nu) if i not in neck]
+    np.testing.assert_array_equal(m.actuator_forcerange[rest], fr0[rest])
+
+
+def test_head_contacts_of_falls_are_mostly_strikes():
+    """Falls whose head reaches the floor mostly strike it at 1-5 m/s (physics.md §4: 2.91 ± 0.86 m/s)
+    instead of a lying body's head settling slowly onto the floor; head contact stays in 10-40 % of falls."""
+    head, n = [], 40
+    for i in range(n):
+        dom = ("caucafall", "gmdcsa24", "le2i", "urfd")[i % 4]
+        scene = minimal_scene(dom)
+        sc = sample_scenario(dom, True, rng(3, "test-head", dom, i), scene)
+        v = [c["approach_speed"] for c in simulate(sc, scene).contacts if c["group"] == "head"]
+        if v:
+            head.append(max(v))
+    head = np.array(head)
+    assert 0.1 * n <= len(head) <= 0.4 * n
+    assert np.mean((head >= 1.0) & (head <= 5.0)) > 0.5, np.round(head, 2)

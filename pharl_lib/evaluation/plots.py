@@ -399,7 +399,7 @@ def plot_contact_timeline(records: Sequence[Mapping], windows=None, label_col: s
         ax.set_ylim(-0.6, n_groups + 0.6)
         ax.set_xlabel("time (s)")
         if title:
-            ax.set_title(title, loc="left")
+            ax.set_title(title, loc="left", pad=16)   # above the legend row
     return _finish(fig, name)
 
 

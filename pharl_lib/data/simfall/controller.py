@@ -136,6 +136,7 @@ class Controller:
         self.kp0 = model.actuator_gainprm[:, 0].copy()
         self.kv0 = -model.actuator_biasprm[:, 2].copy()
         self.damp0 = model.dof_damping.copy()
+        self.fr0 = np.abs(model.actuator_forcerange[:, 1]).copy()
         self.gain = np.ones(model.nu)
         self.eq = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "support")
         self.mocap = int(model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "support")])
@@ -152,9 +153,22 @@ class Controller:
         self.m.actuator_biasprm[:, 1] = -kp
         self.m.actuator_biasprm[:, 2] = -kv
 
-    def set_joint_damping(self, per_kgm: float) -> None:
-        """Passive hinge damping (N·m·s/rad) = per_kgm x mass x stature (limp bodies)."""
+    def set_joint_damping(self, per_kgm: float, neck_per_kgm: float | None = None) -> None:
+        """Passive hinge damping (N·m·s/rad) = per_kgm x mass x stature (limp bodies); the neck's hinges get
+        ``neck_per_kgm`` instead when given (a limp neck is floppy: little tissue damping for the head)."""
         self.m.dof_damping[6:] = np.maximum(self.damp0[6:], per_kgm * self.spec.mass * self.spec.stature)
+        if neck_per_kgm is not None:
+            for j in ("neck_x", "neck_y", "neck_z"):
+                k = 6 + JIDX[j]
+                self.m.dof_damping[k] = max(self.damp0[k], neck_per_kgm * self.spec.mass * self.spec.stature)
+
+    def set_torque_limit(self, joints, per_kgm: float) -> None:
+        """Cap the actuator torque of ``joints`` at per_kgm x mass x stature (N·m), never above nominal."""
+        fr = per_kgm * self.spec.mass * self.spec.stature
+        for j in joints:
+            i = JIDX[j]
+            hi = min(float(self.fr0[i]), fr)
+            self.m.actuator_forcerange[i] = (-hi, hi)
 
     def support(self, on: bool, pos=None, quat=None) -> None:
         if pos is not None:

@@ -11,11 +11,15 @@ walking momentum), a push (``xfrc_applied`` pulse on the thorax, 100-200 ms), a 
 ramped to near zero) or a push off a chair or bed. After the reaction latency (0.1-0.3 s) the
 protective response acts: arms reach toward the fall with strength-scaled gains, knees and hips flex
 (deeply for knee-first landings), a righting reflex steers the hip and neck targets toward a
-world-upright trunk (during the descent) and head (throughout), or the body goes limp (gains near
-zero, extra joint damping). Controls are updated every 5 steps (10 ms). Which body parts strike and
-how hard is never scripted: it is measured by the humanoid's contact sensors
-(:class:`~pharl_lib.physics.contacts.ContactRecorder`). The response mix (``RESPONSE_P``) is calibrated
-with ``benchmarks/simfall_outcomes.py`` so that about 20-35 % of falls have a head contact.
+world-upright trunk and head during the descent, after which the neck holds the head in line with the
+trunk, or the body goes limp (gains near zero, extra joint damping except at the floppy neck). From the
+onset the neck's torque is capped at a realistic muscle strength (``NECK_TORQUE``): it carries the
+head's weight but not its momentum when the trunk lands, so a head that reaches the floor strikes it.
+Controls are updated every 5 steps (10 ms). Which body parts strike and how hard is never scripted:
+it is measured by the humanoid's contact sensors (:class:`~pharl_lib.physics.contacts.ContactRecorder`).
+The response mix (``RESPONSE_P``) and the neck constants are calibrated with
+``benchmarks/simfall_outcomes.py --generator``: about 20-35 % of falls have a head contact, mostly
+striking at 1-5 m/s.
 
 Scene contract (``scene.Scene``): ``fps, width, height, asset_xml, worldbody_xml`` (static floor
 "floor" and furniture as direct children of ``<worldbody>``), ``furniture`` (name -> {"type", "pos":
@@ -410,10 +414,23 @@ def _response_targets(sc: Scenario, q_onset: np.ndarray):
 # Righting reflex: world-referenced trunk lean (through the hips / lumbar) and head tilt (through the
 # neck), as a fraction of the error added to the joint targets each control update. The trunk part acts
 # during the descent only (RIGHTING_S after the response, fading out over its last 0.3 s) and never in
-# falls off a seat; the head part keeps acting.
+# falls off a seat; the head part acts for HEAD_RIGHTING_S (below).
 RIGHTING = {"none": 0.0, "late_weak": 0.4, "early_strong": 1.0, "knee_first": 0.8}
 HEAD_RIGHTING = {"none": 0.0, "late_weak": 0.8, "early_strong": 1.0, "knee_first": 1.0}
 RIGHTING_S = 0.9
+# The head part lasts HEAD_RIGHTING_S after the response (fading over its last 0.3 s): then the person
+# lies, and the neck holds the head in line with the trunk (neutral targets, gain >= NECK_HOLD) instead
+# of straining it against a joint limit toward a world-upright head it cannot reach.
+HEAD_RIGHTING_S = 1.0
+NECK_HOLD = 0.8
+NECK = ("neck_x", "neck_y", "neck_z")
+# Neck muscle strength: peak isometric neck flexion / extension / lateral torque of adults is about
+# 15-50 N·m, far below the model's nominal actuator limit; from the fall onset the neck's torque is
+# capped at NECK_TORQUE per kg·m (0.12 -> 16 N·m for 75 kg, 1.75 m; 9.6 N·m for 50 kg, 1.6 m). That
+# holds the head's weight (about 3-8 N·m) while lying, not its momentum when the trunk strikes the floor.
+NECK_TORQUE = 0.12
+LIMP_DAMPING = 0.04        # passive hinge damping of a limp body, per kg·m
+LIMP_NECK_DAMPING = 0.0    # a limp neck keeps only its passive (model) damping: the head whips
 SEATED = ("from_sitting", "from_chair", "from_bed")
 LEAN = {"forward": 0.35, "backward": 0.0, "left": 0.2, "right": 0.2}   # desired trunk lean forward, rad
 _Q = {k: 7 + v for k, v in JIDX.items()}                                # joint -> qpos address
@@ -431,7 +448,7 @@ class _Fall:
         self.t_resp = self.t_on + sc.latency
         self.fwd = np.array([np.cos(motion.heading), np.sin(motion.heading), 0.0])
         self.fdir = _fall_dir(sc, motion.heading)
-        self.started = self.responded = False
+        self.started = self.responded = self.held = False
         self.push_end = self.slip_end = np.inf
         m = self.m
         self.slip_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("floor", "l_foot", "r_foot")]
@@ -449,6 +466,7 @@ class _Fall:
             F *= 1.6           # the push must also stop the walking momentum
         self.push_end = t + sc.push_s
         ctl.set_gains(0.3 if sc.response == "none" else 0.45)
+        ctl.set_torque_limit(NECK, NECK_TORQUE)
         fdir, init = self.fdir, sc.initiation
         if init == "push":
             ctl.push("thorax", F * fdir)
@@ -494,7 +512,7 @@ class _Fall:
             self.responded = True
             if sc.response == "none":
                 ctl.set_gains(0.03)
-                ctl.set_joint_damping(0.04)
+                ctl.set_joint_damping(LIMP_DAMPING, LIMP_NECK_DAMPING)
             else:
                 ctl.set_gains(self.g_resp * (0.6 if sc.initiation == "collapse" else 1.0))
         if sc.response != "none":
@@ -502,7 +520,17 @@ class _Fall:
             qt = (1 - u) * self.q_on + u * self.q_resp
             fade = min(1.0, max(0.0, (self.t_resp + RIGHTING_S - t) / 0.3))
             c_trunk = 0.0 if sc.initiation in SEATED else RIGHTING[sc.response] * u * fade
+            hfade = min(1.0, max(0.0, (self.t_resp + HEAD_RIGHTING_S - t) / 0.3))
             self._righting(qt, c_trunk, HEAD_RIGHTING[sc.response] * u)
+            if hfade < 1.0:    # lying: hold the head in line with the trunk (neutral neck)
+                if not self.held:
+                    self.held = True
+                    g = ctl.gain.copy()
+                    for j in NECK:
+                        g[JIDX[j]] = max(g[JIDX[j]], NECK_HOLD)
+                    ctl.set_gains(g)
+                for j in NECK:
+                    qt[JIDX[j]] *= hfade
             self.d.ctrl[:] = np.clip(qt, self.lo, self.hi)
 
     def _righting(self, qt, c_trunk, c_head):
