@@ -68,87 +68,91 @@ def fall_direction(sc, r):
 
 def stats_outcome(contacts):
     """(class, head speed, pelvis speed) as stats.trajectory_outcomes scores a trajectory's records."""
-    from pharl_lib.data.simfall.stats import outcome_of  # noqa: PLC0415
+    from pharl_lib.data.simfall.stats import record_outcome  # noqa: PLC0415
 
-    recs = [c for c in contacts if c.get("source", "window") == "window"]
-    head = [c["approach_speed"] for c in recs if c["group"] == "head"]
-    pel = [c["approach_speed"] for c in recs if c["group"] == "trunk" and c["body"] == "pelvis"]
-    return outcome_of(recs), (max(head) if head else None), (max(pel) if pel else None)
+    out = record_outcome(contacts)
+    return out["class"], out["head_speed"], out["pelvis_speed"]
 
 
-def _speed_line(name, v):
-    q = np.quantile(v, [0.1, 0.25, 0.5, 0.75, 0.9])
-    inside = np.mean((np.array(v) >= 1.0) & (np.array(v) <= 5.0))
-    print(f"  {name} impact speed m/s (n={len(v)}): q10 {q[0]:.2f} q25 {q[1]:.2f} median {q[2]:.2f} "
-          f"q75 {q[3]:.2f} q90 {q[4]:.2f}; in [1, 5]: {100 * inside:.0f} %")
+def fast_trunk_head_contact(contacts, limit: float = 1.0):
+    """The fastest trunk or head contact after the start if it exceeds ``limit`` m/s (an ADL must have none)."""
+    v = [c["approach_speed"] for c in contacts if c["group"] in ("head", "trunk") and c["t_start"] > 0.05]
+    return max(v) if v and max(v) > limit else None
+
+
+class FallTally:
+    """Outcome mix (overall and per protective response) and impact speeds over simulated falls."""
+
+    def __init__(self):
+        self.mix, self.by_resp, self.speeds = Counter(), {}, {"head": [], "pelvis": []}
+
+    def add(self, response: str, cls: int, head, pelvis) -> None:
+        self.mix[cls] += 1
+        self.by_resp.setdefault(response, Counter())[cls] += 1
+        for name, v in (("head", head), ("pelvis", pelvis)):
+            if v is not None and v == v:                    # None or NaN: no such contact
+                self.speeds[name].append(float(v))
+
+    def report(self, header: str) -> None:
+        n = sum(self.mix.values())
+        print(f"{header}: falls simulated {n}")
+        for k in (2, 1, 0):
+            print(f"  {NAMES[k]:9s} {self.mix[k]:3d}  {100 * self.mix[k] / max(n, 1):5.1f} %")
+        for resp, c in sorted(self.by_resp.items()):
+            print(f"  response {resp:12s} " + "  ".join(f"{NAMES[k]} {c[k]}" for k in (2, 1, 0)))
+        for name, v in self.speeds.items():
+            if v:
+                q = np.quantile(v, [0.1, 0.25, 0.5, 0.75, 0.9])
+                inside = np.mean((np.array(v) >= 1.0) & (np.array(v) <= 5.0))
+                print(f"  {name} impact speed m/s (n={len(v)}): q10 {q[0]:.2f} q25 {q[1]:.2f} median {q[2]:.2f} "
+                      f"q75 {q[3]:.2f} q90 {q[4]:.2f}; in [1, 5]: {100 * inside:.0f} %")
+
+
+def _fmt(v):
+    return None if v is None or v != v else round(v, 2)
 
 
 def main_generator(a):
-    """The profile's generated falls (and ADLs), seeded as generate.make_trajectory seeds attempt 0
-    (an unstable one is retried with the next attempt, as the generator does)."""
-    from pharl_lib import seeding  # noqa: PLC0415
+    """The profile's generated falls (and ADLs), seeded as the generator seeds attempt 0 (an unstable one
+    is retried with the next attempt, as the generator does)."""
     from pharl_lib.config import load_config  # noqa: PLC0415
-    from pharl_lib.data.simfall.generate import plan_tasks, site_of  # noqa: PLC0415
-    from pharl_lib.data.simfall.scene import aim_camera, focus_point, sample_scene  # noqa: PLC0415
+    from pharl_lib.data.simfall.generate import plan_tasks, sample_task  # noqa: PLC0415
 
     cfg = load_config(a.profile)
     s = cfg.simfall
-    seed = int(s.seed)
     tasks = plan_tasks(cfg)
     falls = [t for t in tasks if t["fall"]]
-    adls = [t for t in tasks if not t["fall"]][:: max(1, len([t for t in tasks if not t["fall"]]) // max(a.adl, 1))][: a.adl]
-    mix, by_resp, hs, ps, walls, unstable = Counter(), {}, [], [], [], 0
+    all_adls = [t for t in tasks if not t["fall"]]
+    adls = all_adls[:: max(1, len(all_adls) // max(a.adl, 1))][: a.adl]
+    tally, walls, unstable = FallTally(), [], 0
     adl_fast, adl_trunk, n_adl = 0, 0, 0
     for task in falls + adls:
-        domain = task["domain"]
+        res = None
         for attempt in range(int(s.max_retries) + 1):
-            r = seeding.rng(seed, domain, task["index"], attempt)
-            room, mount = site_of(domain, task, seed)
-            scene = sample_scene(domain, int(s.width), r, room_rng=seeding.rng(seed, domain, "room", room),
-                                 camera_rng=seeding.rng(seed, domain, "mount", room, mount))
-            sc = sample_scenario(domain, task["fall"], r, scene, duration_s=float(s.duration_s), slot=task["slot"],
-                                 subject_rng=seeding.rng(seed, domain, "subject", task["subject_index"]))
-            focus = focus_point(scene, getattr(sc, "furniture", None))
-            if focus is not None:
-                aim_camera(scene, *focus)
+            scene, sc = sample_task(task, int(s.seed), int(s.width), float(s.duration_s), attempt)
             try:
                 res = simulate(sc, scene, sim_dt=float(s.sim_dt))
                 break
             except SimulationUnstable as e:
                 unstable += 1
                 print(f"unstable: {task['traj_id']} attempt {attempt}: {e}")
-                res = None
         if res is None:
             continue
         walls.append(res.wall_seconds)
         cls, h, p = stats_outcome(res.contacts)
         if task["fall"]:
-            mix[cls] += 1
-            by_resp.setdefault(sc.response, Counter())[cls] += 1
-            if h is not None:
-                hs.append(h)
-            if p is not None:
-                ps.append(p)
+            tally.add(sc.response, cls, h, p)
             if a.verbose:
                 print(f"{task['traj_id']} {sc.activity:9s} {sc.initiation:12s} {sc.direction:8s} {sc.response:12s} "
-                      f"-> {NAMES[cls]:9s} head {h if h is None else round(h, 2)} pelvis {p if p is None else round(p, 2)}")
+                      f"-> {NAMES[cls]:9s} head {_fmt(h)} pelvis {_fmt(p)}")
         else:
             n_adl += 1
-            v = [c["approach_speed"] for c in res.contacts if c["group"] in ("head", "trunk") and c["t_start"] > 0.05]
-            if cls > 0:
-                adl_trunk += 1
-            if v and max(v) > 1.0:
+            adl_trunk += cls > 0
+            fast = fast_trunk_head_contact(res.contacts)
+            if fast is not None:
                 adl_fast += 1
-                print(f"  ADL {task['traj_id']} {sc.activity}: trunk/head contact at {max(v):.2f} m/s")
-    n = sum(mix.values())
-    print(f"profile {cfg.profile}: falls simulated {n} (unstable attempts {unstable})")
-    for k in (2, 1, 0):
-        print(f"  {NAMES[k]:9s} {mix[k]:3d}  {100 * mix[k] / max(n, 1):5.1f} %")
-    for resp, c in sorted(by_resp.items()):
-        print(f"  response {resp:12s} " + "  ".join(f"{NAMES[k]} {c[k]}" for k in (2, 1, 0)))
-    for name, v in (("head", hs), ("pelvis", ps)):
-        if v:
-            _speed_line(name, v)
+                print(f"  ADL {task['traj_id']} {sc.activity}: trunk/head contact at {fast:.2f} m/s")
+    tally.report(f"profile {cfg.profile} (unstable attempts {unstable})")
     print(f"ADLs simulated: {n_adl}; with a trunk/head contact: {adl_trunk}; faster than 1 m/s: {adl_fast}")
     print(f"wall time per trajectory: mean {np.mean(walls):.3f} s")
 
@@ -166,8 +170,7 @@ def main(argv=None):
     if a.generator:
         return main_generator(a)
     doms = a.domains.split(",")
-    mix, by_resp, hs, ps, walls, unstable = Counter(), {}, [], [], [], 0
-    dir_ok = Counter()
+    tally, walls, unstable, dir_ok = FallTally(), [], 0, Counter()
     for i in range(a.n):
         dom = doms[i % len(doms)]
         scene = minimal_scene(dom)
@@ -182,31 +185,15 @@ def main(argv=None):
         cls, h, p = fall_outcome(sc, r.contacts)
         got = fall_direction(sc, r)
         dir_ok[sc.direction, got == sc.direction] += 1
-        mix[cls] += 1
-        by_resp.setdefault(sc.response, Counter())[cls] += 1
-        if h is not None:
-            hs.append(h)
-        if p is not None:
-            ps.append(p)
+        tally.add(sc.response, cls, h, p)
         if a.verbose:
             print(f"{i:3d} {dom:9s} {sc.activity:9s} {sc.initiation:12s} {sc.direction:8s} {sc.response:12s} "
-                  f"-> {NAMES[cls]:9s} went {got:8s} head {h if h is None else round(h, 2)} pelvis {p if p is None else round(p, 2)}")
-    n = sum(mix.values())
-    print(f"falls simulated: {n} (unstable {unstable})")
-    for k in (2, 1, 0):
-        print(f"  {NAMES[k]:9s} {mix[k]:3d}  {100 * mix[k] / max(n, 1):5.1f} %")
-    for resp, c in sorted(by_resp.items()):
-        print(f"  response {resp:12s} " + "  ".join(f"{NAMES[k]} {c[k]}" for k in (2, 1, 0)))
+                  f"-> {NAMES[cls]:9s} went {got:8s} head {_fmt(h)} pelvis {_fmt(p)}")
+    tally.report(f"minimal scenes (unstable {unstable})")
     for dname in ("forward", "backward", "left", "right"):
         ok, bad = dir_ok[dname, True], dir_ok[dname, False]
         if ok + bad:
             print(f"  direction {dname:8s}: {ok}/{ok + bad} went that way")
-    for name, v in (("head", hs), ("pelvis", ps)):
-        if v:
-            q = np.quantile(v, [0.1, 0.25, 0.5, 0.75, 0.9])
-            inside = np.mean((np.array(v) >= 1.0) & (np.array(v) <= 5.0))
-            print(f"  {name} impact speed m/s (n={len(v)}): q10 {q[0]:.2f} q25 {q[1]:.2f} median {q[2]:.2f} "
-                  f"q75 {q[3]:.2f} q90 {q[4]:.2f}; in [1, 5]: {100 * inside:.0f} %")
     adl_fast = 0
     for i in range(a.adl):
         dom = doms[i % len(doms)]
@@ -214,10 +201,10 @@ def main(argv=None):
         sc = sample_scenario(dom, False, rng(a.seed, "bench-adl", dom, i), scene)
         r = simulate(sc, scene)
         walls.append(r.wall_seconds)
-        v = [c["approach_speed"] for c in r.contacts if c["group"] in ("head", "trunk") and c["t_start"] > 0.05]
-        if v and max(v) > 1.0:
+        fast = fast_trunk_head_contact(r.contacts)
+        if fast is not None:
             adl_fast += 1
-            print(f"  ADL {sc.activity}: trunk/head contact at {max(v):.2f} m/s")
+            print(f"  ADL {sc.activity}: trunk/head contact at {fast:.2f} m/s")
     print(f"ADLs simulated: {a.adl}; with a trunk/head contact faster than 1 m/s: {adl_fast}")
     print(f"wall time per trajectory: mean {np.mean(walls):.3f} s, max {np.max(walls):.3f} s "
           f"(6-s trajectories, dt 2 ms)")

@@ -171,10 +171,8 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
             if err:
                 report.append({"traj_id": tid, "stage": "contacts", "reason": err, "action": "flagged"})
     bar.close()
-    old = out / "report.csv"
-    if old.exists() and not jobs:
-        return out
-    _write_report(out, report)
+    if jobs or not (out / "report.csv").exists():   # nothing re-run: keep the report of the run that did
+        _write_report(out, report)
     return out
 
 
@@ -286,7 +284,7 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
 
     index = benchmark(cfg, progress)
     lab = labels(cfg, index, progress)
-    clip_arr = clips(cfg, index, lab[[c for c in lab.columns]])
+    clip_arr = clips(cfg, index, lab)
     rdir = run_dir(cfg, method, seed)
     dst = rdir / "metrics.json"
     if dst.exists():

@@ -159,6 +159,27 @@ def _cached(root: Path, tid: str) -> dict | None:
         return None                                    # unreadable: regenerate
 
 
+def sample_task(task: dict, seed: int, width: int, duration_s: float, attempt: int = 0, backend=DEFAULT_BACKEND):
+    """(scene, scenario) of one task's attempt, seeded exactly as the generator seeds it.
+
+    The room and camera mount come from :func:`site_of`; a person acting at a chair, bed or sofa gets
+    the camera re-aimed at it."""
+    backend = _resolve_backend(backend)
+    domain = task["domain"]
+    r = seeding.rng(seed, domain, task["index"], attempt)
+    room, mount = site_of(domain, task, seed)
+    scene = sample_scene(domain, width, r, room_rng=seeding.rng(seed, domain, "room", room),
+                         camera_rng=seeding.rng(seed, domain, "mount", room, mount))
+    scene.meta["duration_s"] = float(duration_s)
+    optional = {"duration_s": float(duration_s), "slot": task["slot"],
+                "subject_rng": seeding.rng(seed, domain, "subject", task["subject_index"])}
+    scenario = _call_sample_scenario(backend.sample_scenario, domain, task["fall"], r, scene, optional)
+    focus = focus_point(scene, getattr(scenario, "furniture", None))
+    if focus is not None:                      # the person acts at a chair / bed / sofa: keep it in view
+        aim_camera(scene, *focus)
+    return scene, scenario
+
+
 def make_trajectory(task: dict, ctx: dict) -> dict:
     """Simulate, render and write one trajectory (retrying unstable simulations); returns row, timing, report.
 
@@ -178,20 +199,9 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
     report: list[dict] = []
     t_start = time.perf_counter()
     for attempt in range(max_retries + 1):
-        r = seeding.rng(seed, domain, index, attempt)
-        room, mount = site_of(domain, task, seed)
-        room_rng = seeding.rng(seed, domain, "room", room)
-        camera_rng = seeding.rng(seed, domain, "mount", room, mount)
         try:
-            scene = sample_scene(domain, ctx["width"], r, room_rng=room_rng, camera_rng=camera_rng)
-            scene.meta["duration_s"] = float(ctx["duration_s"])
+            scene, scenario = sample_task(task, seed, ctx["width"], ctx["duration_s"], attempt, backend)
             t0 = time.perf_counter()
-            optional = {"duration_s": float(ctx["duration_s"]), "slot": task["slot"],
-                        "subject_rng": seeding.rng(seed, domain, "subject", task["subject_index"])}
-            scenario = _call_sample_scenario(backend.sample_scenario, domain, fall, r, scene, optional)
-            focus = focus_point(scene, getattr(scenario, "furniture", None))
-            if focus is not None:                      # the person acts at a chair / bed / sofa: keep it in view
-                aim_camera(scene, *focus)
             result = backend.simulate(scenario, scene, sim_dt=ctx["sim_dt"])
             sim_s = time.perf_counter() - t0
         except Exception as exc:  # noqa: BLE001  (recorded, never stops the batch)

@@ -13,19 +13,31 @@ import numpy as np
 import pandas as pd
 
 from ... import paths
+from ...physics.contacts import outcome_class
 
 CLASS_NAMES = ("Supported", "Trunk", "Head")
 
 
 def outcome_of(records: list[dict], threshold: float = 0.0) -> int:
-    """0 Supported / 1 Trunk / 2 Head from contact records (impulse strictly above ``threshold``)."""
-    groups = {r["group"] for r in records if float(r.get("impulse", 0.0)) > threshold}
-    return 2 if "head" in groups else 1 if "trunk" in groups else 0
+    """0 Supported / 1 Trunk / 2 Head from contact records (whole-interval impulse above ``threshold``)."""
+    return outcome_class(records, threshold, key="impulse")
 
 
 def _max(records, group, key, body=None):
     vals = [float(r[key]) for r in records if r["group"] == group and (body is None or r["body"] == body)]
     return max(vals) if vals else np.nan
+
+
+def record_outcome(records: list[dict]) -> dict:
+    """One trajectory's outcome class index and impact figures from its ground-truth records (the
+    in-window ones; continuation records, if any, are ignored)."""
+    recs = [r for r in records if r.get("source", "window") == "window"]
+    return {"class": outcome_of(recs),
+            "head_speed": _max(recs, "head", "approach_speed"),
+            "pelvis_speed": _max(recs, "trunk", "approach_speed", body="pelvis"),
+            "trunk_speed": _max(recs, "trunk", "approach_speed"),
+            "head_impact_impulse": _max(recs, "head", "impact_impulse"),
+            "trunk_impact_impulse": _max(recs, "trunk", "impact_impulse")}
 
 
 def trajectory_outcomes(index: pd.DataFrame, contacts_dir: Path | str) -> pd.DataFrame:
@@ -36,18 +48,13 @@ def trajectory_outcomes(index: pd.DataFrame, contacts_dir: Path | str) -> pd.Dat
         path = Path(contacts_dir) / f"{row.traj_id}.json"
         if not path.exists():
             continue
-        recs = [r for r in paths.read_json(path)["records"] if r.get("source", "window") == "window"]
+        out = record_outcome(paths.read_json(path)["records"])
         meta = json.loads(row.meta) if isinstance(row.meta, str) else {}
         rows.append({
             "traj_id": row.traj_id, "domain": meta.get("domain"), "kind": meta.get("kind"),
             "activity": meta.get("activity"), "direction": meta.get("direction"),
             "initiation": meta.get("initiation"), "response": meta.get("response"), "fall": bool(row.fall),
-            "outcome": CLASS_NAMES[outcome_of(recs)],
-            "head_speed": _max(recs, "head", "approach_speed"),
-            "pelvis_speed": _max(recs, "trunk", "approach_speed", body="pelvis"),
-            "trunk_speed": _max(recs, "trunk", "approach_speed"),
-            "head_impact_impulse": _max(recs, "head", "impact_impulse"),
-            "trunk_impact_impulse": _max(recs, "trunk", "impact_impulse"),
+            "outcome": CLASS_NAMES[out.pop("class")], **out,
         })
     return pd.DataFrame(rows)
 
