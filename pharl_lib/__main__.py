@@ -51,7 +51,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"clips {arr.shape} {arr.dtype}")
     elif args.stage == "train":
         m = pipeline.train(cfg, args.method, args.seed)
-        print(json.dumps({k: m["best"]["test"]["metrics"] for k in ["best"]}, indent=1, default=str))
+        rows = {f"{t}/{sp}": m["best"][t][sp].get("metrics", m["best"][t][sp].get("error"))
+                for t in m["targets"] for sp in pipeline.EVAL_SPLITS}
+        print(json.dumps(rows, indent=1, default=str))
     return 0
 
 

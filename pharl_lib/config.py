@@ -27,6 +27,11 @@ DATASETS = ("simfall", "le2i", "urfd", "caucafall", "gmdcsa24")
 SIMFALL_DOMAINS = ("caucafall", "gmdcsa24", "le2i", "urfd")
 
 
+LABEL_MODES = ("union", "window", "continuation", "trajectory")
+# a run trains on a pipeline label mode, or on SimFall's ground truth (the `pharl-gt` reference)
+TRAIN_LABEL_COLUMNS = LABEL_MODES + tuple(f"gt_{m}" for m in LABEL_MODES)
+CLIP_CROPS = ("full", "person")
+
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
 _NOT_HASHED = frozenset({"workers"})
 
@@ -75,6 +80,9 @@ class ClipConfig:
 
     width: int = 64
     height: int = 48
+    crop: str = "full"          # "full": the whole frame; "person": a per-window box around the person
+    crop_margin: float = 0.25   # person crop: margin around the window's union box, per side (fraction)
+    crop_min_frac: float = 0.35  # person crop: at least this fraction of the frame height
 
 
 @dataclass
@@ -120,8 +128,23 @@ class TrainConfig:
     warmup_epochs: int = 2       # lambda_phys ramps up linearly over these epochs
     bank_size: int = 1024
     label_mode: str = "union"
+    var_on: str = "p"            # where L_var acts: "p" pre-normalisation projections, "z" sqrt(D) * z
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     num_threads: int = 2
+
+
+@dataclass
+class WorldConfig:
+    """The evaluation world (DESIGN §10): a second SimFall draw that training never sees.
+
+    Its own generator seed gives it its own rooms, camera mounts and actors; every other SimFall,
+    motion, physics, window and clip setting is the training world's, so it is labelled by the same
+    pipeline. All its trajectories are test trajectories (split ``world``).
+    """
+
+    seed: int = 1000
+    counts: dict = field(default_factory=lambda: {
+        "caucafall": [28, 28], "gmdcsa24": [43, 43], "le2i": [70, 32], "urfd": [33, 23]})
 
 
 @dataclass
@@ -145,6 +168,7 @@ class Config:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     evaluation: EvalConfig = field(default_factory=EvalConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -168,6 +192,7 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
         "train": {"width_mult": 0.125, "epochs": 2, "batch_size": 16, "bank_size": 128,
                   "warmup_epochs": 1, "seeds": [0]},
         "evaluation": {"bootstrap": 50, "poa_pairs": 2000},
+        "world": {"counts": {"caucafall": [1, 1], "gmdcsa24": [1, 1], "le2i": [2, 1], "urfd": [1, 1]}},
     },
     "cpu": {
         "simfall": {"counts": {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "urfd": [16, 10]}},
@@ -202,7 +227,7 @@ def _check(cond: bool, name: str, why: str) -> None:
 def validate(cfg: Config) -> Config:
     """Check every field's type and range; raise :class:`ConfigError` naming the first bad field."""
     _check(cfg.profile in PROFILES, "profile", f"{cfg.profile!r} is not one of {PROFILES}")
-    for sec_name in ("simfall", "data", "windows", "clips", "motion", "physics", "train", "evaluation"):
+    for sec_name in ("simfall", "data", "windows", "clips", "motion", "physics", "train", "evaluation", "world"):
         sec = getattr(cfg, sec_name)
         for f in dataclasses.fields(sec):
             v = getattr(sec, f.name)
@@ -237,6 +262,12 @@ def validate(cfg: Config) -> Config:
     _check(w.fps > 0 and float(w.length_s * w.fps).is_integer(), "windows.fps",
            "length_s * fps must be a whole number of frames")
     _check(cfg.clips.width >= 8 and cfg.clips.height >= 8, "clips.width", "clip size must be at least 8x8")
+    _check(cfg.clips.crop in CLIP_CROPS, "clips.crop", f"{cfg.clips.crop!r} is not one of {CLIP_CROPS}")
+    _check(0 <= cfg.clips.crop_margin <= 2, "clips.crop_margin", "must be in [0, 2]")
+    _check(0 < cfg.clips.crop_min_frac <= 1, "clips.crop_min_frac", "must be in (0, 1]")
+    _check(set(cfg.world.counts) <= set(SIMFALL_DOMAINS), "world.counts", f"domains must be among {SIMFALL_DOMAINS}")
+    _check(cfg.world.seed != cfg.simfall.seed, "world.seed",
+           f"the evaluation world needs its own generator seed (simfall.seed is also {cfg.simfall.seed})")
     _check(cfg.motion.noise_level >= 0, "motion.noise_level", "must be >= 0")
     p = cfg.physics
     _check(p.boundary_velocity in ("zero", "finite-difference"), "physics.boundary_velocity",
@@ -250,8 +281,9 @@ def validate(cfg: Config) -> Config:
     _check(t.batch_size >= 4, "train.batch_size", "must be >= 4")
     _check(t.lr > 0, "train.lr", "must be > 0")
     _check(t.tau > 0 and t.tau_p > 0, "train.tau", "temperatures must be > 0")
-    _check(t.label_mode in ("union", "window", "continuation", "trajectory"), "train.label_mode",
-           f"{t.label_mode!r} is not a label mode")
+    _check(t.label_mode in TRAIN_LABEL_COLUMNS, "train.label_mode",
+           f"{t.label_mode!r} is not one of {TRAIN_LABEL_COLUMNS}")
+    _check(t.var_on in ("p", "z"), "train.var_on", f"{t.var_on!r} is not 'p' or 'z'")
     _check(len(t.seeds) >= 1, "train.seeds", "at least one seed")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
     return cfg

@@ -117,8 +117,14 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
     return out
 
 
+def window_bounds(cfg: Config) -> dict:
+    """The window settings that place window boundaries (not ``fps``, which only samples clip frames)."""
+    return {k: v for k, v in dataclasses.asdict(cfg.windows).items() if k != "fps"}
+
+
 def contacts_dir(cfg: Config, index: pd.DataFrame) -> Path:
-    return paths.stage_dir("contacts", _key(motion_dir(cfg, index).name, cfg.section_hash("physics", "windows")))
+    return paths.stage_dir("contacts", _key(motion_dir(cfg, index).name, cfg.section_hash("physics"),
+                                            window_bounds(cfg)))
 
 
 def _contacts_job(args):
@@ -266,45 +272,176 @@ def clips(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame | No
     return load_clips(path)
 
 
+# ---------------------------------------------------------------- the evaluation world (DESIGN §10)
+
+class WorldMismatch(ValueError):
+    """A run and an evaluation world (or two label tables) were built with different settings."""
+
+
+# settings a run and its evaluation world must share (the world differs only in its seed and counts)
+WORLD_SHARED = ("motion", "physics", "windows", "clips")
+_WORLD_SIMFALL_OWN = ("seed", "counts", "workers")
+
+
+def world_config(cfg: Config) -> Config:
+    """The evaluation world's config: ``cfg`` with SimFall's generator seed and counts from ``cfg.world``."""
+    w = copy.deepcopy(cfg)
+    w.simfall.seed = int(cfg.world.seed)
+    w.simfall.counts = copy.deepcopy(cfg.world.counts)
+    w.data.datasets = ["simfall"]
+    return w
+
+
+def world_settings(cfg: Config | dict) -> dict:
+    """What an evaluation world's windows and labels depend on besides its own seed and counts."""
+    d = cfg if isinstance(cfg, dict) else cfg.to_dict()
+    out = {k: d[k] for k in WORLD_SHARED}
+    out["simfall"] = {k: v for k, v in d["simfall"].items() if k not in _WORLD_SIMFALL_OWN}
+    return out
+
+
+def check_world(run_cfg: Config | dict, world_cfg: Config | dict, what: str = "evaluation world") -> None:
+    """Refuse to score a run on windows (an evaluation world, or labels) built with other labelling,
+    window or clip settings than the run's; the message names both configurations and the fields."""
+    a, b = world_settings(run_cfg), world_settings(world_cfg)
+    diff = sorted(f"{sec}.{k}" for sec in a for k in set(a[sec]) | set(b[sec]) if a[sec].get(k) != b[sec].get(k))
+    if diff:
+        raise WorldMismatch(
+            f"{what} (settings {_key(b)}) was built with other settings than the run "
+            f"(settings {_key(a)}): {', '.join(diff[:8])}{' ...' if len(diff) > 8 else ''}")
+
+
+def world(cfg: Config, progress: bool = True) -> tuple[Config, pd.DataFrame, np.ndarray]:
+    """The evaluation world of ``cfg``: ``(world config, labelled windows with split 'world', clips)``.
+
+    Built by the same stages (benchmark, motion, contacts, labels, clips) as the training world, so its
+    labels come from the same pipeline; it carries SimFall's ``gt_<mode>`` ground truth too.
+    """
+    wcfg = world_config(cfg)
+    check_world(cfg, wcfg)
+    index = benchmark(wcfg, progress)
+    lab = labels(wcfg, index, progress)
+    arr = clips(wcfg, index, lab)
+    return wcfg, lab.assign(split="world"), arr
+
+
+def world_key(cfg: Config) -> str:
+    """Identifies an evaluation world: its seed, counts and every shared setting."""
+    return _key("world", cfg.to_dict()["world"], world_settings(cfg))
+
+
 # ---------------------------------------------------------------- train, embed, evaluate (§3.3, §4.2)
 
+EVAL_TARGETS = ("union", "gt_union")   # every run is scored against these, never its own training labels
+EVAL_SPLITS = ("test", "val", "world")
+
+
 def run_dir(cfg: Config, method: str, seed: int, label_mode: str | None = None) -> Path:
-    mode = label_mode or cfg.train.label_mode
+    """``artifacts/runs/<key>/<method>/<seed>``; the key hashes what training reads (not evaluation)."""
+    from .learning.train import get_method
+
+    mode = label_mode or get_method(method).label_column(cfg.train)
     key = _key(cfg.section_hash("simfall", "data", "motion", "physics", "windows", "clips", "train"), mode)
     return paths.artifacts_root() / "runs" / key / method / str(seed)
 
 
-def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = True) -> dict:
-    """Train one method and seed, embed every window, evaluate best and final checkpoints.
+def eval_key(cfg: Config, lab: pd.DataFrame) -> str:
+    """What a run's metrics depend on besides its weights: the evaluation settings, the targets, the
+    labelled windows and the evaluation world. A change re-evaluates; it never retrains."""
+    sig = pd.util.hash_pandas_object(lab[["window_id", "split"] + [c for c in EVAL_TARGETS if c in lab]],
+                                     index=False).sum().item()
+    return _key("eval", cfg.section_hash("evaluation"), EVAL_TARGETS, EVAL_SPLITS, sig, world_key(cfg))
 
-    Writes ``metrics.json`` into the run folder and returns it.
+
+def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.DataFrame, wclips,
+                 seed: int) -> dict:
+    """Embed the training world and the evaluation world with the best and final checkpoints and score
+    them against every target in :data:`EVAL_TARGETS` on the test, val and world splits.
+
+    The severity axis and the probes are fitted on the training world's train split. The best
+    checkpoint gets bootstrap intervals on test and world; val and the final checkpoint are point
+    values. Per-window scores go to ``scores_<ckpt>.npz`` (for paired comparisons).
     """
-    from .evaluation.metrics import evaluate, same_trajectory_nn_rate
-    from .learning.train import embed, load_encoder, train_run
+    from .evaluation.metrics import MetricError, evaluate, same_trajectory_nn_rate
+    from .learning.train import embed, load_encoder
 
+    if (rdir / "run.json").exists():
+        check_world(paths.read_json(rdir / "run.json")["config"], cfg, "the windows and labels to score")
+    targets = [t for t in EVAL_TARGETS if t in lab.columns and t in wlab.columns]
+    train_rows = lab[lab.split == "train"]
+    both = pd.concat([lab, wlab], ignore_index=True)
+    out = {"targets": targets, "world": world_key(cfg), "eval_key": eval_key(cfg, lab)}
+    point = dataclasses.replace(cfg.evaluation, bootstrap=0)
+    for ckpt in ("best", "final"):
+        model = load_encoder(rdir / f"{ckpt}.pt")
+        emb = embed(model, clip_arr)                                          # (N, D)
+        wemb = embed(model, wclips)                                           # (N_world, D)
+        np.save(rdir / f"embeddings_{ckpt}.npy", emb)
+        np.save(rdir / f"world_embeddings_{ckpt}.npy", wemb)
+        z = np.concatenate([emb, wemb])
+        res, scores = {}, {}
+        for target in targets:
+            probes: dict = {}
+            res[target] = {}
+            for split in EVAL_SPLITS:
+                ecfg = cfg.evaluation if ckpt == "best" and split != "val" else point
+                try:
+                    r = evaluate(z, both, target, ecfg, seed, test_split=split, strict=False, probes=probes,
+                                 knn=split != "val")
+                except MetricError as exc:
+                    res[target][split] = {"error": str(exc)}
+                    continue
+                sc = r.pop("scores")
+                for k, v in sc.items():
+                    if v is not None:
+                        scores[f"{target}/{split}/{k}"] = np.asarray(v)
+                res[target][split] = r
+            fit = evaluate(z, both, target, point, seed, test_split="train", strict=False, knn=False,
+                           probes=probes)
+            fit.pop("scores")
+            res[target]["train"] = fit
+        m = both.split.isin(["test", "val", "world"]).to_numpy()
+        for sp in EVAL_SPLITS:
+            rows = np.flatnonzero((both.split == sp).to_numpy())
+            scores[f"{sp}/window_id"] = both.window_id.to_numpy()[rows].astype(str)
+            scores[f"{sp}/row"] = rows                      # rows of [embeddings; world embeddings]
+        paths.write_npz(rdir / f"scores_{ckpt}.npz", **scores)
+        res["same_trajectory_nn"] = {"training_world": same_trajectory_nn_rate(emb, lab.traj_id.to_numpy()),
+                                     "world": same_trajectory_nn_rate(wemb, wlab.traj_id.to_numpy())}
+        res["embedding_std"] = {"training_world": float(np.std(emb[m[:len(emb)]], axis=0).mean()),
+                                "world": float(np.std(wemb, axis=0).mean())}
+        out[ckpt] = res
+    return out
+
+
+def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = True) -> dict:
+    """Train one method and seed (cached), then embed and evaluate it (cached by :func:`eval_key`).
+
+    Writes ``metrics.json`` into the run folder and returns it: per checkpoint, per target, per split.
+    """
+    from .learning.train import get_method, train_run
+
+    spec = get_method(method)
     index = benchmark(cfg, progress)
     lab = labels(cfg, index, progress)
     clip_arr = clips(cfg, index, lab)
+    if spec.label_column(cfg.train) not in lab.columns and spec.uses_labels:
+        raise ValueError(f"method {method!r} trains on '{spec.label_column(cfg.train)}', which the labels "
+                         f"of this benchmark do not have (ground truth exists only for SimFall)")
     rdir = run_dir(cfg, method, seed)
     dst = rdir / "metrics.json"
+    key = eval_key(cfg, lab)
     if dst.exists():
-        return paths.read_json(dst)
+        stored = paths.read_json(dst)
+        if stored.get("eval_key") == key:
+            return stored
     t0 = time.time()
     result = train_run(cfg, clip_arr, lab, method, seed, rdir, progress=progress)
-    metrics = {"method": method, "seed": seed, "label_mode": cfg.train.label_mode, "train": result,
-               "provenance": provenance(cfg)}
-    for ckpt in ("best", "final"):
-        model = load_encoder(rdir / f"{ckpt}.pt")
-        emb = embed(model, clip_arr)
-        np.save(rdir / f"embeddings_{ckpt}.npy", emb)
-        metrics[ckpt] = {
-            split: evaluate(emb, lab, cfg.train.label_mode, cfg.evaluation, seed, test_split=split, strict=False)
-            for split in ("test", "val")}
-        # how well the probes fit where they were trained, and whether windows cluster by trajectory
-        fit = dataclasses.replace(cfg.evaluation, bootstrap=0)
-        metrics[ckpt]["train"] = evaluate(emb, lab, cfg.train.label_mode, fit, seed, test_split="train",
-                                          strict=False, knn=False)
-        metrics[ckpt]["same_trajectory_nn"] = same_trajectory_nn_rate(emb, lab.traj_id.to_numpy())
-    metrics["seconds"] = time.time() - t0
+    t_train = time.time() - t0
+    _, wlab, wclips = world(cfg, progress)
+    metrics = {"method": method, "seed": seed, "label_mode": spec.label_column(cfg.train),
+               "reference": spec.reference, "train": result, "provenance": provenance(cfg)}
+    metrics.update(evaluate_run(cfg, rdir, lab, clip_arr, wlab, wclips, seed))
+    metrics["seconds"] = {"train": t_train, "evaluate": time.time() - t0 - t_train}
     paths.write_json(dst, metrics)
     return metrics

@@ -215,12 +215,17 @@ def test_evaluate_end_to_end_against_sklearn():
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
-    pipe = make_pipeline(StandardScaler(), LogisticRegression(**M.PROBE_SETTINGS)).fit(z[tr], y[tr] > 0)
+    probe = res["settings"]["probe"]
+    assert probe["contact_C"] in M.PROBE_CS and probe["fall_C"] in M.PROBE_CS    # chosen by grouped CV
+    assert probe["contact_C"] == max(probe["contact_cv_auc"], key=lambda c: (probe["contact_cv_auc"][c], -c))
+    pipe = make_pipeline(StandardScaler(), LogisticRegression(**{**M.PROBE_SETTINGS, "C": probe["contact_C"]})
+                         ).fit(z[tr], y[tr] > 0)
     cs = pipe.decision_function(z[te])
     assert res["metrics"]["contact_auc"] == pytest.approx(roc_auc_score(y[te] > 0, cs), abs=1e-6)
     assert res["metrics"]["contact_ap"] == pytest.approx(average_precision_score(y[te] > 0, cs), abs=1e-6)
     fall = df["fall"].to_numpy()
-    pipe_f = make_pipeline(StandardScaler(), LogisticRegression(**M.PROBE_SETTINGS)).fit(z[tr], fall[tr])
+    pipe_f = make_pipeline(StandardScaler(), LogisticRegression(**{**M.PROBE_SETTINGS, "C": probe["fall_C"]})
+                           ).fit(z[tr], fall[tr])
     assert res["metrics"]["fall_auc"] == pytest.approx(
         roc_auc_score(fall[te], pipe_f.decision_function(z[te])), abs=1e-6)
     # the ordinal signal is there, category means are ordered, counts add up

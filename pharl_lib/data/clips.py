@@ -13,6 +13,11 @@ flush of the array, every ``CHECKPOINT_S`` seconds at a video boundary; a killed
 first video not checkpointed; the finished array is renamed onto
 ``clips.npy``. Unreadable videos are recorded in ``clips_report.csv`` and their windows get
 ``clip_ok = False`` in ``clips_windows.csv`` (their rows stay zero); the batch goes on.
+
+With ``clips.crop = "person"`` each window is cut around the person instead of showing the whole frame
+(:func:`fill_video_crops`, :mod:`pharl_lib.data.person_box`): the video is decoded whole, the person is
+tracked by background subtraction, and each window's crop box goes to ``clips_windows.csv``
+(``crop_x0 .. crop_y1``, source pixels) and each video's per-frame boxes to ``boxes/<traj_id>.npz``.
 """
 from __future__ import annotations
 
@@ -33,9 +38,11 @@ CLIPS_FILE = "clips.npy"
 CHECKPOINT_S = 2.0      # flush the array + save the status at most this often (and at the end)
 
 
-def _key(windows: pd.DataFrame, F: int, H: int, W: int) -> str:
+def _key(windows: pd.DataFrame, F: int, H: int, W: int, crop: tuple = ("full",)) -> str:
     h = hashlib.sha256()
     h.update(f"{F},{H},{W},{len(windows)}".encode())
+    if tuple(crop) != ("full",):
+        h.update(repr(tuple(crop)).encode())
     for c in ("window_id", "traj_id", "start_s"):
         h.update("\n".join(map(str, windows[c].tolist())).encode())
     return h.hexdigest()[:16]
@@ -88,6 +95,38 @@ def fill_video_clips(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     return i + 1
 
 
+def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path: Path, F: int, fps: float,
+                     size: tuple[int, int], margin: float, min_frac: float) -> tuple[np.ndarray, dict]:
+    """Person-centred clips: decode ``path`` whole, track the person (:mod:`.person_box`), cut each
+    window's frames to one crop box and resize to ``size`` = (width, height), into ``out[rows[w], j]``.
+
+    Returns ``(crop_boxes (W, 4) in source pixels, track)`` where ``track`` is
+    :func:`~pharl_lib.data.person_box.track_person`'s output plus the decoded ``timestamps``.
+    """
+    from .person_box import crop_resize, track_person, window_crop_box
+    from .windows import nearest_frames
+
+    ts, frames = [], []
+    for t, f in iter_frames(path):
+        ts.append(t)
+        frames.append(f)
+    if not frames:
+        raise VideoError(f"{path}: no frame could be decoded")
+    frames = np.stack(frames)                                            # (T, H0, W0, 3)
+    ts = np.asarray(ts, float)
+    track = track_person(frames)
+    rel = ts - ts[0]
+    H0, W0 = frames.shape[1:3]
+    crops = np.zeros((len(rows), 4))
+    for w, (r, s0) in enumerate(zip(rows, starts)):
+        idx = nearest_frames(rel, s0 + np.arange(F) / fps)               # (F,) decoded frame per sample
+        crops[w] = window_crop_box(track["boxes"][idx], (W0, H0), size[0] / size[1], margin, min_frac)
+        for j, k in enumerate(idx):
+            out[r, j] = crop_resize(frames[k], crops[w], size)
+    track["timestamps"] = ts
+    return crops, track
+
+
 def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, video_path_fn) -> Path:
     """Fill ``out_dir/clips.npy`` for ``windows`` (see the module docstring); returns its path.
 
@@ -103,7 +142,9 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
     fps = float(cfg.windows.fps)
     windows = windows.reset_index(drop=True)
     N = len(windows)
-    key = _key(windows, F, H, W)
+    crop = str(getattr(cfg.clips, "crop", "full"))
+    crop_args = ("full",) if crop == "full" else (crop, float(cfg.clips.crop_margin), float(cfg.clips.crop_min_frac))
+    key = _key(windows, F, H, W, crop_args)
     final = out_dir / CLIPS_FILE
     info_path = out_dir / "clips.json"
     if final.exists() and info_path.exists():
@@ -134,6 +175,9 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
     by_traj = {r["traj_id"]: r for _, r in index.iterrows()}
     groups = windows.groupby("traj_id", sort=False).indices
     pending = [tid for tid, rows in groups.items() if (status[rows] == 0).any()]
+    boxes_dir = out_dir / "boxes"
+    crop_path = out_dir / ".clips.partial_crops.npy"
+    crops = np.load(crop_path) if resume and crop_path.exists() else np.full((N, 4), np.nan)
     last_ckpt = time.monotonic()
     for tid in tqdm(pending, desc="clips", unit="video", disable=None):
         rows = np.asarray(groups[tid], dtype=np.int64)
@@ -148,7 +192,13 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
         try:
             path = _call_path_fn(video_path_fn, row)
             starts = windows.loc[rows, "start_s"].to_numpy(dtype=float)
-            fill_video_clips(mm, rows, starts, path, F, fps, (W, H))
+            if crop == "full":
+                fill_video_clips(mm, rows, starts, path, F, fps, (W, H))
+            else:
+                crops[rows], track = fill_video_crops(mm, rows, starts, path, F, fps, (W, H),
+                                                      *crop_args[1:])
+                boxes_dir.mkdir(exist_ok=True)
+                np.savez(boxes_dir / f"{tid}.npz", **track)
             status[rows] = 1
         except Exception as exc:  # noqa: BLE001 (any decoder failure: record, go on)
             reason = str(exc).split(": ", 1)[-1] if isinstance(exc, VideoError) else f"{type(exc).__name__}: {exc}"
@@ -159,6 +209,8 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
             write_csv(report_path, pd.DataFrame(report, columns=["dataset", "file", "traj_id", "reason", "action"]))
         if time.monotonic() - last_ckpt >= CHECKPOINT_S:
             mm.flush()
+            if crop != "full":
+                np.save(crop_path, crops)
             _save_status(status_path, status)
             last_ckpt = time.monotonic()
     mm.flush()
@@ -168,13 +220,16 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
     ok = status == 1
     wout = windows.copy()
     wout["clip_ok"] = ok
+    if crop != "full":
+        for j, c in enumerate(("crop_x0", "crop_y0", "crop_x1", "crop_y1")):
+            wout[c] = crops[:, j]
     write_csv(out_dir / "clips_windows.csv", wout)
     write_csv(out_dir / "clips_report.csv",
               pd.DataFrame(report, columns=["dataset", "file", "traj_id", "reason", "action"]))
     os.replace(partial, final)
     write_json(info_path, {"key": key, "shape": list(shape), "F": F, "fps": fps, "n_ok": int(ok.sum()),
                            "n_failed": int((~ok).sum()), "bytes": int(final.stat().st_size)})
-    for p in (status_path, pkey_path, report_path):
+    for p in (status_path, pkey_path, report_path, crop_path):
         if p.exists():
             p.unlink()
     return final

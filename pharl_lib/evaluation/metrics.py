@@ -63,6 +63,12 @@ METRIC_LABELS = {
 }
 # Fixed linear-probe settings (deterministic: lbfgs on standardised features).
 PROBE_SETTINGS = dict(C=1.0, solver="lbfgs", max_iter=2000, tol=1e-6)
+# The probe protocol (the same for every method): standardised features, L2 logistic regression, C chosen
+# from PROBE_CS by trajectory-grouped PROBE_FOLDS-fold cross-validation on the train split (ROC-AUC),
+# then refitted on the whole train split. Grouping keeps a trajectory's windows in one fold, so the
+# choice does not reward memorising trajectories.
+PROBE_CS = (0.001, 0.01, 0.1, 1.0, 10.0)
+PROBE_FOLDS = 5
 
 
 class MetricError(ValueError):
@@ -202,6 +208,8 @@ class LinearProbe:
     mean: np.ndarray
     scale: np.ndarray
     model: Any
+    C: float = 1.0
+    cv_auc: dict | None = None     # {C: mean grouped-CV ROC-AUC} when C was chosen by cross-validation
 
     def scores(self, x) -> np.ndarray:
         """Decision-function score (log-odds of the positive class) per row."""
@@ -209,8 +217,43 @@ class LinearProbe:
         return self.model.decision_function(x)
 
 
-def fit_linear_probe(x_train, t_train, what: str = "probe") -> LinearProbe:
-    """Fit a binary logistic-regression probe (fixed :data:`PROBE_SETTINGS`) on standardised features."""
+def select_probe_C(x, t, groups, Cs=PROBE_CS, folds: int = PROBE_FOLDS) -> tuple[float, dict]:
+    """C with the best mean ROC-AUC over trajectory-grouped folds of standardised ``x`` (ties: smaller C).
+
+    Folds whose held-out part has a single class are skipped; with fewer than 2 usable folds the
+    default C = 1 is returned with an empty score table.
+    """
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.metrics import roc_auc_score
+    from sklearn.model_selection import GroupKFold
+
+    groups = np.asarray(groups)
+    n_groups = np.unique(groups).size
+    if n_groups < 3:
+        return float(PROBE_SETTINGS["C"]), {}
+    splits = [(a, b) for a, b in GroupKFold(n_splits=min(folds, n_groups)).split(x, t, groups)
+              if np.unique(t[b]).size == 2 and np.unique(t[a]).size == 2]
+    if len(splits) < 2:
+        return float(PROBE_SETTINGS["C"]), {}
+    scores = {}
+    for C in Cs:
+        aucs = []
+        for a, b in splits:
+            mean, scale = x[a].mean(0), x[a].std(0)
+            scale[scale < 1e-12] = 1.0
+            m = LogisticRegression(**{**PROBE_SETTINGS, "C": C}).fit((x[a] - mean) / scale, t[a])
+            aucs.append(roc_auc_score(t[b], m.decision_function((x[b] - mean) / scale)))
+        scores[float(C)] = float(np.mean(aucs))
+    best = max(scores.values())
+    return min(C for C, v in scores.items() if v >= best - 1e-12), scores
+
+
+def fit_linear_probe(x_train, t_train, what: str = "probe", groups=None, C: float | None = None) -> LinearProbe:
+    """Fit a binary logistic-regression probe on standardised features.
+
+    ``C`` fixed, or (``C=None`` with ``groups``, the train windows' trajectories) chosen by
+    :func:`select_probe_C`; ``C=None`` without groups uses :data:`PROBE_SETTINGS`.
+    """
     from sklearn.linear_model import LogisticRegression
 
     x = np.asarray(x_train, dtype=np.float64)
@@ -219,11 +262,15 @@ def fit_linear_probe(x_train, t_train, what: str = "probe") -> LinearProbe:
         raise MetricError(f"{what}: empty train split")
     if np.unique(t).size < 2:
         raise MetricError(f"{what}: the train split has a single class ({int(t[0])}); cannot fit a probe")
+    cv = None
+    if C is None and groups is not None:
+        C, cv = select_probe_C(x, t, groups)
+    C = float(PROBE_SETTINGS["C"] if C is None else C)
     mean = x.mean(0)
     scale = x.std(0)
     scale[scale < 1e-12] = 1.0
-    model = LogisticRegression(**PROBE_SETTINGS).fit((x - mean) / scale, t)
-    return LinearProbe(mean, scale, model)
+    model = LogisticRegression(**{**PROBE_SETTINGS, "C": C}).fit((x - mean) / scale, t)
+    return LinearProbe(mean, scale, model, C, cv)
 
 
 def _binary_check(t, scores, what):
@@ -400,7 +447,8 @@ def percentile_ci(values, level: float = 0.95) -> dict:
 
 def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=None, seed: int | None = None,
              *, train_split: str = "train", test_split: str = "test", group_col: str = "traj_id",
-             fall_col: str = "fall", strict: bool = True, knn: bool = True) -> dict:
+             fall_col: str = "fall", strict: bool = True, knn: bool = True, probes: dict | None = None,
+             probe_C: float | None = None) -> dict:
     """All seven §4.2 metrics on ``test_split`` (+ bootstrap CIs), category means, k-NN consistency, counts.
 
     ``emb`` row i is ``windows_df`` row i. The axis and the probes are fitted on ``train_split``.
@@ -449,17 +497,22 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
     y = y_all[te]
     groups = windows_df[group_col].astype(str).to_numpy()[te]
 
-    def probe_scores(target, what):
+    probes = {} if probes is None else probes          # fitted probes are reused by later calls
+    train_groups = windows_df[group_col].astype(str).to_numpy()[tr]
+
+    def probe_scores(target, what, key):
         try:
-            return fit_linear_probe(z[tr], target[tr], what).scores(z[te])
+            if key not in probes:
+                probes[key] = fit_linear_probe(z[tr], target[tr], what, groups=train_groups, C=probe_C)
+            return probes[key].scores(z[te])
         except MetricError as e:
             if strict:
                 raise
             undefined[what] = str(e)
             return None
 
-    contact_scores = probe_scores((y_all > 0).astype(np.int64), "Binary Contact probe")
-    fall_scores = probe_scores(fall_all, "Fall Detection probe")
+    contact_scores = probe_scores((y_all > 0).astype(np.int64), "Binary Contact probe", ("contact", label_col))
+    fall_scores = probe_scores(fall_all, "Fall Detection probe", ("fall", fall_col))
     fall_t = fall_all[te]
 
     S, count, bclass, bgroup = _block_distance_sums(z[te], y, groups)
@@ -535,9 +588,15 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
         "category_means": cm,
         "counts": counts,
         "axis": axis.tolist(),
-        "scores": {"s": s.tolist(), "y": y.tolist(), "traj_id": groups.tolist()},
-        "settings": {"bootstrap": n_boot, "poa_pairs": n_pairs, "knn_k": knn_k, "probe": dict(PROBE_SETTINGS),
-                     "ci_level": 0.95},
+        "scores": {"s": s.tolist(), "y": y.tolist(), "traj_id": groups.tolist(),
+                   "contact": None if contact_scores is None else contact_scores.tolist(),
+                   "fall": None if fall_scores is None else fall_scores.tolist(),
+                   "fall_t": fall_t.astype(int).tolist()},
+        "settings": {"bootstrap": n_boot, "poa_pairs": n_pairs, "knn_k": knn_k, "ci_level": 0.95,
+                     "probe": {**PROBE_SETTINGS, "C": None, "Cs": list(PROBE_CS), "folds": PROBE_FOLDS,
+                               "fixed_C": probe_C,
+                               **{f"{k[0]}_C": p.C for k, p in probes.items()},
+                               **{f"{k[0]}_cv_auc": p.cv_auc for k, p in probes.items()}}},
         "undefined": undefined,
     }
     if knn:

@@ -21,3 +21,4 @@ __all__ = ["MemoryBank", "PHARLEncoder", "load_backbone_weights", "Candidates", 
            "TrajectoryBatchSampler", "METHODS", "MethodSpec", "NonFiniteLoss", "RunDirMismatch", "embed",
            "get_method", "load_encoder", "register_method", "train_run", "ViewConfig", "augment",
            "to_model_input", "two_views"]
+from . import references  # noqa: E402,F401  (registers random, supervised)

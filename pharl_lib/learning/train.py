@@ -85,14 +85,22 @@ class MethodSpec:
     binary: bool = False        # physics positives: Head and Trunk grouped (pharl-binary)
     stratified: bool = False    # physics-stratified sampler
     var: bool = False           # variance regulariser
-    var_on: str = "p"           # "p": pre-normalisation projections; "z": sqrt(D) * z (see objectives.variance_loss)
+    var_on: str | None = None   # "p": pre-normalisation projections; "z": sqrt(D) * z; None: cfg.train.var_on
     form: str = "sum"           # InfoNCE form: "sum" (paper) or "out" (SupCon L_out)
     objective: Callable | None = None
     build_extra: Callable | None = None
+    labels: str | None = None   # the label column it trains on (None: cfg.train.label_mode)
+    trains: bool = True         # False: the seeded initial weights are the checkpoint (the `random` reference)
+    needs_labels: bool = False  # its own objective reads the physics labels
+    reference: bool = False     # a reference row that bounds the scale, not one of the paper's methods
 
     @property
     def uses_labels(self) -> bool:
-        return self.mask or self.physics or self.stratified
+        return self.mask or self.physics or self.stratified or self.needs_labels
+
+    def label_column(self, tcfg) -> str:
+        """The ``windows.csv`` column this method trains on."""
+        return self.labels or tcfg.label_mode
 
     def describe(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -118,12 +126,15 @@ def get_method(name: str) -> MethodSpec:
 register_method(MethodSpec("pharl", mask=True, physics=True, binary=False, stratified=True, var=True))
 register_method(MethodSpec("pharl-binary", mask=True, physics=True, binary=True, stratified=True, var=True))
 register_method(MethodSpec("vanilla"))
+# reference rows that bound the scale (DESIGN §9): pharl-gt here, random and supervised in .references
+register_method(MethodSpec("pharl-gt", mask=True, physics=True, stratified=True, var=True, labels="gt_union",
+                           reference=True))
 
 
 def _pharl(*, z, p, traj, label, window, bank, tcfg, lambda_phys, spec, **_):
     return pharl_objective(z, p, traj, label, window, bank, tau=tcfg.tau, tau_p=tcfg.tau_p, mask=spec.mask,
                            physics=spec.physics, binary=spec.binary, var=spec.var, lambda_phys=lambda_phys,
-                           lambda_var=tcfg.lambda_var, form=spec.form, var_on=spec.var_on)
+                           lambda_var=tcfg.lambda_var, form=spec.form, var_on=spec.var_on or tcfg.var_on)
 
 
 # --------------------------------------------------------------------------------------------- data
@@ -144,7 +155,7 @@ def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Da
         if col not in w.columns:
             raise ValueError(f"windows has no '{col}' column")
     traj, _ = pd.factorize(w["traj_id"].astype(str), sort=True)
-    mode = cfg.train.label_mode
+    mode = spec.label_column(cfg.train)
     if mode in w.columns:
         label = pd.to_numeric(w[mode], errors="coerce").fillna(-1).astype(np.int64).to_numpy()
     elif spec.uses_labels:
@@ -165,7 +176,7 @@ def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFr
     train.pop("seeds", None)
     train.pop("num_threads", None)
     w = windows.reset_index(drop=True)
-    cols = [c for c in ("window_id", "traj_id", "split", cfg.train.label_mode) if c in w.columns]
+    cols = [c for c in ("window_id", "traj_id", "split", spec.label_column(cfg.train)) if c in w.columns]
     data_sig = hashlib.sha256(w[cols].astype(str).to_csv(index=False).encode()).hexdigest()[:16]
     payload = {"train": train, "clips": dataclasses.asdict(cfg.clips), "windows": dataclasses.asdict(cfg.windows),
                "method": spec.describe(), "seed": int(seed), "clips_shape": list(np.shape(clips)), "data": data_sig}
@@ -316,6 +327,15 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
 
     seed_torch(seed, tcfg.num_threads)
     model = PHARLEncoder(tcfg.width_mult, tcfg.embed_dim)
+    if not spec.trains:                       # a reference without training: its initial weights
+        for name in ("best.pt", "final.pt"):
+            _save(_model_file(model, epoch=-1, val_loss=float("nan"), config_hash=chash, method=method,
+                              seed=int(seed)), run_dir / name)
+        result = {"status": "done", "method": method, "seed": int(seed), "config_hash": chash,
+                  "run_dir": relpath(run_dir), "epochs": 0, "best_epoch": -1, "history": [],
+                  "best": "best.pt", "final": "final.pt"}
+        write_json(result_path, result)
+        return result
     extra = spec.build_extra(tcfg, model) if spec.build_extra is not None else None
     opt = make_optimizer(model, tcfg, extra)
     bank = MemoryBank(tcfg.bank_size, tcfg.embed_dim)

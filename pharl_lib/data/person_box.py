@@ -1,0 +1,147 @@
+"""Person boxes from the video alone, and person-centred window crops (the clip input of paper §3.5).
+
+All four public datasets film with static cameras, so the person is what differs from the empty
+room. :func:`track_person` models the background of one video as the per-pixel temporal median of a
+sample of its frames, marks a pixel foreground where its L1 colour difference from that background
+exceeds ``k_noise`` times the video's median difference (its camera noise; at least
+``min_threshold``), cleans the mask with a morphological opening (frames at least 96 px wide), and takes the bounding box of the
+largest connected blob (plus every blob of at least a third of its area, so a limb split off by the
+threshold stays in). Frames with no blob keep the nearest detected frame's box (``found`` says which
+frames were detected). Nothing here looks at ground truth: SimFall's boxes from projected joints are
+only used to measure these (:func:`box_iou`, ``benchmarks/person_box_iou.py``).
+
+Known limit: a person who stays still for more than half of the video becomes part of the median
+background; the frames where the person is elsewhere then show a "ghost" at that place, and the box
+covers both. Crops stay person-centred, only larger.
+
+:func:`window_crop_box` turns the per-frame boxes of one window into one crop (the union of the boxes
+over the window, with a margin, grown to the clip's aspect ratio, at least ``min_frac`` of the frame
+height): one box per window, so the body's drop within the window stays visible in the clip.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+MEDIAN_FRAMES = 64        # frames sampled (evenly) for the background median
+DETECT_MAX_WIDTH = 320    # detection runs on frames downscaled to at most this width
+
+
+def _detect_scale(width: int) -> float:
+    return min(1.0, DETECT_MAX_WIDTH / float(width))
+
+
+def track_person(frames: np.ndarray, k_noise: float = 4.0, min_threshold: float = 12.0,
+                 min_area_frac: float = 0.001) -> dict:
+    """Per-frame person boxes of one static-camera video.
+
+    ``frames``: uint8 (T, H, W, 3). Returns ``{"boxes": float (T, 4) x0, y0, x1, y1 in pixels of the
+    input frames (x1, y1 exclusive), "found": bool (T,), "area": float (T,) foreground pixels}``. When
+    no frame has a blob, every box is the whole frame and ``found`` is all False.
+    """
+    import cv2
+
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        raise ValueError(f"expected uint8 frames (T, H, W, 3), got {frames.dtype} {frames.shape}")
+    T, H, W, _ = frames.shape
+    sc = _detect_scale(W)
+    if sc < 1.0:
+        small = np.stack([cv2.resize(f, (max(1, round(W * sc)), max(1, round(H * sc))),
+                                     interpolation=cv2.INTER_AREA) for f in frames])
+    else:
+        small = frames
+    h, w = small.shape[1:3]
+    pick = np.unique(np.linspace(0, T - 1, min(T, MEDIAN_FRAMES)).round().astype(int))
+    bg = np.median(small[pick], axis=0).astype(np.int16)                       # (h, w, 3)
+    diffs = np.abs(small.astype(np.int16) - bg).sum(axis=3)                    # (T, h, w) L1 over RGB
+    # the person covers a few per cent of the frame, so the median difference is the camera noise
+    threshold = max(min_threshold, k_noise * float(np.median(diffs[pick])))
+    kernel = np.ones((3, 3), np.uint8) if w >= 96 else None
+    min_area = max(4, int(min_area_frac * h * w))
+    boxes = np.zeros((T, 4))
+    found = np.zeros(T, bool)
+    area = np.zeros(T)
+    for t in range(T):
+        mask = (diffs[t] > threshold).astype(np.uint8)                         # (h, w)
+        if kernel is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+        n, _, st, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n <= 1:
+            continue
+        areas = st[1:, cv2.CC_STAT_AREA]
+        big = areas.max()
+        if big < min_area:
+            continue
+        keep = st[1:][areas >= max(min_area, big / 3.0)]
+        x0, y0 = keep[:, 0].min(), keep[:, 1].min()
+        x1 = (keep[:, 0] + keep[:, 2]).max()
+        y1 = (keep[:, 1] + keep[:, 3]).max()
+        boxes[t] = np.array([x0, y0, x1, y1], float) / sc
+        found[t] = True
+        area[t] = float(keep[:, 4].sum()) / (sc * sc)
+    if not found.any():
+        boxes[:] = [0.0, 0.0, float(W), float(H)]
+        return {"boxes": boxes, "found": found, "area": area, "threshold": threshold}
+    idx = np.flatnonzero(found)                                                # nearest detected frame
+    near = idx[np.clip(np.searchsorted(idx, np.arange(T)), 0, len(idx) - 1)]
+    prev = idx[np.clip(np.searchsorted(idx, np.arange(T)) - 1, 0, len(idx) - 1)]
+    use_prev = np.abs(prev - np.arange(T)) < np.abs(near - np.arange(T))
+    src = np.where(found, np.arange(T), np.where(use_prev, prev, near))
+    boxes = boxes[src]
+    boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, W)
+    boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, H)
+    return {"boxes": boxes, "found": found, "area": area, "threshold": threshold}
+
+
+def window_crop_box(boxes: np.ndarray, frame_size: tuple[int, int], aspect: float, margin: float = 0.25,
+                    min_frac: float = 0.35) -> np.ndarray:
+    """One crop (x0, y0, x1, y1) for a window from its frames' boxes (K, 4).
+
+    The union of the boxes, grown by ``margin`` of its size on each side, widened or heightened to
+    ``aspect`` = width / height, at least ``min_frac`` of the frame height tall, then shifted inside the
+    frame (a crop larger than the frame is centred on it and padded at sampling time).
+    """
+    W, H = frame_size
+    b = np.asarray(boxes, float).reshape(-1, 4)
+    x0, y0 = b[:, 0].min(), b[:, 1].min()
+    x1, y1 = b[:, 2].max(), b[:, 3].max()
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    bw, bh = max(x1 - x0, 1.0) * (1 + 2 * margin), max(y1 - y0, 1.0) * (1 + 2 * margin)
+    bh = max(bh, bw / aspect, min_frac * H)
+    bw = bh * aspect
+    x0, y0 = cx - bw / 2, cy - bh / 2
+
+    def inside(lo, size, full):
+        if size >= full:
+            return (full - size) / 2
+        return float(np.clip(lo, 0, full - size))
+
+    x0, y0 = inside(x0, bw, W), inside(y0, bh, H)
+    return np.array([x0, y0, x0 + bw, y0 + bh])
+
+
+def crop_resize(frame: np.ndarray, box: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``frame`` (H, W, 3) cut to ``box`` (x0, y0, x1, y1, may leave the frame: edge pixels repeat) and
+    resized to ``size`` = (width, height), by one affine warp (area-like anti-aliasing for large cuts)."""
+    import cv2
+
+    out_w, out_h = size
+    x0, y0, x1, y1 = (float(v) for v in box)
+    sx, sy = out_w / (x1 - x0), out_h / (y1 - y0)
+    src = frame
+    if sx < 0.5 or sy < 0.5:                     # shrink by a box filter first so the warp does not alias
+        k = max(1, int(round(1 / min(sx, sy))))
+        src = cv2.blur(frame, (k, k))
+    M = np.array([[sx, 0.0, -x0 * sx + 0.5 * sx - 0.5], [0.0, sy, -y0 * sy + 0.5 * sy - 0.5]])
+    return cv2.warpAffine(src, M, (out_w, out_h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Intersection over union of boxes (..., 4) x0, y0, x1, y1 (broadcast)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    iw = np.clip(np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0]), 0, None)
+    ih = np.clip(np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1]), 0, None)
+    inter = iw * ih
+    area = lambda x: np.clip(x[..., 2] - x[..., 0], 0, None) * np.clip(x[..., 3] - x[..., 1], 0, None)  # noqa: E731
+    union = area(a) + area(b) - inter
+    return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)

@@ -1,0 +1,197 @@
+"""Paired comparisons of two methods on the same windows (DESIGN §10): the table helper of every
+comparison the artifact reports (PHARL against a baseline, an ablation against full PHARL).
+
+A method is a list of runs (its seeds). For each run, :func:`load_run_scores` reads what
+``pipeline.evaluate_run`` stored: per window of one split, the severity score ``s``, the two probes'
+scores, the target labels, the trajectory and the embedding (for PCR). :func:`paired_difference`
+resamples the split's trajectories with replacement (one draw shared by every run of both methods) and
+recomputes all seven metrics of every run on the resample; the difference of the two methods' seed
+means, over the resamples, gives the interval of Δ. The axis and probes stay as fitted on the train
+split. Beside it: each method's mean ± sd over seeds, and Δ per seed pairing.
+
+Refused: runs scored on different windows, against different targets, or on different worlds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from scipy.stats import kendalltau, rankdata
+
+from ..paths import read_json
+from ..seeding import rng
+from .metrics import METRICS, _block_distance_sums, _pcr_from_blocks, percentile_ci
+
+
+class ComparisonError(ValueError):
+    """The two sets of runs cannot be compared (other windows, targets or worlds)."""
+
+
+@dataclass
+class RunScores:
+    """One run's per-window scores on one split, against one target."""
+
+    name: str                 # "<method>/<seed>"
+    split: str
+    target: str
+    world: str                # the evaluation-world key (scores on the world split depend on it)
+    window_id: np.ndarray     # (n,) str
+    traj: np.ndarray          # (n,) str
+    y: np.ndarray             # (n,) int target labels
+    s: np.ndarray             # (n,) severity score
+    contact: np.ndarray | None
+    fall: np.ndarray | None
+    fall_t: np.ndarray        # (n,) int fall flag
+    emb: np.ndarray           # (n, D)
+
+
+def load_run_scores(run_dir: Path | str, split: str = "world", target: str = "union",
+                    ckpt: str = "best") -> RunScores:
+    """Read one run's stored scores (``scores_<ckpt>.npz``, embeddings) for ``split`` and ``target``."""
+    run_dir = Path(run_dir)
+    f = run_dir / f"scores_{ckpt}.npz"
+    if not f.exists():
+        raise FileNotFoundError(f"{f}: run not evaluated (run pipeline.train first)")
+    sc = np.load(f)
+    key = f"{target}/{split}"
+    if f"{key}/s" not in sc:
+        raise ComparisonError(f"{f}: no scores for target '{target}' on split '{split}'")
+    emb = np.concatenate([np.load(run_dir / f"embeddings_{ckpt}.npy"),
+                          np.load(run_dir / f"world_embeddings_{ckpt}.npy")])
+    meta = read_json(run_dir / "metrics.json")
+    return RunScores(name=f"{meta['method']}/{meta['seed']}", split=split, target=target, world=meta["world"],
+                     window_id=sc[f"{split}/window_id"].astype(str), traj=sc[f"{key}/traj_id"].astype(str),
+                     y=sc[f"{key}/y"].astype(np.int64), s=sc[f"{key}/s"],
+                     contact=sc[f"{key}/contact"] if f"{key}/contact" in sc else None,
+                     fall=sc[f"{key}/fall"] if f"{key}/fall" in sc else None,
+                     fall_t=sc[f"{key}/fall_t"].astype(np.int64), emb=emb[sc[f"{split}/row"]])
+
+
+def _check_same(runs: list[RunScores]) -> None:
+    ref = runs[0]
+    for r in runs[1:]:
+        if r.split != ref.split or r.target != ref.target:
+            raise ComparisonError(f"{r.name} is scored on {r.split}/{r.target}, {ref.name} on {ref.split}/{ref.target}")
+        if ref.split == "world" and r.world != ref.world:
+            raise ComparisonError(f"{r.name} and {ref.name} were scored on different evaluation worlds "
+                                  f"({r.world} vs {ref.world})")
+        if r.window_id.shape != ref.window_id.shape or not np.array_equal(r.window_id, ref.window_id):
+            raise ComparisonError(f"{r.name} and {ref.name} were scored on different windows; a paired "
+                                  f"comparison needs the same windows")
+        if not np.array_equal(r.y, ref.y):
+            raise ComparisonError(f"{r.name} and {ref.name} have different '{ref.target}' labels on the same "
+                                  f"windows (another label configuration)")
+
+
+def _auc(t: np.ndarray, s: np.ndarray) -> float:
+    """ROC-AUC as the Mann-Whitney U of average ranks (= scikit-learn's, ties included); NaN if one class."""
+    n1 = int(t.sum())
+    n0 = t.size - n1
+    if n1 == 0 or n0 == 0:
+        return np.nan
+    return float((rankdata(s)[t].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
+
+
+def _ap(t: np.ndarray, s: np.ndarray) -> float:
+    """Average precision, sum over distinct thresholds of (R_n - R_{n-1}) P_n (scikit-learn's definition)."""
+    if not t.any() or t.all():
+        return np.nan
+    order = np.argsort(-s, kind="mergesort")
+    ss, ts = s[order], t[order]
+    last = np.r_[np.flatnonzero(np.diff(ss) != 0), ss.size - 1]          # last row of each distinct score
+    tp = np.cumsum(ts)[last]
+    fp = np.cumsum(~ts)[last]
+    rec = tp / tp[-1]
+    return float(np.sum(np.diff(np.r_[0.0, rec]) * tp / (tp + fp)))
+
+
+def _poa(s: np.ndarray, y: np.ndarray) -> float:
+    """Macro POA: mean over present class pairs a < b of P(s_a < s_b) + 0.5 P(tie)."""
+    vals = []
+    present = np.unique(y)
+    for i, a in enumerate(present):
+        for b in present[i + 1:]:
+            m = (y == a) | (y == b)
+            vals.append(_auc(y[m] == b, s[m]))
+    return float(np.mean(vals)) if vals else np.nan
+
+
+def fast_metrics(s, y, contact, fall_t, fall, pcr_fn) -> dict:
+    """The seven metrics of one (resampled) split, NaN where undefined: the same values as
+    :func:`pharl_lib.evaluation.metrics._test_metrics`, without its per-call overhead (the bootstrap's
+    inner loop; ``tests/test_compare.py`` checks the two agree)."""
+    out = dict.fromkeys(METRICS, np.nan)
+    if np.unique(y).size >= 2:
+        ry = rankdata(y)
+        rs = rankdata(s)
+        out["spearman_rho"] = float(np.corrcoef(rs, ry)[0, 1])
+        out["kendall_tau"] = float(kendalltau(s, y).statistic)
+        out["poa_macro"] = _poa(s, y)
+        out["pcr"] = float(pcr_fn())
+    t = y > 0
+    if contact is not None:
+        out["contact_ap"], out["contact_auc"] = _ap(t, contact), _auc(t, contact)
+    if fall is not None:
+        out["fall_auc"] = _auc(fall_t.astype(bool), fall)
+    return out
+
+
+class _Scorer:
+    """All seven metrics of one run on a resample (PCR from precomputed block distance sums)."""
+
+    def __init__(self, r: RunScores):
+        self.r = r
+        self.S, self.count, self.bclass, self.bgroup = _block_distance_sums(r.emb, r.y, r.traj)
+
+    def __call__(self, idx=None, mult=None) -> dict:
+        r = self.r
+        sel = (lambda a: a) if idx is None else (lambda a: None if a is None else a[idx])
+        w = None if mult is None else mult[self.bgroup]
+        return fast_metrics(sel(r.s), sel(r.y), sel(r.contact), sel(r.fall_t), sel(r.fall),
+                            lambda: _pcr_from_blocks(self.S, self.count, self.bclass, w))
+
+
+def paired_difference(runs_a: list[RunScores], runs_b: list[RunScores], n_boot: int = 1000, seed: int = 0,
+                      level: float = 0.95, metrics=METRICS) -> pd.DataFrame:
+    """Δ = mean over A's seeds − mean over B's seeds of each metric, with its trajectory-bootstrap interval.
+
+    Columns: ``metric``, ``a_mean``, ``a_sd``, ``b_mean``, ``b_sd`` (over seeds; sd with ddof=1, NaN for
+    one seed), ``delta``, ``lo``, ``hi`` (percentile interval at ``level``), ``n_valid`` (resamples where
+    the metric was defined for every run), ``p_le_0`` (share of resamples with Δ <= 0).
+    """
+    if not runs_a or not runs_b:
+        raise ComparisonError("each side needs at least one run")
+    _check_same(list(runs_a) + list(runs_b))
+    sa, sb = [_Scorer(r) for r in runs_a], [_Scorer(r) for r in runs_b]
+    pa = pd.DataFrame([s() for s in sa])
+    pb = pd.DataFrame([s() for s in sb])
+    cols = list(metrics)
+    traj = runs_a[0].traj
+    codes, inv = np.unique(traj, return_inverse=True)
+    members = [np.flatnonzero(inv == t) for t in range(codes.size)]
+    gen = rng(seed, "paired-bootstrap")
+    boot = np.full((n_boot, len(metrics)), np.nan)
+    for b in range(n_boot):
+        pick = gen.integers(0, codes.size, codes.size)
+        idx = np.concatenate([members[t] for t in pick])
+        mult = np.bincount(pick, minlength=codes.size).astype(np.float64)
+        va = np.array([[d[m] for m in cols] for d in (s(idx, mult) for s in sa)])   # (n_a, n_metrics)
+        vb = np.array([[d[m] for m in cols] for d in (s(idx, mult) for s in sb)])
+        boot[b] = va.mean(0) - vb.mean(0)
+    rows = []
+    for j, m in enumerate(metrics):
+        ci = percentile_ci(boot[:, j], level)
+        v = boot[:, j][np.isfinite(boot[:, j])]
+        rows.append({"metric": m, "a_mean": pa[m].mean(), "a_sd": pa[m].std(ddof=1) if len(pa) > 1 else np.nan,
+                     "b_mean": pb[m].mean(), "b_sd": pb[m].std(ddof=1) if len(pb) > 1 else np.nan,
+                     "delta": pa[m].mean() - pb[m].mean(), "lo": ci["lo"], "hi": ci["hi"],
+                     "n_valid": ci["n_valid"], "p_le_0": float((v <= 0).mean()) if v.size else np.nan})
+    return pd.DataFrame(rows)
+
+
+def per_seed_metrics(runs: list[RunScores]) -> pd.DataFrame:
+    """The seven metrics of each run (rows: run names)."""
+    return pd.DataFrame([_Scorer(r)() for r in runs], index=[r.name for r in runs])

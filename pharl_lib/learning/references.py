@@ -1,0 +1,51 @@
+"""Reference rows that bound the scale of the comparison (DESIGN §9); never one of the paper's methods.
+
+- ``random``: the untrained encoder (its seeded initial weights): what the architecture and the input
+  give with no learning at all.
+- ``supervised``: the same encoder with a linear classifier on the pre-normalisation projection ``p``,
+  trained with class-weighted cross-entropy on the physics labels (weights ``n / (C n_c)`` over the
+  batch's labelled windows, so the rare Head class counts as much as Supported). An upper reference
+  for what the labels can teach this encoder on this data: PHARL uses the same labels only as
+  geometric constraints.
+- ``pharl-gt`` (registered in :mod:`.train`): PHARL trained on SimFall's ground-truth labels
+  (``gt_union``): the distance to ``pharl`` is what label noise costs.
+
+The embedding evaluated is always the normalised ``z``; the classifier is discarded after training.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from .objectives import HEAD
+from .train import MethodSpec, register_method
+
+
+def class_weighted_ce(logits: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy over labelled rows (label >= 0), each class weighted ``n / (C_present n_c)``.
+
+    ``logits`` (M, C), ``label`` (M,) long with -1 for unknown. Zero (with a graph) when no row is labelled.
+    """
+    keep = label >= 0
+    if not bool(keep.any()):
+        return logits.sum() * 0.0
+    y = label[keep]
+    counts = torch.bincount(y, minlength=logits.shape[1]).float()             # (C,)
+    present = counts > 0
+    w = torch.where(present, y.numel() / (present.sum() * counts.clamp_min(1)), torch.zeros_like(counts))
+    return F.cross_entropy(logits[keep], y, weight=w, reduction="sum") / w[y].sum()
+
+
+def _build_classifier(tcfg, model) -> nn.Module:
+    return nn.Linear(int(tcfg.embed_dim), int(HEAD) + 1)          # Supported, Trunk, Head
+
+
+def _supervised(*, p, label, extra, **_):
+    ce = class_weighted_ce(extra(p), label)                                   # extra: (M, D) -> (M, C)
+    return ce, {"ce": ce}, {}
+
+
+register_method(MethodSpec("random", trains=False, reference=True))
+register_method(MethodSpec("supervised", stratified=True, needs_labels=True, objective=_supervised,
+                           build_extra=_build_classifier, reference=True))
