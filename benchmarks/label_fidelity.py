@@ -43,6 +43,7 @@ def main(argv=None) -> int:
     import pandas as pd
 
     from pharl_lib import load_config, pipeline
+    from pharl_lib.outcomes import LABEL_MODES
     from pharl_lib.physics.fidelity import fidelity_table
 
     cfg = load_config(args.profile)
@@ -57,7 +58,7 @@ def main(argv=None) -> int:
         fall = dict(zip(idx.traj_id, idx.fall.astype(bool)))
         new = window_labels(win, pipeline.read_contacts(cdir, win.traj_id.unique()), fall,
                             threshold=args.threshold)
-        for m in ("union", "window", "continuation", "trajectory"):
+        for m in LABEL_MODES:
             lab[m] = new[m].to_numpy()
     wall = time.time() - t
     if not any(c.startswith("gt_") for c in lab.columns):

@@ -26,9 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import pharl_lib  # noqa: E402,F401  (sets MUJOCO_GL)
 from pharl_lib.data.simfall.scenarios import (SimulationUnstable, minimal_scene, sample_scenario,  # noqa: E402
                                               simulate)
+from pharl_lib.outcomes import CLASS_NAMES, LABEL_GROUPS  # noqa: E402
 from pharl_lib.seeding import rng  # noqa: E402
 
-NAMES = {0: "Supported", 1: "Trunk", 2: "Head"}
+NAMES = dict(enumerate(CLASS_NAMES))
 
 
 def fall_outcome(sc, contacts):
@@ -51,7 +52,7 @@ def fall_direction(sc, r):
     in the person's frame at the onset."""
     fps = r.fps
     f0 = min(int(sc.onset_s * fps), len(r.joints) - 1)
-    hits = [c["t_start"] for c in r.contacts if c["group"] in ("head", "trunk") and c["t_start"] >= sc.onset_s]
+    hits = [c["t_start"] for c in r.contacts if c["group"] in LABEL_GROUPS and c["t_start"] >= sc.onset_s]
     f1 = min(int(min(hits) * fps), len(r.joints) - 1) if hits else len(r.joints) - 1
     dxy = r.joints[f1, 8, :2] - r.joints[f0, 8, :2]
     h = sc.start[2] if sc.activity in ("stand", "walk") else None
@@ -76,7 +77,7 @@ def stats_outcome(contacts):
 
 def fast_trunk_head_contact(contacts, limit: float = 1.0):
     """The fastest trunk or head contact after the start if it exceeds ``limit`` m/s (an ADL must have none)."""
-    v = [c["approach_speed"] for c in contacts if c["group"] in ("head", "trunk") and c["t_start"] > 0.05]
+    v = [c["approach_speed"] for c in contacts if c["group"] in LABEL_GROUPS and c["t_start"] > 0.05]
     return max(v) if v and max(v) > limit else None
 
 

@@ -20,6 +20,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
+from .outcomes import LABEL_MODES
+
 PROFILES = ("smoke", "cpu", "paper")
 DEFAULT_PROFILE = "cpu"
 DATASETS = ("simfall", "le2i", "urfd", "caucafall", "gmdcsa24")
@@ -250,7 +252,7 @@ def validate(cfg: Config) -> Config:
     _check(t.batch_size >= 4, "train.batch_size", "must be >= 4")
     _check(t.lr > 0, "train.lr", "must be > 0")
     _check(t.tau > 0 and t.tau_p > 0, "train.tau", "temperatures must be > 0")
-    _check(t.label_mode in ("union", "window", "continuation", "trajectory"), "train.label_mode",
+    _check(t.label_mode in LABEL_MODES, "train.label_mode",
            f"{t.label_mode!r} is not a label mode")
     _check(len(t.seeds) >= 1, "train.seeds", "at least one seed")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")

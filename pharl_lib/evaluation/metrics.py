@@ -44,10 +44,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from ..outcomes import CLASS_NAMES, HEAD, SUPPORTED, TRUNK  # noqa: F401  (TRUNK re-exported)
 from ..seeding import rng
-
-CLASS_NAMES = ("Supported", "Trunk", "Head")
-SUPPORTED, TRUNK, HEAD = 0, 1, 2
 
 # The seven metrics in the paper's priority order (Table 2 column order).
 METRICS = ("spearman_rho", "poa_macro", "contact_ap", "contact_auc", "fall_auc", "pcr", "kendall_tau")

@@ -33,11 +33,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .. import paths  # noqa: E402
-from .metrics import CLASS_NAMES  # noqa: E402
+from ..outcomes import CLASS_NAMES, GROUPS  # noqa: E402
 
 # Class colours used by every figure (Supported, Trunk, Head).
 CLASS_COLORS = {"Supported": "#4C72B0", "Trunk": "#DD8452", "Head": "#C44E52"}
-GROUP_ORDER = ("head", "trunk", "arm", "leg")
+GROUP_ORDER = GROUPS
 GROUP_COLORS = {"head": "#C44E52", "trunk": "#DD8452", "arm": "#55A868", "leg": "#8172B3"}
 STYLE = {
     "font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import torch
 
-SUPPORTED, TRUNK, HEAD = 0, 1, 2
+from ..outcomes import HEAD, SUPPORTED, TRUNK  # noqa: F401  (SUPPORTED re-exported)
 NEG_INF = float("-inf")
 
 

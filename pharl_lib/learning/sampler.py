@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..seeding import rng
-from .objectives import HEAD, TRUNK
+from ..outcomes import HEAD, TRUNK
 
 
 class TrajectoryBatchSampler:

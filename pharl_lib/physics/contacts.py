@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..outcomes import GROUPS, HEAD, SUPPORTED, TRUNK
 from .humanoid import BODY_GROUP, sensor_layout
 
-GROUPS = ("head", "trunk", "arm", "leg")
 RECORD_KEYS = ("source", "boundary_frame", "group", "body", "t_start", "t_end", "impulse", "impact_impulse",
                "approach_speed", "peak_force")
 
@@ -88,7 +88,7 @@ def contact_descriptors(forces: np.ndarray, bodies, dt: float, t_offset: float =
 
 
 def group_impulses(records, key: str = "impulse", reduce: str = "sum") -> dict:
-    """Per group ("head", "trunk", "arm", "leg") the sum (or max) of ``key`` over records (0.0 if none)."""
+    """Per group (``outcomes.GROUPS``) the sum (or max) of ``key`` over records (0.0 if none)."""
     out = {g: 0.0 for g in GROUPS}
     for r in records:
         v = float(r[key] or 0.0)
@@ -101,10 +101,10 @@ def outcome_class(records, threshold: float = 0.0, key: str = "impact_impulse") 
     else 0 Supported (paper §3.4; the paper's threshold is 0.0 N·s)."""
     g = group_impulses(records, key, reduce="max")
     if g["head"] > threshold:
-        return 2
+        return HEAD
     if g["trunk"] > threshold:
-        return 1
-    return 0
+        return TRUNK
+    return SUPPORTED
 
 
 class ContactRecorder:

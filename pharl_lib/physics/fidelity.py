@@ -25,9 +25,9 @@ import numpy as np
 import pandas as pd
 
 from .. import motion as motion_mod
+from ..outcomes import CLASSES
 from . import labels as L
 
-CLASSES = (L.SUPPORTED, L.TRUNK, L.HEAD)
 SENSITIVITY_PARAMETERS = ("friction", "solref_timeconst", "impulse_threshold", "horizon_s", "boundary_velocity")
 
 

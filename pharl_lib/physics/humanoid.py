@@ -19,14 +19,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..outcomes import group_of
+
 BODIES = ("pelvis", "abdomen", "thorax", "head",
           "l_upper_arm", "l_forearm", "l_hand", "r_upper_arm", "r_forearm", "r_hand",
           "l_thigh", "l_shank", "l_foot", "r_thigh", "r_shank", "r_foot")
 
-BODY_GROUP = {"pelvis": "trunk", "abdomen": "trunk", "thorax": "trunk", "head": "head"}
-for _s in "lr":
-    BODY_GROUP.update({f"{_s}_upper_arm": "arm", f"{_s}_forearm": "arm", f"{_s}_hand": "arm",
-                       f"{_s}_thigh": "leg", f"{_s}_shank": "leg", f"{_s}_foot": "leg"})
+BODY_GROUP = {b: group_of(b) for b in BODIES}   # body -> "head" / "trunk" / "arm" / "leg" (outcomes.py)
 
 H36M_JOINTS = ("pelvis", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle", "spine", "thorax",
                "neck", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist")

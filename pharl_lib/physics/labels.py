@@ -32,12 +32,10 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pandas as pd
 
-SUPPORTED, TRUNK, HEAD = 0, 1, 2
-LABEL_NAMES = {SUPPORTED: "Supported", TRUNK: "Trunk", HEAD: "Head"}
-MODES = ("union", "window", "continuation", "trajectory")
-GROUPS = ("head", "trunk", "arm", "leg")
-# Only head and trunk evidence can raise a label above Supported.
-LABEL_GROUPS = ("head", "trunk")
+from ..outcomes import CLASS_NAMES, GROUPS, HEAD, LABEL_GROUPS, SUPPORTED, TRUNK, outcome_of_groups
+from ..outcomes import LABEL_MODES as MODES
+
+LABEL_NAMES = dict(enumerate(CLASS_NAMES))
 IMPULSE_KEYS = ("impulse", "impact_impulse")
 
 
@@ -310,7 +308,7 @@ def label_window(records: list[dict], start_s: float, end_s: float, t1: int, fal
                 keep.append(r)
     keep = [r for r in keep if r.get("group") in LABEL_GROUPS and float(r[impulse_key]) > th[r["group"]]]
     groups = {r["group"] for r in keep}
-    return HEAD if "head" in groups else TRUNK if "trunk" in groups else SUPPORTED
+    return outcome_of_groups(groups)
 
 
 def ideal_continuations(records: list[dict], boundary_frames, fps: float, horizon_s: float) -> list[dict]:

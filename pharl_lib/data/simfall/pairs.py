@@ -11,7 +11,8 @@ import dataclasses
 import numpy as np
 
 from ... import seeding
-from .stats import CLASS_NAMES, outcome_of
+from ...outcomes import CLASS_NAMES
+from .stats import outcome_of
 
 PAIR_RESPONSES = ("none", "early_strong")
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...outcomes import LABEL_GROUPS
 from ...physics.contacts import ContactRecorder
 from ...physics.humanoid import (ANKLE_HEIGHT, DEFAULT_FLOOR, JOINT_NAMES, build_humanoid, compose_model_xml,
                                  load_model, site_positions)
@@ -577,7 +578,7 @@ def _fall_interval(sc, contacts, fps, T_frames):
     late = [r for r in contacts if t_on <= r["t_start"] <= t_on + 3.0]
     first = {}
     for r in late:
-        if r["group"] in ("head", "trunk"):
+        if r["group"] in LABEL_GROUPS:
             first.setdefault(r["group"], r["t_start"])
     if not first:
         limbs = [r["t_start"] for r in late if not r["body"].endswith("foot")]

@@ -13,9 +13,8 @@ import numpy as np
 import pandas as pd
 
 from ... import paths
+from ...outcomes import CLASS_NAMES
 from ...physics.contacts import outcome_class
-
-CLASS_NAMES = ("Supported", "Trunk", "Head")
 
 
 def outcome_of(records: list[dict], threshold: float = 0.0) -> int:
