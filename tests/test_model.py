@@ -1,6 +1,7 @@
 """Encoder: torchvision ResNet-18 parameter names, parameter count, shapes, weight loading; views."""
 import pytest
 import torch
+from torch import nn
 
 from pharl_lib.learning.model import PHARLEncoder, backbone_param_count, load_backbone_weights, stage_widths
 from pharl_lib.learning.views import ViewConfig, augment, to_model_input, two_views
@@ -30,9 +31,14 @@ EXPECTED_KEYS = sorted([f"{c}.weight" for c in _CONVS]
                                                               "num_batches_tracked")])
 
 
-def test_written_module_list_is_consistent():
-    assert sorted(EXPECTED_MODULES) == sorted(_CONVS + _BNS)
-    assert len(EXPECTED_KEYS) == 120   # torchvision resnet18 has 122 keys including fc.weight, fc.bias
+def test_backbone_modules_are_torchvision_resnet18_in_order():
+    """The real backbone's conv and batch-norm modules, by name, type and order, are torchvision's."""
+    bb = PHARLEncoder(width_mult=0.125).backbone
+    mods = [(n, type(m)) for n, m in bb.named_modules() if isinstance(m, (nn.Conv2d, nn.BatchNorm2d))]
+    assert [n for n, _ in mods] == EXPECTED_MODULES
+    assert {n for n, t in mods if t is nn.Conv2d} == set(_CONVS)
+    assert {n for n, t in mods if t is nn.BatchNorm2d} == set(_BNS)
+    assert len(bb.state_dict()) == len(EXPECTED_KEYS) == 120  # torchvision's 122 keys less fc.weight, fc.bias
 
 
 def test_backbone_keys_match_torchvision_and_param_count():

@@ -119,7 +119,7 @@ def test_renderer_rejects_missing_camera():
 
 
 def test_scene_composes_with_humanoid():
-    hm = pytest.importorskip("pharl_lib.physics.humanoid")
+    from pharl_lib.physics import humanoid as hm
     sc = sample_scene("caucafall", 64, rng(0, "hum"))
     xml = hm.compose_model_xml(hm.build_humanoid(1.7, 70.0, "female"), sc.worldbody_xml, sc.asset_xml,
                                visual_xml=visual_xml(sc.width, sc.height, sc))
