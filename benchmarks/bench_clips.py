@@ -5,7 +5,7 @@
 
 Two sets of files: videos generated with ``pharl_lib.data.video.write_video`` (``--videos`` × ``--seconds``
 at ``--fps``, ``--size`` WxH, textured moving content so decoding is not trivial), and the real GMDCSA-24
-clips in ``../shared/data/gmdcsa24`` when present (H.264, VFR). For each set and repeat, side by side in
+clips under ``$PHARL_DATA_GMDCSA24`` when it is set (H.264, VFR). For each set and repeat, side by side in
 one run: (a) bare loop = ``cv2.VideoCapture`` + ``read()`` until the end, over every file; (b) the
 clip cache = ``make_windows`` + ``build_clip_cache`` into a fresh folder (decode once, resize at decode,
 scatter into the memory-mapped array). Reported: median frames/s of each (frames = decoded frames of
@@ -15,6 +15,7 @@ on a shared machine) and the cache's size on disk.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import sys
@@ -35,7 +36,7 @@ from pharl_lib.data.video import write_video  # noqa: E402
 from pharl_lib.data.windows import make_windows  # noqa: E402
 from pharl_lib.seeding import rng  # noqa: E402
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "gmdcsa24"
+REAL = Path(os.environ.get("PHARL_DATA_GMDCSA24") or "/nonexistent")   # the dataset root, as for make paper
 
 
 def generate(folder: Path, n: int, seconds: float, fps: float, w: int, h: int) -> list[Path]:
@@ -122,7 +123,7 @@ def main(argv=None):
         tmp = Path(tmp)
         gen = generate(tmp / "videos", args.videos, args.seconds, args.fps, w, h)
         results.append(run_set("generated", gen, cfg, args.repeats, tmp))
-        real = sorted(SHARED.glob("Subject */*/*.mp4")) if SHARED.is_dir() and not args.no_real else []
+        real = sorted(REAL.glob("Subject */*/*.mp4")) if REAL.is_dir() and not args.no_real else []
         if real:
             results.append(run_set("gmdcsa24-real", real, cfg, args.repeats, tmp))
     print(f"clip cache vs bare cv2 read loop  (profile {cfg.profile}: windows {cfg.windows.length_s}s/"

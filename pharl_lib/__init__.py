@@ -3,7 +3,7 @@
 Where each part of the paper lives:
   data/        §4.1 datasets: SimFall generator, real-dataset readers, splits, windows, clip cache
   physics/     §3.4 outcome extraction: humanoid, retargeting, simulation, contact descriptors, window labels
-  motion.py    3D motion contract and skeleton adapters (DESIGN §6)
+  motion.py    3D motion contract and skeleton adapters (docs/design.md §6)
   learning/    §3.3 objectives, encoder, views, memory bank, sampler, trainer
   evaluation/  §4.2 metrics, §4.6 representation analysis, tables and figures
 """

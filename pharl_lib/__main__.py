@@ -1,4 +1,4 @@
-"""Command line: ``python -m pharl_lib STAGE --profile P`` (DESIGN §4).
+"""Command line: ``python -m pharl_lib STAGE --profile P`` (docs/design.md §4).
 
 Stages: benchmark, windows, motion, contacts, labels, clips, train. A stage builds the stages it needs.
 """

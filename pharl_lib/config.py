@@ -6,7 +6,7 @@ named profile; the environment variable ``PHARL_PROFILE`` overrides the name a n
 :class:`ConfigError` naming the field (e.g. ``windows.length_s``).
 
 Each section belongs to one part of the paper:
-``simfall`` (built-in benchmark, DESIGN §5), ``data`` (§4.1 datasets and splits), ``windows`` and
+``simfall`` (built-in benchmark, docs/design.md §5), ``data`` (§4.1 datasets and splits), ``windows`` and
 ``clips`` (§3.5 window construction), ``motion`` / ``physics`` (§3.4 outcome extraction), ``train``
 (§3.3, §4.4), ``evaluation`` (§4.2).
 """

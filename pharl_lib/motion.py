@@ -1,4 +1,4 @@
-"""3D motion given to the physics labeller: the motion contract (DESIGN §6), an estimator-noise model for
+"""3D motion given to the physics labeller: the motion contract (docs/design.md §6), an estimator-noise model for
 SimFall ground truth, skeleton adapters (SMPL-24, BlazePose-33 -> Human3.6M-17) and input checks.
 
 Contract (``motion/<id>.npz``): ``joints`` float32 (T, 17, 3), metres, world frame, z up, floor at z = 0,

@@ -1,4 +1,4 @@
-"""The stages of DESIGN §4, chained like make: each builds what it needs that is missing.
+"""The stages of docs/design.md §4, chained like make: each builds what it needs that is missing.
 
     benchmark ─► windows ─► clips ───────────────────────────► train (+ embed, evaluate)
         └──────► motion ─► contacts ─► labels ─────────────────┘
@@ -40,7 +40,7 @@ def _write_report(out_dir: Path, rows: list[dict]) -> None:
 # ---------------------------------------------------------------- benchmark and windows (paper §4.1)
 
 def benchmark(cfg: Config, progress: bool = True) -> pd.DataFrame:
-    """The unified trajectory index with splits (DESIGN §5); generates SimFall when it is selected."""
+    """The unified trajectory index with splits (docs/design.md §5); generates SimFall when it is selected."""
     from .data.benchmark import build_benchmark
 
     sim = None
@@ -57,7 +57,7 @@ def benchmark_key(cfg: Config, index: pd.DataFrame) -> str:
 
 
 def windows(cfg: Config, index: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Fixed-length overlapping windows of every trajectory (DESIGN §8 base columns)."""
+    """Fixed-length overlapping windows of every trajectory (docs/design.md §8 base columns)."""
     from .data.windows import make_windows
 
     index = benchmark(cfg) if index is None else index
@@ -77,10 +77,10 @@ def motion_dir(cfg: Config, index: pd.DataFrame) -> Path:
 
 
 def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
-    """Per trajectory ``motion/<id>.npz`` (DESIGN §6).
+    """Per trajectory ``motion/<id>.npz`` (docs/design.md §6).
 
     SimFall: ground-truth joints through the estimator-noise model, so the labeller never sees the true
-    motion. Real datasets: external motion files in the DESIGN §6 format, looked up as
+    motion. Real datasets: external motion files in the docs/design.md §6 format, looked up as
     ``$PHARL_MOTION_<DATASET>/<traj_id>.npz``; a trajectory without one is reported (its windows
     are labelled Supported and flagged ``no_contacts``).
     """
@@ -205,7 +205,7 @@ def gt_labels(cfg: Config, index: pd.DataFrame, win: pd.DataFrame) -> pd.DataFra
 
 def simfall_ground_truth(cfg: Config, index: pd.DataFrame, traj_ids=None) -> dict:
     """SimFall ground truth per trajectory for the fidelity tools: ``{traj_id: {"joints", "fps",
-    "camera_pos", "records", "fall"}}`` (DESIGN §6-7 files written by the generator)."""
+    "camera_pos", "records", "fall"}}`` (docs/design.md §6-7 files written by the generator)."""
     from .data.simfall.generate import simfall_root
 
     root = simfall_root(cfg)
@@ -224,7 +224,7 @@ def simfall_ground_truth(cfg: Config, index: pd.DataFrame, traj_ids=None) -> dic
 
 
 def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True) -> pd.DataFrame:
-    """``windows.csv`` with every label mode (DESIGN §8), and ``gt_<mode>`` for SimFall windows."""
+    """``windows.csv`` with every label mode (docs/design.md §8), and ``gt_<mode>`` for SimFall windows."""
     from .physics.labels import window_labels
 
     index = benchmark(cfg, progress) if index is None else index

@@ -1,4 +1,4 @@
-"""Contact descriptors (DESIGN §7): intervals, impulses, approach speed, momentum checks."""
+"""Contact descriptors (docs/design.md §7): intervals, impulses, approach speed, momentum checks."""
 import mujoco
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Window-label rules (paper §3.4, DESIGN §8) on hand-built descriptor sets."""
+"""Window-label rules (paper §3.4, docs/design.md §8) on hand-built descriptor sets."""
 import numpy as np
 import pandas as pd
 import pytest

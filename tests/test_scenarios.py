@@ -121,7 +121,7 @@ def test_neck_torque_is_capped_at_muscle_strength_after_onset():
 
 
 def test_head_contacts_of_falls_are_mostly_strikes():
-    """Falls whose head reaches the floor mostly strike it at 1-5 m/s (physics.md §4: 2.91 ± 0.86 m/s)
+    """Falls whose head reaches the floor mostly strike it at 1-5 m/s (docs/physics.md §4: 2.91 ± 0.86 m/s)
     instead of a lying body's head settling slowly onto the floor; head contact stays in 10-40 % of falls."""
     head, n = [], 40
     for i in range(n):

@@ -92,7 +92,7 @@ def test_deterministic(fall, cfg):
 
 
 def test_zero_velocity_continuation_sees_less_mid_descent(fall, cfg):
-    """At a boundary in mid-descent the finite-difference start reaches the floor sooner (physics.md)."""
+    """At a boundary in mid-descent the finite-difference start reaches the floor sooner (docs/physics.md)."""
     mot = M.validate_motion(fall["joints"], np.ones(fall["joints"].shape[:2]), 30, "test", "f")
     head_gt = min(r["t_start"] for r in fall["records"] if r["group"] == "head")
     b = int(np.floor(head_gt * 30)) - 4                  # ~0.13 s before the head strike

@@ -1,4 +1,4 @@
-"""Trajectory-level train/val/test splits (DESIGN §5; paper §4.1: 438 / 56 / 56 of 550).
+"""Trajectory-level train/val/test splits (docs/design.md §5; paper §4.1: 438 / 56 / 56 of 550).
 
 - Trajectory-level: every trajectory (hence every window of it) is in exactly one split.
 - Subject-disjoint where subjects are known: trajectories of one subject form one group that goes to

@@ -1,4 +1,4 @@
-"""Fixed-length overlapping windows on each video's own clock (DESIGN §8, paper §3.5).
+"""Fixed-length overlapping windows on each video's own clock (docs/design.md §8, paper §3.5).
 
 A window k of a trajectory covers ``[start_s, end_s) = [k * stride_s, k * stride_s + length_s)``
 seconds after the video's first frame, and the frames ``[t0, t1)`` whose timestamps fall in it

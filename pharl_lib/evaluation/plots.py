@@ -10,7 +10,7 @@ creation date, so the same inputs give the same file.
 * :func:`plot_knn_consistency`: cross-video k-NN diagonal consistency per class, per method (Figure 6).
 * :func:`plot_loss_curves`: loss terms and validation loss per epoch from a JSONL training log.
 * :func:`plot_confusion`: confusion-matrix heatmap (label fidelity).
-* :func:`plot_contact_timeline`: contact intervals per body group over time (DESIGN §7) with a strip of
+* :func:`plot_contact_timeline`: contact intervals per body group over time (docs/design.md §7) with a strip of
   window labels.
 """
 from __future__ import annotations
@@ -348,7 +348,7 @@ def plot_contact_timeline(records: Sequence[Mapping], windows=None, label_col: s
     """Contact intervals per body group (head, trunk, arm, leg) over time, one row per group, with a strip
     of window labels below.
 
-    ``records`` are DESIGN §7 contact records (``group``, ``t_start``, ``t_end``, ``source``, ...): window
+    ``records`` are docs/design.md §7 contact records (``group``, ``t_start``, ``t_end``, ``source``, ...): window
     contacts are solid bars, continuation contacts hatched and thinner. ``windows`` is a frame with
     ``start_s``, ``end_s`` and ``label_col`` (overlapping windows go on separate lanes, coloured by label).
     ``fall_interval`` = (start_s, end_s) is shaded.

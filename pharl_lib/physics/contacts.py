@@ -1,4 +1,4 @@
-"""Per-step body contact forces -> contact descriptors (DESIGN §7; physics.md §4 "Recipe").
+"""Per-step body contact forces -> contact descriptors (docs/design.md §7; docs/physics.md §4 "Recipe").
 
 Shared by the SimFall ground truth and the physics labeller. A record is one contact interval of one
 body with the environment: the runs where its normal force exceeds ``eps`` (gaps shorter than
@@ -35,7 +35,7 @@ def contact_descriptors(forces: np.ndarray, bodies, dt: float, t_offset: float =
                         boundary_frame: int | None = None, velocities: np.ndarray | None = None,
                         directions: np.ndarray | None = None, eps: float = 1.0, merge_gap: float = 0.02,
                         impact_window: float = 0.1, groups: dict | None = None) -> list[dict]:
-    """DESIGN §7 records from per-step normal forces.
+    """docs/design.md §7 records from per-step normal forces.
 
     forces: (T_steps, n_bodies) normal contact force (N); row i covers [t_offset + i dt, t_offset + (i+1) dt).
     velocities: optional (T_steps, n_bodies, 3) body CoM velocity (m/s) for the approach speed.
@@ -162,6 +162,6 @@ class ContactRecorder:
 
     def descriptors(self, source: str = "window", t_offset: float = 0.0, boundary_frame: int | None = None,
                     **kw) -> list[dict]:
-        """DESIGN §7 records of everything recorded so far (``t_offset``: video-clock time of step 0)."""
+        """docs/design.md §7 records of everything recorded so far (``t_offset``: video-clock time of step 0)."""
         return contact_descriptors(self.forces, self.bodies, self.dt, t_offset, source, boundary_frame,
                                    velocities=self.velocities, directions=self.net_forces, **kw)

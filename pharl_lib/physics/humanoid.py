@@ -30,14 +30,14 @@ BODY_GROUP = {b: group_of(b) for b in BODIES}   # body -> "head" / "trunk" / "ar
 H36M_JOINTS = ("pelvis", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle", "spine", "thorax",
                "neck", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist")
 
-# de Leva (1996) mass fractions (physics.md §1a); trunk split upper/middle/lower = thorax/abdomen/pelvis.
+# de Leva (1996) mass fractions (docs/physics.md §1a); trunk split upper/middle/lower = thorax/abdomen/pelvis.
 MASS_FRACTIONS = {
     "male": {"head": 0.0694, "thorax": 0.1596, "abdomen": 0.1633, "pelvis": 0.1117, "upper_arm": 0.0271,
              "forearm": 0.0162, "hand": 0.0061, "thigh": 0.1416, "shank": 0.0433, "foot": 0.0137},
     "female": {"head": 0.0668, "thorax": 0.1545, "abdomen": 0.1465, "pelvis": 0.1247, "upper_arm": 0.0255,
                "forearm": 0.0138, "hand": 0.0056, "thigh": 0.1478, "shank": 0.0481, "foot": 0.0129},
 }
-# de Leva (1996) segment lengths / stature (physics.md §1b; female limbs from the 1735 mm reference).
+# de Leva (1996) segment lengths / stature (docs/physics.md §1b; female limbs from the 1735 mm reference).
 LENGTH_FRACTIONS = {
     "male": {"head": 0.1395, "thorax": 170.7 / 1741, "abdomen": 215.5 / 1741, "pelvis": 145.7 / 1741,
              "upper_arm": 0.1618, "forearm": 0.1545, "hand": 0.0495, "thigh": 0.2425, "shank": 0.2493,

@@ -1,7 +1,7 @@
-"""Window labels from contact descriptors in the four label modes (paper §3.4, DESIGN §8).
+"""Window labels from contact descriptors in the four label modes (paper §3.4, docs/design.md §8).
 
 For every window ``W = [t0, t1)`` (frames on the video clock; seconds ``[start_s, end_s)``) the paper's three
-steps are applied to the trajectory's contact descriptors (DESIGN §7 records):
+steps are applied to the trajectory's contact descriptors (docs/design.md §7 records):
 
 1. **Temporal alignment** - keep in-window records (``source == "window"``) whose interval ``[t_s, t_e)``
    overlaps the window: ``(t_s < t1) and (t_e > t0)`` in seconds.

@@ -1,10 +1,10 @@
-"""Retargeting estimated 3D joints (DESIGN §6 motion) onto the de Leva humanoid (paper §3.4; physics.md §3).
+"""Retargeting estimated 3D joints (docs/design.md §6) onto the de Leva humanoid (paper §3.4; docs/physics.md §3).
 
 1. :func:`estimate_body` - stature = the median, over limb and trunk bones, of observed bone length / the
    model's bone length per metre of stature (a motion made by the model itself gives its stature back
    exactly), under the de Leva male or female proportions, whichever makes the bones agree best.
 2. :func:`humanoid_for` - ``humanoid.build_humanoid`` at that stature and a fixed default mass (72.5 kg:
-   body mass cannot be recovered from video; impulses scale with it, physics.md §1b).
+   body mass cannot be recovered from video; impulses scale with it, docs/physics.md §1b).
 3. :func:`fit_joints` - damped-least-squares IK on the 17 site Jacobians (``mj_jacSite``), frame by frame,
    warm-started from the previous frame, Levenberg-Marquardt step control, hinge angles clamped to their
    ranges; joint weights = confidence (missing joints weigh 0; frames with fewer than 6 joints hold the

@@ -1,4 +1,4 @@
-"""MuJoCo simulation of retargeted motion -> contact descriptors on the video clock (paper §3.4; DESIGN §7).
+"""MuJoCo simulation of retargeted motion -> contact descriptors on the video clock (paper §3.4; docs/design.md §7).
 
 For one trajectory, :func:`label_trajectory_contacts`:
 

@@ -1,4 +1,4 @@
-"""Readers of the four public fall datasets → trajectory-index rows (DESIGN §5, docs/datasets.md).
+"""Readers of the four public fall datasets → trajectory-index rows (docs/design.md §5, docs/datasets.md).
 
 ``read_dataset(name, root, **options) -> (index, report)``; ``index`` has the columns
 :data:`INDEX_COLUMNS`, ``report`` the columns ``dataset, file, reason, action``.

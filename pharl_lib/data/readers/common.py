@@ -1,6 +1,6 @@
 """Shared pieces of the real-dataset readers: index columns, the read report, video scanning, layout errors.
 
-Conventions used by every reader (DESIGN §5):
+Conventions used by every reader (docs/design.md §5):
 
 - ``video`` is relative to the dataset root (POSIX separators); the index holds no absolute path.
 - ``fps`` is measured from the decoded timestamps (frames / span), so variable-frame-rate clips get

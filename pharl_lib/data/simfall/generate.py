@@ -4,8 +4,10 @@ Output under ``paths.stage_dir("simfall", cfg.section_hash("simfall"))``::
 
     videos/<traj_id>.mp4      RGB video at the domain's fps (pharl_lib.data.video.write_video)
     joints/<traj_id>.npz      joints float32 (T, 17, 3), conf float32 (T, 17) = 1, fps, source = "simfall-gt"
-    contacts/<traj_id>.json   {"records": [DESIGN §7 records], "meta": {scenario, seed, sim info, scene, timing, ...}}
-    index.csv                 DESIGN §5 columns + head_contact (one row per written trajectory, sorted by traj_id)
+    contacts/<traj_id>.json   {"records": [docs/design.md §7 records],
+                               "meta": {scenario, seed, sim info, scene, timing, ...}}
+    index.csv                 docs/design.md §5 columns + head_contact (one row per written trajectory,
+                              sorted by traj_id)
     report.csv                traj_id, attempt, reason, action: every unstable / failed attempt
     timing.csv                per trajectory seconds spent in simulation, rendering (+ noise) and encoding
 

@@ -95,7 +95,7 @@ class SimResult:
     model_xml: str
     qpos: np.ndarray                # (T_frames, nq)
     joints: np.ndarray              # float32 (T_frames, 17, 3), H36M sites
-    contacts: list                  # DESIGN §7 records, source "window"
+    contacts: list                  # docs/design.md §7 records, source "window"
     fall_interval: tuple | None     # (start_frame, end_frame) or None
     n_steps: int
     sim_seconds: float              # simulated time, s

@@ -12,7 +12,7 @@ gmdcsa24 30/15 16:9 or 4:3  wall camera in a bedroom with a bed; day and night l
                             ~15 fps in the real data)
 ======== ===== ============ ===========================================================================
 
-[1] CAUCAFall's resolution is not documented (datasets.md §3d); 4:3 is assumed.
+[1] CAUCAFall's resolution is not documented (docs/datasets.md §3d); 4:3 is assumed.
 
 Coordinates: z up, floor at z = 0, metres. Every static geom (floor, walls, furniture) is a direct child of
 ``<worldbody>`` so it takes part in contacts; the ceiling does not collide. The floor plane is named
