@@ -9,12 +9,13 @@ DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-.PHONY: help env test unit nbval smoke paper lab lock clean
+.PHONY: help env test unit nbval smoke paper lab sync lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-7s %s\n", $$1, $$2}'
 	@echo "  variables: PROFILE=smoke|cpu|paper (default cpu), DATASETS=simfall,le2i,urfd,caucafall,gmdcsa24"
 	@echo "             dataset roots: PHARL_DATA_LE2I=... PHARL_DATA_URFD=... PHARL_DATA_CAUCAFALL=... PHARL_DATA_GMDCSA24=..."
+	@echo "  notebooks: edit notebooks/NN_name.py (jupytext py:percent, paired with NN_name.ipynb), then make sync"
 
 $(VENV)/.stamp: environment.lock
 	$(PYTHON) -m venv $(VENV)
@@ -42,14 +43,18 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 	    $(PY) -m papermill --no-progress-bar $$nb artifacts/smoke-notebooks/$$(basename $$nb) -p datasets $(DATASETS) || exit 1; \
 	done
 
-paper: env  ## rebuild every table and figure: notebooks run in order, in place, in PROFILE
+paper: sync  ## rebuild every table and figure: notebooks run in order, in place, in PROFILE
 	@for nb in $(NOTEBOOKS); do \
 	  echo "== $$nb ($(PROFILE))"; \
 	  PHARL_PROFILE=$(PROFILE) $(PY) -m papermill $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
+	$(PY) tools/sync_notebooks.py
 
-lab: env  ## open JupyterLab on the notebooks
+lab: env  ## open JupyterLab on the notebooks (jupytext saves each .ipynb and its .py pair together)
 	$(VENV)/bin/jupyter lab notebooks
+
+sync: env  ## sync each notebooks/NN_name.py with its .ipynb (jupytext; the newer file updates the other)
+	$(PY) tools/sync_notebooks.py
 
 lock:  ## re-pin environment.lock from the current .venv (torch without its +cpu tag)
 	{ head -n 2 environment.lock; $(VENV)/bin/pip freeze --exclude-editable | sed 's/^torch==\(.*\)+cpu$$/torch==\1/'; } > environment.lock.new

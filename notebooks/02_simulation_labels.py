@@ -1,0 +1,178 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 02 · Physics labels: motion, retargeting, simulation, contacts and window labels
+#
+# PHARL's weak supervision (paper §3.4) turns estimated 3D motion into window labels (Supported / Trunk /
+# Head): the motion is retargeted onto a MuJoCo humanoid, simulated (a tracking run over the whole
+# trajectory and a short continuation from every window boundary), and the resulting contact impulses
+# become labels by temporal alignment, boundary completion and reliability filtering, with the hierarchy
+# Head ≻ Trunk ≻ Supported. On SimFall the labeller sees only noisy joints (an estimator-noise model), never
+# the true motion; the generator's own contacts are the ground truth, so this notebook can measure what
+# the paper could not: how right the labels are.
+
+# %% tags=["parameters"]
+profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
+datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
+n_subset = 24           # trajectories re-labelled for the noise and sensitivity sweeps
+
+# %%
+import pandas as pd
+from IPython.display import Markdown, display
+
+from pharl_lib import load_config, pipeline
+from pharl_lib.provenance import run_note
+
+cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
+run_note(cfg);
+import json
+import numpy as np
+from pharl_lib.data.simfall.generate import simfall_root
+from pharl_lib.data.video import sample_frames
+from pharl_lib.evaluation import plots, tables
+from pharl_lib.motion import load_motion, mpjpe
+from pharl_lib.physics import fidelity, labels as L
+from pharl_lib.physics.retarget import retarget
+from pharl_lib.physics.view import render_retargeted
+from pharl_lib.seeding import rng
+
+NAMES = {0: "Supported", 1: "Trunk", 2: "Head"}
+index = pipeline.benchmark(cfg, progress=False)
+lab = pipeline.labels(cfg, index, progress=False)
+cdir = pipeline.contacts_dir(cfg, index)
+sim = index[index.dataset == "simfall"]
+domain = {r.traj_id: json.loads(r.meta).get("domain", r.dataset) if r.dataset == "simfall" else r.dataset
+          for r in index.itertuples()}
+lab["domain"] = lab.traj_id.map(domain)
+
+# %% [markdown]
+# ## One trajectory, end to end
+#
+# A test-split fall: video frames; the humanoid retargeted to the *noisy* joints, rendered from the video's
+# own camera (the labeller's world is the floor only); the contacts of the labeller's simulation
+# (continuation contacts hatched) with its `union` window labels; and the generator's ground truth.
+
+# %%
+falls = lab[(lab.split == "test") & lab.fall & lab.traj_id.isin(sim.traj_id)]
+pick = falls.sort_values("gt_union", ascending=False).traj_id.iloc[0] if len(falls) else lab.traj_id.iloc[0]
+row = index.set_index("traj_id").loc[pick]
+mot = load_motion(pipeline.motion_dir(cfg, index) / f"{pick}.npz")
+gt_joints = np.load(simfall_root(cfg) / "joints" / f"{pick}.npz")["joints"]
+rt = retarget(mot.joints, mot.conf, mot.fps, name=pick)
+print(f"{pick}: estimator noise MPJPE {100 * mpjpe(mot.joints, gt_joints):.1f} cm, "
+      f"IK fit error to the noisy joints {100 * rt.mean_error:.1f} cm, stature estimate {rt.stature:.2f} m")
+video, times = sample_frames(pipeline.video_path_fn(cfg)(index[index.traj_id == pick].iloc[0]), k=6)
+hum = render_retargeted(rt, json.loads(row.meta)["camera"], int(row.width), int(row.height))
+hum = hum[np.clip(np.round(times * mot.fps).astype(int), 0, len(hum) - 1)]
+pred = pipeline.paths.read_json(cdir / f"{pick}.json")["records"]
+truth = pipeline.paths.read_json(simfall_root(cfg) / "contacts" / f"{pick}.json")["records"]
+w = lab[lab.traj_id == pick]
+dur = row.n_frames / row.fps
+with plots.paper_style():
+    fig, ax = plots.plt.subplots(4, 1, figsize=(7.0, 6.4), gridspec_kw={"height_ratios": [1, 1, 1.1, 1.1]})
+plots.plot_frame_strip(video, times, ax=ax[0], title="video")
+plots.plot_frame_strip(hum, times, ax=ax[1], title="retargeted humanoid, same camera")
+plots.plot_contact_timeline(pred, w, label_col="union", duration_s=dur, ax=ax[2], title="labeller: simulated contacts, union labels")
+plots.plot_contact_timeline(truth, w, label_col="gt_union", duration_s=dur, ax=ax[3], title="ground truth")
+fig.tight_layout(); plots.save_figure(fig, "02_end_to_end");
+
+# %% [markdown]
+# ## Label distribution per split
+#
+# Pipeline labels (mode `union`, the paper's 0.0 N·s threshold) against the paper's train split of about
+# 56 % Supported, 34 % Trunk and 10 % Head.
+
+# %%
+dist = (pd.crosstab(lab.split, lab.union.map(NAMES), normalize="index") * 100).round(1)
+dist = dist.reindex(index=["train", "val", "test"], columns=list(NAMES.values()), fill_value=0)
+dist.loc["paper (train)"] = [56.0, 34.0, 10.0]
+dist
+
+# %% [markdown]
+# ## Label fidelity
+#
+# Pipeline labels against ground-truth labels, per label mode (the paper's ablation arms: `window` =
+# Continuation ×, `continuation` = Window ×, `trajectory` = Denoising ×). Accuracy, macro-F1 and Cohen's κ
+# over SimFall windows, then per domain for `union`.
+
+# %%
+simlab = lab[lab.traj_id.isin(sim.traj_id)]
+fid = fidelity.fidelity_table(simlab)
+fid_dom = fidelity.fidelity_table(simlab, modes=["union"], by="domain")
+tables.write_table(fid[["mode", "n", "accuracy", "macro_f1", "kappa"]], "02_label_fidelity",
+                   caption="Label fidelity: pipeline vs ground-truth window labels (SimFall, threshold 0 N s).")
+display(fid[["mode", "n", "accuracy", "macro_f1", "kappa"]].round(3))
+display(fid_dom[["group", "n", "accuracy", "macro_f1", "kappa"]].round(3))
+
+# %%
+cm = fid[fid["mode"] == "union"][[f"cm_{t}{p}" for t in range(3) for p in range(3)]].to_numpy().reshape(3, 3)
+plots.plot_confusion(cm, name="02_confusion_union", title="union labels vs ground truth");
+
+# %% [markdown]
+# ### The paper's threshold and a calibrated one
+#
+# The paper keeps any positive impulse (0.0 N·s). A threshold calibrated on the train split's ground truth
+# (per group, on the impulse measure that agrees best) is scored on the validation and test windows.
+
+# %%
+contacts_by_traj = pipeline.read_contacts(cdir, simlab.traj_id.unique())
+cal = L.calibrate_threshold(simlab, contacts_by_traj, "gt_union", mode="union", split="train")
+relab = L.window_labels(simlab.drop(columns=list(L.MODES) + ["label_flag"]), contacts_by_traj,
+                        threshold=cal["threshold"], impulse_key=cal["impulse_key"])
+held = simlab.split.isin(["val", "test"])
+both = pd.DataFrame([
+    {"threshold": "paper: 0.0 N·s on impulse", **fidelity.agreement(simlab.gt_union[held], simlab.union[held])},
+    {"threshold": "calibrated: " + (", ".join(f"{g} {v:.1f}" for g, v in cal["threshold"].items())
+                                    if isinstance(cal["threshold"], dict) else f"{cal['threshold']:.1f}")
+                  + f" N·s on {cal['impulse_key']}",
+     **fidelity.agreement(simlab.gt_union[held], relab.union[held])}]).drop(columns="confusion")
+both.round(3)
+
+# %% [markdown]
+# ## Fidelity against the estimator-noise level
+#
+# A subset of trajectories re-labelled from ground-truth joints passed through the noise model at several
+# levels (1.0 is the default, about a monocular world-grounded estimator).
+
+# %%
+ids = sorted(sim.traj_id)
+n = min(n_subset, 6) if cfg.profile == "smoke" else n_subset   # smoke: a quick look only
+sub_ids = list(rng(cfg.physics.seed, "subset").choice(ids, size=min(n, len(ids)), replace=False))
+gt_sub = pipeline.simfall_ground_truth(cfg, index, sub_ids)
+wsub = lab[lab.traj_id.isin(sub_ids)]
+noise = fidelity.noise_sweep(gt_sub, wsub, cfg, levels=(0.0, 0.5, 1.0, 2.0))
+with plots.paper_style():
+    fig, ax = plots.plt.subplots(figsize=(3.4, 2.2))
+    for m, g in noise[noise.group == "all"].groupby("mode"):
+        ax.plot(g.noise_level, g.macro_f1, marker="o", label=m)
+    ax.set_xlabel("estimator-noise level (1 = default)"); ax.set_ylabel("macro-F1 vs ground truth"); ax.legend()
+plots.save_figure(fig, "02_fidelity_vs_noise")
+noise[noise.group == "all"].pivot(index="noise_level", columns="mode", values="macro_f1").round(3)
+
+# %% [markdown]
+# ## Sensitivity analysis
+#
+# The paper's stated future work: one labeller setting changed at a time on the same subset, at the
+# default noise level. Boundary velocity compares the paper's zero-velocity continuation with
+# finite-differenced reference velocities.
+
+# %%
+grid = {"friction": [0.5, 1.0, 1.5], "solref_timeconst": [0.01, 0.02, 0.04],
+        "impulse_threshold": [0.0, 5.0, 20.0, 60.0], "horizon_s": [0.25, 0.5, 1.0],
+        "boundary_velocity": ["zero", "finite-difference"]}
+sens = pd.concat([fidelity.sensitivity(gt_sub, wsub, cfg, p, v, modes=["union"]) for p, v in grid.items()])
+sens = sens[sens.group == "all"]
+with plots.paper_style():
+    fig, axes = plots.plt.subplots(1, len(grid), figsize=(9.0, 2.0), sharey=True)
+    for ax, (p, g) in zip(axes, sens.groupby("parameter", sort=False)):
+        ax.plot([str(v) for v in g.value], g.macro_f1, marker="o", color="k")
+        ax.set_title(p); ax.tick_params(axis="x", rotation=30)
+    axes[0].set_ylabel("union macro-F1")
+fig.tight_layout(); plots.save_figure(fig, "02_sensitivity")
+sens[["parameter", "value", "n", "accuracy", "macro_f1", "kappa"]].round(3)
