@@ -35,6 +35,7 @@ from pharl_lib.data.simfall import stats
 from pharl_lib.data.simfall.generate import simfall_root
 from pharl_lib.data.video import sample_frames
 from pharl_lib.evaluation import plots, tables
+from pharl_lib.outcomes import CLASS_NAMES, HIERARCHY
 
 index = pipeline.benchmark(cfg, progress=False)
 video_path = pipeline.video_path_fn(cfg)
@@ -75,7 +76,7 @@ gtwin = win.join(gt) if gt is not None else None
 outcomes = stats.trajectory_outcomes(index, simfall_root(cfg) / "contacts") if len(sim) else None
 for dom, rows in (sim.assign(domain=[json.loads(m)["domain"] for m in sim.meta]).groupby("domain") if len(sim) else []):
     o = outcomes.set_index("traj_id").loc[rows.traj_id]
-    pick = o[o.fall].sort_values("outcome", key=lambda c: c.map({"Head": 0, "Trunk": 1, "Supported": 2})).index[0]
+    pick = o[o.fall].sort_values("outcome", key=lambda c: c.map({CLASS_NAMES[k]: i for i, k in enumerate(HIERARCHY)})).index[0]
     row = rows.set_index("traj_id").loc[pick]
     frames, times = sample_frames(video_path(rows[rows.traj_id == pick].iloc[0]), k=6)
     recs = pipeline.paths.read_json(simfall_root(cfg) / "contacts" / f"{pick}.json")["records"]
@@ -151,8 +152,8 @@ else:
 
 # %%
 if gtwin is not None:
-    bal = (pd.crosstab(gtwin.split, gtwin.gt_union.map(dict(enumerate(stats.CLASS_NAMES))), normalize="index") * 100)
-    bal = bal.reindex(index=["train", "val", "test"], columns=list(stats.CLASS_NAMES), fill_value=0).round(1)
+    bal = (pd.crosstab(gtwin.split, gtwin.gt_union.map(dict(enumerate(CLASS_NAMES))), normalize="index") * 100)
+    bal = bal.reindex(index=["train", "val", "test"], columns=list(CLASS_NAMES), fill_value=0).round(1)
     bal.loc["paper (train)"] = [56.0, 34.0, 10.0]
     display(bal)
 

@@ -37,12 +37,13 @@ from pharl_lib.data.simfall.generate import simfall_root
 from pharl_lib.data.video import sample_frames
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.motion import load_motion, mpjpe
+from pharl_lib.outcomes import CLASS_NAMES, LABEL_MODES
 from pharl_lib.physics import fidelity, labels as L
 from pharl_lib.physics.retarget import retarget
 from pharl_lib.physics.view import render_retargeted
 from pharl_lib.seeding import rng
 
-NAMES = {0: "Supported", 1: "Trunk", 2: "Head"}
+NAMES = dict(enumerate(CLASS_NAMES))
 index = pipeline.benchmark(cfg, progress=False)
 lab = pipeline.labels(cfg, index, progress=False)
 cdir = pipeline.contacts_dir(cfg, index)
@@ -123,7 +124,7 @@ plots.plot_confusion(cm, name="02_confusion_union", title="union labels vs groun
 # %%
 contacts_by_traj = pipeline.read_contacts(cdir, simlab.traj_id.unique())
 cal = L.calibrate_threshold(simlab, contacts_by_traj, "gt_union", mode="union", split="train")
-relab = L.window_labels(simlab.drop(columns=list(L.MODES) + ["label_flag"]), contacts_by_traj,
+relab = L.window_labels(simlab.drop(columns=list(LABEL_MODES) + ["label_flag"]), contacts_by_traj,
                         threshold=cal["threshold"], impulse_key=cal["impulse_key"])
 held = simlab.split.isin(["val", "test"])
 both = pd.DataFrame([

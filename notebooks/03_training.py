@@ -30,7 +30,8 @@ from pharl_lib.provenance import run_note
 cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
 run_note(cfg);
 from pharl_lib.evaluation import plots, tables
-from pharl_lib.evaluation.metrics import CLASS_NAMES, METRICS, METRIC_LABELS
+from pharl_lib.evaluation.metrics import METRICS, METRIC_LABELS
+from pharl_lib.outcomes import CLASS_NAMES
 
 method_list = [m for m in methods.split(",") if m]
 seeds = list(cfg.train.seeds)
