@@ -32,7 +32,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pandas as pd
 
-from ..outcomes import CLASS_NAMES, GROUPS, HEAD, LABEL_GROUPS, SUPPORTED, TRUNK, outcome_of_groups
+from ..outcomes import CLASS_NAMES, CLASSES, GROUPS, HEAD, LABEL_GROUPS, SUPPORTED, TRUNK, outcome_of_groups
 from ..outcomes import LABEL_MODES as MODES
 
 LABEL_NAMES = dict(enumerate(CLASS_NAMES))
@@ -284,11 +284,11 @@ def _split_runs(contacts_by_traj: Mapping):
 
 def _majority(v: np.ndarray) -> np.ndarray:
     """(n_runs, n_windows) labels -> majority per window; ties: run 0's label if tied, else the highest."""
-    counts = np.stack([(v == k).sum(0) for k in (SUPPORTED, TRUNK, HEAD)], axis=1)  # (n, 3)
+    counts = np.stack([(v == k).sum(0) for k in CLASSES], axis=1)  # (n, 3)
     best = counts.max(1, keepdims=True)
     tied = counts == best
     nominal = v[0]
-    pick = np.where(tied[np.arange(v.shape[1]), nominal], nominal, 2 - np.argmax(tied[:, ::-1], axis=1))
+    pick = np.where(tied[np.arange(v.shape[1]), nominal], nominal, HEAD - np.argmax(tied[:, ::-1], axis=1))
     return pick.astype(np.int64)
 
 
@@ -338,7 +338,7 @@ def _score(y_true: np.ndarray, y_pred: np.ndarray, metric: str) -> float:
         present = np.union1d(y_true, y_pred)  # classes absent from both would count as F1 = 0
         return float(f1_score(y_true, y_pred, labels=present, average="macro", zero_division=0))
     if metric == "kappa":
-        k = cohen_kappa_score(y_true, y_pred, labels=[0, 1, 2])
+        k = cohen_kappa_score(y_true, y_pred, labels=list(CLASSES))
         return float(k) if k == k else 0.0
     raise ValueError(f"unknown metric {metric!r}: accuracy, macro_f1 or kappa")
 
