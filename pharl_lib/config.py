@@ -6,7 +6,7 @@ named profile; the environment variable ``PHARL_PROFILE`` overrides the name a n
 :class:`ConfigError` naming the field (e.g. ``windows.length_s``).
 
 Each section belongs to one part of the paper:
-``simfall`` (built-in benchmark, DESIGN §5), ``data`` (§4.1 datasets and splits), ``windows`` and
+``simfall`` (built-in benchmark, docs/design.md §5), ``data`` (§4.1 datasets and splits), ``windows`` and
 ``clips`` (§3.5 window construction), ``motion`` / ``physics`` (§3.4 outcome extraction), ``train``
 (§3.3, §4.4), ``evaluation`` (§4.2).
 """
@@ -20,6 +20,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
+from .outcomes import LABEL_MODES
+
 PROFILES = ("smoke", "cpu", "paper")
 DEFAULT_PROFILE = "cpu"
 DATASETS = ("simfall", "le2i", "urfd", "caucafall", "gmdcsa24")
@@ -27,7 +29,6 @@ DATASETS = ("simfall", "le2i", "urfd", "caucafall", "gmdcsa24")
 SIMFALL_DOMAINS = ("caucafall", "gmdcsa24", "le2i", "urfd")
 
 
-LABEL_MODES = ("union", "window", "continuation", "trajectory")
 # a run trains on a pipeline label mode, or on SimFall's ground truth (the `pharl-gt` reference)
 TRAIN_LABEL_COLUMNS = LABEL_MODES + tuple(f"gt_{m}" for m in LABEL_MODES)
 CLIP_CROPS = ("full", "person")

@@ -10,7 +10,7 @@ creation date, so the same inputs give the same file.
 * :func:`plot_knn_consistency`: cross-video k-NN diagonal consistency per class, per method (Figure 6).
 * :func:`plot_loss_curves`: loss terms and validation loss per epoch from a JSONL training log.
 * :func:`plot_confusion`: confusion-matrix heatmap (label fidelity).
-* :func:`plot_contact_timeline`: contact intervals per body group over time (DESIGN §7) with a strip of
+* :func:`plot_contact_timeline`: contact intervals per body group over time (docs/design.md §7) with a strip of
   window labels.
 """
 from __future__ import annotations
@@ -33,11 +33,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .. import paths  # noqa: E402
-from .metrics import CLASS_NAMES  # noqa: E402
+from ..outcomes import CLASS_NAMES, GROUPS  # noqa: E402
 
 # Class colours used by every figure (Supported, Trunk, Head).
 CLASS_COLORS = {"Supported": "#4C72B0", "Trunk": "#DD8452", "Head": "#C44E52"}
-GROUP_ORDER = ("head", "trunk", "arm", "leg")
+GROUP_ORDER = GROUPS
 GROUP_COLORS = {"head": "#C44E52", "trunk": "#DD8452", "arm": "#55A868", "leg": "#8172B3"}
 STYLE = {
     "font.size": 8, "axes.titlesize": 9, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,
@@ -348,7 +348,7 @@ def plot_contact_timeline(records: Sequence[Mapping], windows=None, label_col: s
     """Contact intervals per body group (head, trunk, arm, leg) over time, one row per group, with a strip
     of window labels below.
 
-    ``records`` are DESIGN §7 contact records (``group``, ``t_start``, ``t_end``, ``source``, ...): window
+    ``records`` are docs/design.md §7 contact records (``group``, ``t_start``, ``t_end``, ``source``, ...): window
     contacts are solid bars, continuation contacts hatched and thinner. ``windows`` is a frame with
     ``start_s``, ``end_s`` and ``label_col`` (overlapping windows go on separate lanes, coloured by label).
     ``fall_interval`` = (start_s, end_s) is shaded.

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .objectives import HEAD
+from ..outcomes import CLASSES
 from .train import MethodSpec, register_method
 
 
@@ -38,7 +38,7 @@ def class_weighted_ce(logits: torch.Tensor, label: torch.Tensor) -> torch.Tensor
 
 
 def _build_classifier(tcfg, model) -> nn.Module:
-    return nn.Linear(int(tcfg.embed_dim), int(HEAD) + 1)          # Supported, Trunk, Head
+    return nn.Linear(int(tcfg.embed_dim), len(CLASSES))          # Supported, Trunk, Head
 
 
 def _supervised(*, p, label, extra, **_):

@@ -1,4 +1,4 @@
-"""Per-step body contact forces -> contact descriptors (DESIGN §7; physics.md §4 "Recipe").
+"""Per-step body contact forces -> contact descriptors (docs/design.md §7; docs/physics.md §4 "Recipe").
 
 Shared by the SimFall ground truth and the physics labeller. A record is one contact interval of one
 body with the environment: the runs where its normal force exceeds ``eps`` (gaps shorter than
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..outcomes import GROUPS, HEAD, SUPPORTED, TRUNK
 from .humanoid import BODY_GROUP, sensor_layout
 
-GROUPS = ("head", "trunk", "arm", "leg")
 RECORD_KEYS = ("source", "boundary_frame", "group", "body", "t_start", "t_end", "impulse", "impact_impulse",
                "approach_speed", "peak_force")
 
@@ -35,7 +35,7 @@ def contact_descriptors(forces: np.ndarray, bodies, dt: float, t_offset: float =
                         boundary_frame: int | None = None, velocities: np.ndarray | None = None,
                         directions: np.ndarray | None = None, eps: float = 1.0, merge_gap: float = 0.02,
                         impact_window: float = 0.1, groups: dict | None = None) -> list[dict]:
-    """DESIGN §7 records from per-step normal forces.
+    """docs/design.md §7 records from per-step normal forces.
 
     forces: (T_steps, n_bodies) normal contact force (N); row i covers [t_offset + i dt, t_offset + (i+1) dt).
     velocities: optional (T_steps, n_bodies, 3) body CoM velocity (m/s) for the approach speed.
@@ -88,7 +88,7 @@ def contact_descriptors(forces: np.ndarray, bodies, dt: float, t_offset: float =
 
 
 def group_impulses(records, key: str = "impulse", reduce: str = "sum") -> dict:
-    """Per group ("head", "trunk", "arm", "leg") the sum (or max) of ``key`` over records (0.0 if none)."""
+    """Per group (``outcomes.GROUPS``) the sum (or max) of ``key`` over records (0.0 if none)."""
     out = {g: 0.0 for g in GROUPS}
     for r in records:
         v = float(r[key] or 0.0)
@@ -101,10 +101,10 @@ def outcome_class(records, threshold: float = 0.0, key: str = "impact_impulse") 
     else 0 Supported (paper §3.4; the paper's threshold is 0.0 N·s)."""
     g = group_impulses(records, key, reduce="max")
     if g["head"] > threshold:
-        return 2
+        return HEAD
     if g["trunk"] > threshold:
-        return 1
-    return 0
+        return TRUNK
+    return SUPPORTED
 
 
 class ContactRecorder:
@@ -162,6 +162,6 @@ class ContactRecorder:
 
     def descriptors(self, source: str = "window", t_offset: float = 0.0, boundary_frame: int | None = None,
                     **kw) -> list[dict]:
-        """DESIGN §7 records of everything recorded so far (``t_offset``: video-clock time of step 0)."""
+        """docs/design.md §7 records of everything recorded so far (``t_offset``: video-clock time of step 0)."""
         return contact_descriptors(self.forces, self.bodies, self.dt, t_offset, source, boundary_frame,
                                    velocities=self.velocities, directions=self.net_forces, **kw)

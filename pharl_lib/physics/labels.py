@@ -1,7 +1,7 @@
-"""Window labels from contact descriptors in the four label modes (paper §3.4, DESIGN §8).
+"""Window labels from contact descriptors in the four label modes (paper §3.4, docs/design.md §8).
 
 For every window ``W = [t0, t1)`` (frames on the video clock; seconds ``[start_s, end_s)``) the paper's three
-steps are applied to the trajectory's contact descriptors (DESIGN §7 records):
+steps are applied to the trajectory's contact descriptors (docs/design.md §7 records):
 
 1. **Temporal alignment** - keep in-window records (``source == "window"``) whose interval ``[t_s, t_e)``
    overlaps the window: ``(t_s < t1) and (t_e > t0)`` in seconds.
@@ -32,12 +32,10 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pandas as pd
 
-SUPPORTED, TRUNK, HEAD = 0, 1, 2
-LABEL_NAMES = {SUPPORTED: "Supported", TRUNK: "Trunk", HEAD: "Head"}
-MODES = ("union", "window", "continuation", "trajectory")
-GROUPS = ("head", "trunk", "arm", "leg")
-# Only head and trunk evidence can raise a label above Supported.
-LABEL_GROUPS = ("head", "trunk")
+from ..outcomes import CLASS_NAMES, CLASSES, GROUPS, HEAD, LABEL_GROUPS, SUPPORTED, TRUNK, outcome_of_groups
+from ..outcomes import LABEL_MODES as MODES
+
+LABEL_NAMES = dict(enumerate(CLASS_NAMES))
 IMPULSE_KEYS = ("impulse", "impact_impulse")
 
 
@@ -286,11 +284,11 @@ def _split_runs(contacts_by_traj: Mapping):
 
 def _majority(v: np.ndarray) -> np.ndarray:
     """(n_runs, n_windows) labels -> majority per window; ties: run 0's label if tied, else the highest."""
-    counts = np.stack([(v == k).sum(0) for k in (SUPPORTED, TRUNK, HEAD)], axis=1)  # (n, 3)
+    counts = np.stack([(v == k).sum(0) for k in CLASSES], axis=1)  # (n, 3)
     best = counts.max(1, keepdims=True)
     tied = counts == best
     nominal = v[0]
-    pick = np.where(tied[np.arange(v.shape[1]), nominal], nominal, 2 - np.argmax(tied[:, ::-1], axis=1))
+    pick = np.where(tied[np.arange(v.shape[1]), nominal], nominal, HEAD - np.argmax(tied[:, ::-1], axis=1))
     return pick.astype(np.int64)
 
 
@@ -310,7 +308,7 @@ def label_window(records: list[dict], start_s: float, end_s: float, t1: int, fal
                 keep.append(r)
     keep = [r for r in keep if r.get("group") in LABEL_GROUPS and float(r[impulse_key]) > th[r["group"]]]
     groups = {r["group"] for r in keep}
-    return HEAD if "head" in groups else TRUNK if "trunk" in groups else SUPPORTED
+    return outcome_of_groups(groups)
 
 
 def ideal_continuations(records: list[dict], boundary_frames, fps: float, horizon_s: float) -> list[dict]:
@@ -340,7 +338,7 @@ def _score(y_true: np.ndarray, y_pred: np.ndarray, metric: str) -> float:
         present = np.union1d(y_true, y_pred)  # classes absent from both would count as F1 = 0
         return float(f1_score(y_true, y_pred, labels=present, average="macro", zero_division=0))
     if metric == "kappa":
-        k = cohen_kappa_score(y_true, y_pred, labels=[0, 1, 2])
+        k = cohen_kappa_score(y_true, y_pred, labels=list(CLASSES))
         return float(k) if k == k else 0.0
     raise ValueError(f"unknown metric {metric!r}: accuracy, macro_f1 or kappa")
 

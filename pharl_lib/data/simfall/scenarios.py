@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...outcomes import LABEL_GROUPS
 from ...physics.contacts import ContactRecorder
 from ...physics.humanoid import (ANKLE_HEIGHT, DEFAULT_FLOOR, JOINT_NAMES, build_humanoid, compose_model_xml,
                                  load_model, site_positions)
@@ -94,7 +95,7 @@ class SimResult:
     model_xml: str
     qpos: np.ndarray                # (T_frames, nq)
     joints: np.ndarray              # float32 (T_frames, 17, 3), H36M sites
-    contacts: list                  # DESIGN §7 records, source "window"
+    contacts: list                  # docs/design.md §7 records, source "window"
     fall_interval: tuple | None     # (start_frame, end_frame) or None
     n_steps: int
     sim_seconds: float              # simulated time, s
@@ -577,7 +578,7 @@ def _fall_interval(sc, contacts, fps, T_frames):
     late = [r for r in contacts if t_on <= r["t_start"] <= t_on + 3.0]
     first = {}
     for r in late:
-        if r["group"] in ("head", "trunk"):
+        if r["group"] in LABEL_GROUPS:
             first.setdefault(r["group"], r["t_start"])
     if not first:
         limbs = [r["t_start"] for r in late if not r["body"].endswith("foot")]
