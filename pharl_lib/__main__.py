@@ -19,7 +19,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("stage", choices=STAGES)
     ap.add_argument("--profile", default=None, help="smoke | cpu | paper (PHARL_PROFILE overrides)")
     ap.add_argument("--datasets", default=None, help="comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24")
-    ap.add_argument("--method", default="pharl", help="train: method name (pharl, pharl-binary, vanilla, ...)")
+    ap.add_argument("--method", default="pharl", help="train: method name (pharl, pharl-binary, vanilla, hnm, bt, simsiam, cd, mgc, ...)")
     ap.add_argument("--seed", type=int, default=0, help="train: seed")
     ap.add_argument("--label-mode", default=None, help="train: union | window | continuation | trajectory")
     args = ap.parse_args(argv)
@@ -33,6 +33,13 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.stage == "train":   # a bad method name fails before any data stage runs
+        from .learning.train import get_method
+        try:
+            get_method(args.method)
+        except KeyError as exc:
+            print(f"error: {exc.args[0]}", file=sys.stderr)
+            return 2
     if args.stage == "benchmark":
         idx = pipeline.benchmark(cfg)
         print(idx.groupby(["dataset", "split"]).size().unstack(fill_value=0).to_string())

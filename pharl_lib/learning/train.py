@@ -6,12 +6,14 @@
 - ``run.json``: config hash, method, seed, full config, argv (written once; a later call whose config
   hash differs raises :class:`RunDirMismatch` instead of resuming);
 - ``log.jsonl``: a ``start``/``resume`` line, then one line per epoch (each loss term, validation loss
-  and terms, lr, lambda_phys, skipped anchors, time, windows/s);
+  and terms, lr, lambda_phys, skipped anchors, time, windows/s, and the collapse monitor ``z_std`` /
+  ``val_z_std``: mean per-dimension std of the normalised embedding, ``monitor.py``);
 - ``checkpoint.pt`` (every epoch: model, optimizer, bank, torch RNG state, counters, history), so a
   killed run resumes at the last finished epoch and continues identically (all randomness is derived
   per epoch from ``(seed, epoch)``);
 - ``best.pt`` (minimum validation loss) and ``final.pt``: ``{"model": state_dict, ...}`` plain data,
-  loadable with ``torch.load(..., weights_only=True)``; ``result.json``.
+  loadable with ``torch.load(..., weights_only=True)``; ``result.json`` (with ``collapse``: the
+  monitor at the selected and final epochs beside the healthy 1/sqrt(D)).
 
 Validation (split ``val``) runs every epoch in eval mode, with the bank frozen (read, never written),
 a fixed sampler order and fixed augmentation generator, and the full ``lambda_phys`` (not the warm-up
@@ -24,6 +26,10 @@ baseline with its own loss passes ``objective`` and, if it trains extra modules,
   lambda_var L_var (VICReg hinge on the pre-normalisation projections); stratified sampler.
 - ``pharl-binary``: the same with Head and Trunk grouped as one class in L_physics.
 - ``vanilla``: L_motion alone (Eq. 1: no mask), no physics, no L_var; plain sampler.
+- the other §4.3 baselines (``hnm``, ``bt``, ``simsiam``, ``cd``, ``mgc``, ``vanilla-out``) are
+  registered by ``learning/baselines`` (imported at the end of this module). ``bank=False`` methods
+  keep no memory bank; ``phase_view=True`` (SimSiam) adds a third view per anchor, a window of the same
+  trajectory and temporal-phase bucket (``phase.py``), so their objective sees 3B rows.
 
 Per step: lambda_phys ramps linearly over ``warmup_epochs`` (the log's ``lambda_phys`` is the value at
 the epoch's last step); the bank's masks are built before the batch is enqueued (after the step).
@@ -49,10 +55,12 @@ from tqdm.auto import tqdm
 
 from ..config import Config
 from ..paths import atomic_path, read_json, relpath, write_json
-from ..seeding import seed_torch, torch_generator
+from ..seeding import rng, seed_torch, torch_generator
 from .bank import MemoryBank
 from .model import PHARLEncoder
+from .monitor import DimStd, collapse_report
 from .objectives import Candidates, lambda_phys_at, pharl_objective
+from .phase import phase_buckets, phase_partners
 from .sampler import TrajectoryBatchSampler
 from .views import ViewConfig, augment, to_model_input
 
@@ -89,6 +97,15 @@ class MethodSpec:
     form: str = "sum"           # InfoNCE form: "sum" (paper) or "out" (SupCon L_out)
     objective: Callable | None = None
     build_extra: Callable | None = None
+    bank: bool = True           # reads the shared memory bank (False: no bank is kept, e.g. SimSiam)
+    phase_view: bool = False    # a third view per anchor from its temporal-phase bucket (phase.py; SimSiam)
+
+    def __post_init__(self):
+        """Incompatible options raise here (an objective with ``validate(spec)`` checks its own)."""
+        if self.form not in ("sum", "out"):
+            raise ValueError(f"method {self.name!r}: form must be 'sum' or 'out', got {self.form!r}")
+        if self.objective is not None and hasattr(self.objective, "validate"):
+            self.objective.validate(self)
 
     @property
     def uses_labels(self) -> bool:
@@ -96,11 +113,15 @@ class MethodSpec:
 
     def describe(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        for k in ("objective", "build_extra"):
-            d[k] = None if d[k] is None else getattr(d[k], "__qualname__", "custom")
+        for k in ("objective", "build_extra"):   # a callable object (a baseline) is described by its repr
+            d[k] = None if d[k] is None else getattr(d[k], "__qualname__", None) or repr(d[k])
+        for k in _LATE_FIELDS:   # fields added later enter only when set, so existing run hashes hold
+            if d[k] == _LATE_FIELDS[k]:
+                del d[k]
         return d
 
 
+_LATE_FIELDS = {"bank": True, "phase_view": False}
 METHODS: dict[str, MethodSpec] = {}
 
 
@@ -134,6 +155,7 @@ class _Data:
     window_ids: np.ndarray  # (N,) object, windows.csv window_id (for messages)
     train_rows: np.ndarray
     val_rows: np.ndarray
+    phase: np.ndarray | None = None   # (N,) temporal-phase bucket (phase_view methods only)
 
 
 def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Data:
@@ -156,7 +178,8 @@ def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Da
     train_rows, val_rows = np.flatnonzero(split == "train"), np.flatnonzero(split == "val")
     if len(train_rows) == 0:
         raise ValueError("windows has no 'train' split rows")
-    return _Data(traj.astype(np.int64), label, wid, train_rows, val_rows)
+    phase = phase_buckets(w) if spec.phase_view else None
+    return _Data(traj.astype(np.int64), label, wid, train_rows, val_rows, phase)
 
 
 def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFrame) -> str:
@@ -178,36 +201,50 @@ def _meta(rows: np.ndarray, data: _Data) -> tuple[torch.Tensor, torch.Tensor, to
             torch.from_numpy(rows.astype(np.int64)))
 
 
-def make_views(clips, rows: np.ndarray, g: torch.Generator, view_cfg: ViewConfig) -> torch.Tensor:
-    """Memmap read + two augmented views (as ``views.two_views``, stacked): (2B, F, 3, H, W)."""
+def make_views(clips, rows: np.ndarray, g: torch.Generator, view_cfg: ViewConfig,
+               third: np.ndarray | None = None) -> torch.Tensor:
+    """Memmap read + two augmented views (as ``views.two_views``, stacked): (2B, F, 3, H, W). With a
+    partner table ``third`` (N,) (:func:`phase.phase_partners`) a view of each anchor's partner window
+    is appended: (3B, F, 3, H, W)."""
     x = torch.from_numpy(np.ascontiguousarray(clips[rows]))                # (B, F, H, W, 3) uint8
-    return augment(torch.cat([x, x]), g, view_cfg)                         # (2B, F, 3, H, W): view 1 then view 2
+    xs = [x, x] if third is None else [x, x, torch.from_numpy(np.ascontiguousarray(clips[third[rows]]))]
+    return augment(torch.cat(xs), g, view_cfg)                             # (2B|3B, F, 3, H, W): view 1, view 2(, 3)
 
 
-def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetch: bool = False):
+def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetch: bool = False,
+               third: np.ndarray | None = None):
     """Yield ``(rows, views)`` per batch; with ``prefetch`` one worker thread prepares the next batch's
     views while the current step runs. The worker consumes ``g`` strictly in batch order, so the views
     are identical with and without prefetching."""
     if not prefetch:
         for rows in batches:
-            yield rows, make_views(clips, rows, g, view_cfg)
+            yield rows, make_views(clips, rows, g, view_cfg, third)
         return
     with ThreadPoolExecutor(max_workers=1) as pool:
-        fut = pool.submit(make_views, clips, batches[0], g, view_cfg) if len(batches) else None
+        fut = pool.submit(make_views, clips, batches[0], g, view_cfg, third) if len(batches) else None
         for i, rows in enumerate(batches):
             views = fut.result()
             if i + 1 < len(batches):
-                fut = pool.submit(make_views, clips, batches[i + 1], g, view_cfg)
+                fut = pool.submit(make_views, clips, batches[i + 1], g, view_cfg, third)
             yield rows, views
 
 
+def draw_third(spec: MethodSpec, data: _Data, rows: np.ndarray, seed: int, *key) -> np.ndarray | None:
+    """The phase-bucket partner table of ``rows`` for a ``phase_view`` method (None otherwise)."""
+    if not spec.phase_view:
+        return None
+    return phase_partners(rows, data.traj, data.phase, rng(seed, "phase-view", *key))
+
+
 def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, data: _Data, bank: Candidates | None,
-                  spec: MethodSpec, tcfg, lambda_phys: float, extra=None, epoch: int = 0):
-    """Encoder + objective on stacked views (2B, F, 3, H, W).
+                  spec: MethodSpec, tcfg, lambda_phys: float, extra=None, epoch: int = 0,
+                  third: np.ndarray | None = None):
+    """Encoder + objective on stacked views (2B, F, 3, H, W) (3B with a partner table ``third``).
 
     Returns ``(total, terms, stats, z, (traj, label, window))``."""
-    h, p, z = model.project(views)                                         # (2B, C), (2B, D), (2B, D)
-    traj, label, window = (torch.cat([t, t]) for t in _meta(rows, data))   # (2B,) each
+    h, p, z = model.project(views)                                         # (VB, C), (VB, D), (VB, D)
+    meta = [_meta(rows, data)] * 2 + ([] if third is None else [_meta(third[rows], data)])
+    traj, label, window = (torch.cat(t) for t in zip(*meta))               # (VB,) each, V = 2 or 3
     objective = spec.objective or _pharl
     total, terms, stats = objective(z=z, p=p, h=h, traj=traj, label=label, window=window, bank=bank, tcfg=tcfg,
                                     lambda_phys=lambda_phys, spec=spec, extra=extra, epoch=epoch)
@@ -216,10 +253,10 @@ def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, da
 
 def forward_loss(model: PHARLEncoder, clips, rows: np.ndarray, data: _Data, bank: Candidates | None,
                  g: torch.Generator, spec: MethodSpec, tcfg, lambda_phys: float, view_cfg: ViewConfig,
-                 extra=None, epoch: int = 0):
+                 extra=None, epoch: int = 0, third: np.ndarray | None = None):
     """Sample -> two views -> encoder -> objective (no prefetching). Returns as :func:`loss_on_views`."""
-    return loss_on_views(model, make_views(clips, rows, g, view_cfg), rows, data, bank, spec, tcfg, lambda_phys,
-                         extra, epoch)
+    return loss_on_views(model, make_views(clips, rows, g, view_cfg, third), rows, data, bank, spec, tcfg,
+                         lambda_phys, extra, epoch, third)
 
 
 def _check_finite(total, terms, step: int, epoch: int, rows: np.ndarray, data: _Data, where: str = "training") -> None:
@@ -251,20 +288,22 @@ def _validate(model, clips, batches, data, bank: MemoryBank, spec, cfg, seed, vi
     if extra is not None:
         extra.eval()
     g = torch_generator(seed, "val-views")   # the same views every epoch
-    sums = defaultdict(float)
+    third = draw_third(spec, data, data.val_rows, seed, "val")   # the same partners every epoch
+    sums, z_std = defaultdict(float), DimStd()
     with torch.no_grad(), bank.frozen():
         cands = bank.candidates()
         for rows in batches:
-            total, terms, stats, _, _ = forward_loss(model, clips, rows, data, cands, g, spec, cfg.train,
-                                                     cfg.train.lambda_phys, view_cfg, extra, epoch)
+            total, terms, stats, z, _ = forward_loss(model, clips, rows, data, cands, g, spec, cfg.train,
+                                                     cfg.train.lambda_phys, view_cfg, extra, epoch, third)
             _check_finite(total, terms, -1, epoch, rows, data, where="validation")
+            z_std.update(z)
             sums["val_loss"] += float(total)
             for k, v in terms.items():
                 sums[f"val_{k}"] += float(v)
     model.train(was_training)
     if extra is not None:
         extra.train(was_training)
-    return {k: v / len(batches) for k, v in sums.items()}
+    return {**{k: v / len(batches) for k, v in sums.items()}, "val_z_std": z_std.value()}
 
 
 def _model_file(model, extra=None, **info) -> dict:
@@ -318,7 +357,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
     model = PHARLEncoder(tcfg.width_mult, tcfg.embed_dim)
     extra = spec.build_extra(tcfg, model) if spec.build_extra is not None else None
     opt = make_optimizer(model, tcfg, extra)
-    bank = MemoryBank(tcfg.bank_size, tcfg.embed_dim)
+    bank = MemoryBank(tcfg.bank_size if spec.bank else 0, tcfg.embed_dim)
     st = {"epoch": 0, "step": 0, "best_val": math.inf, "best_epoch": -1, "history": []}
     if ckpt_path.exists():
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
@@ -350,19 +389,21 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
         for epoch in range(st["epoch"], tcfg.epochs):
             t0 = time.perf_counter()
             g = torch_generator(seed, "views", epoch)
-            sums, counts, n_win = defaultdict(float), defaultdict(int), 0
+            sums, counts, n_win, z_std = defaultdict(float), defaultdict(int), 0, DimStd()
             lam = 0.0
-            for rows, views in iter_views(train_s.batches(epoch), clips, g, view_cfg, prefetch):
+            third = draw_third(spec, data, data.train_rows, seed, "train", epoch)
+            for rows, views in iter_views(train_s.batches(epoch), clips, g, view_cfg, prefetch, third):
                 step = st["step"]
                 lam = lambda_phys_at(step, steps_per_epoch, tcfg.lambda_phys, tcfg.warmup_epochs)
                 cands = bank.candidates()
                 total, terms, stats, z, (traj, label, window) = loss_on_views(
-                    model, views, rows, data, cands, spec, tcfg, lam, extra, epoch)
+                    model, views, rows, data, cands, spec, tcfg, lam, extra, epoch, third)
                 _check_finite(total, terms, step, epoch, rows, data)
                 opt.zero_grad(set_to_none=True)
                 total.backward()
                 opt.step()
                 bank.enqueue(z.detach(), traj, label, window)   # after the masks and the step
+                z_std.update(z)
                 st["step"] += 1
                 n_win += len(rows)
                 sums["loss"] += float(total.detach())
@@ -374,9 +415,10 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
                 bar.set_postfix(loss=f"{float(total.detach()):.3f}", refresh=False)
             n_b = max(1, steps_per_epoch)
             rec = {"epoch": epoch, "step": st["step"], **{k: v / n_b for k, v in sums.items()}, **dict(counts),
-                   "lr": opt.param_groups[0]["lr"], "lambda_phys": lam, "bank_fill": len(bank)}
+                   "lr": opt.param_groups[0]["lr"], "lambda_phys": lam, "bank_fill": len(bank),
+                   "z_std": z_std.value()}   # collapse monitor (monitor.py)
             val = _validate(model, clips, val_batches, data, bank, spec, cfg, seed, view_cfg, epoch, extra)
-            rec.update(val if val else {"val_loss": rec["loss"], "val_source": "train"})
+            rec.update(val if val else {"val_loss": rec["loss"], "val_source": "train", "val_z_std": rec["z_std"]})
             rec["time_s"] = time.perf_counter() - t0
             rec["windows_per_s"] = n_win / max(rec["time_s"], 1e-9)
             st["history"].append(rec)
@@ -384,7 +426,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
             if rec["val_loss"] < st["best_val"]:
                 st["best_val"], st["best_epoch"] = float(rec["val_loss"]), epoch
                 _save(_model_file(model, extra, epoch=epoch, val_loss=float(rec["val_loss"]), config_hash=chash,
-                                  method=method, seed=int(seed)), run_dir / "best.pt")
+                                  method=method, seed=int(seed), val_z_std=rec["val_z_std"]), run_dir / "best.pt")
             _save({"model": model.state_dict(), "extra": {} if extra is None else extra.state_dict(),
                    "optimizer": opt.state_dict(), "bank": bank.state_dict(),
                    "torch_rng": torch.get_rng_state(), "config_hash": chash, **st}, ckpt_path)
@@ -403,7 +445,8 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
     result = {"status": "done", "method": method, "seed": int(seed), "config_hash": chash,
               "run_dir": relpath(run_dir), "epochs": tcfg.epochs, "best_epoch": st["best_epoch"],
               "best_val_loss": st["best_val"], "final_val_loss": float(last["val_loss"]), "history": st["history"],
-              "best": "best.pt", "final": "final.pt"}   # checkpoint files inside run_dir
+              "best": "best.pt", "final": "final.pt",   # checkpoint files inside run_dir
+              "collapse": collapse_report(st["history"], st["best_epoch"], tcfg.embed_dim)}
     write_json(result_path, result)
     return result
 
