@@ -473,3 +473,6 @@ def embed(model: PHARLEncoder, clips, batch_size: int = 64) -> np.ndarray:
     if not out:
         return np.zeros((0, model.embed_dim), np.float32)
     return np.concatenate(out).astype(np.float32, copy=False)
+
+
+from . import baselines  # noqa: E402,F401  (registers the §4.3 baselines; needs MethodSpec above)
