@@ -1,4 +1,7 @@
-"""§4.3 baseline losses against plainly written loop references, and their invariants."""
+"""§4.3 baseline losses against plainly written loop references, and their invariants.
+
+No library oracle: lightly (BarlowTwinsLoss, NegativeCosineSimilarity) cannot be installed beside
+environment.lock without pulling torchvision and a second torch build, so the references are loops."""
 import math
 
 import pandas as pd

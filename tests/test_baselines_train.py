@@ -165,3 +165,18 @@ def test_dim_std_is_the_pooled_per_dimension_std():
     collapsed.update(torch.ones(10, 4))
     assert collapsed.value() == pytest.approx(0.0, abs=1e-9)
     assert DimStd().value() is None
+
+
+@pytest.mark.parametrize("method", ["hnm", "simsiam"])
+def test_random_baselines_resume_identically(tmp_path, method):
+    """HNM's mixing draws (global torch RNG) and SimSiam's phase partners (per-epoch seed) survive a kill."""
+    cfg = _cfg(epochs=2)
+    clips, windows = _data()
+    full = train_run(cfg, clips, windows, method, 0, tmp_path / "full", progress=False)
+    train_run(cfg, clips, windows, method, 0, tmp_path / "res", stop_after_epoch=1, progress=False)
+    resumed = train_run(cfg, clips, windows, method, 0, tmp_path / "res", progress=False)
+    drop = {"time_s", "windows_per_s"}
+    strip = lambda res: [{k: v for k, v in r.items() if k not in drop} for r in res["history"]]
+    assert strip(full) == strip(resumed)
+    if method == "hnm":
+        assert [r["mixing"] for r in full["history"]] == [0, full["history"][1]["step"] - full["history"][0]["step"]]

@@ -84,7 +84,10 @@ class MethodSpec:
     ``tcfg``, ``lambda_phys``, ``spec``, ``extra`` and ``epoch`` (accept ``**_`` for forward
     compatibility), and returns ``(total, terms: dict[str, Tensor], stats: dict[str, int])``.
     ``build_extra(tcfg, model) -> nn.Module`` (optional) builds extra trained modules (e.g. a SimSiam
-    predictor): optimised with the encoder, saved as ``extra`` in every checkpoint.
+    predictor): optimised with the encoder, saved as ``extra`` in every checkpoint. With
+    ``phase_view`` the rows are 3B (view 1, view 2, the phase-bucket partner's view); with
+    ``bank=False`` the bank has no slots. An ``objective`` with a ``validate(spec)`` method is asked to
+    refuse incompatible options when the spec is built (``baselines.common.Baseline.validate``).
     """
 
     name: str
