@@ -30,7 +30,8 @@ class DimStd:
     def update(self, z: torch.Tensor) -> None:
         z = z.detach().double()                                            # (M, D)
         if self.s1 is None:
-            self.s1, self.s2 = torch.zeros(z.shape[1], dtype=torch.float64), torch.zeros(z.shape[1], dtype=torch.float64)
+            self.s1 = torch.zeros(z.shape[1], dtype=torch.float64, device=z.device)
+            self.s2 = torch.zeros_like(self.s1)
         self.s1 += z.sum(0)
         self.s2 += (z * z).sum(0)
         self.n += z.shape[0]

@@ -45,9 +45,9 @@ def feature_nce(fa: torch.Tensor, fb: torch.Tensor, tau_f: float) -> torch.Tenso
     """NT-Xent over head vectors. ``fa``, ``fb`` (B, K): head k of A <-> head k of B; mean over 2K rows."""
     k = fa.shape[1]
     x = F.normalize(torch.cat([fa.T, fb.T], 0), dim=1)                     # (2K, B) head vectors
-    self_mask = torch.eye(2 * k, dtype=torch.bool)
+    self_mask = torch.eye(2 * k, dtype=torch.bool, device=fa.device)
     logits = (x @ x.T / tau_f).masked_fill(self_mask, float("-inf"))       # (2K, 2K), self removed
-    target = torch.cat([torch.arange(k, 2 * k), torch.arange(0, k)])       # (2K,) the same head, other view
+    target = torch.cat([torch.arange(k, 2 * k), torch.arange(0, k)]).to(fa.device)   # (2K,) same head, other view
     return F.cross_entropy(logits, target)
 
 

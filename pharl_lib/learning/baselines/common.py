@@ -63,18 +63,19 @@ def trajectory_partner(traj: torch.Tensor, window: torch.Tensor) -> torch.Tensor
     partner (its A/B pair is then two augmentations of the same window). The pairing depends only on
     the codes, so permuting the batch permutes the pairs with it.
     """
-    b = traj.shape[0]
+    b, dev = traj.shape[0], traj.device
     order = torch.argsort(traj * (int(window.max()) + 1 if b else 1) + window)   # (B,) sorted by (traj, window)
     t_sorted = traj[order]
-    nxt = torch.roll(torch.arange(b), -1)                                  # (B,) position of the next row
+    pos = torch.arange(b, device=dev)
+    nxt = torch.roll(pos, -1)                                  # (B,) position of the next row
     # position of the first row of each row's trajectory group, for the cyclic wrap
-    is_start = torch.ones(b, dtype=torch.bool)
+    is_start = torch.ones(b, dtype=torch.bool, device=dev)
     is_start[1:] = t_sorted[1:] != t_sorted[:-1]
-    start_pos = torch.cummax(torch.where(is_start, torch.arange(b), torch.zeros(b, dtype=torch.long)), 0).values
-    is_end = torch.ones(b, dtype=torch.bool)
+    start_pos = torch.cummax(torch.where(is_start, pos, torch.zeros_like(pos)), 0).values
+    is_end = torch.ones(b, dtype=torch.bool, device=dev)
     is_end[:-1] = t_sorted[1:] != t_sorted[:-1]
     partner_pos = torch.where(is_end, start_pos, nxt)                      # (B,) in sorted positions
-    partner = torch.empty(b, dtype=torch.long)
+    partner = torch.empty(b, dtype=torch.long, device=dev)
     partner[order] = order[partner_pos]
     return partner
 

@@ -71,7 +71,7 @@ def mix_hard_negatives(q: torch.Tensor, cols: torch.Tensor, sim: torch.Tensor, n
     hard_idx = score.topk(n, dim=1).indices                                # (M, n) hardest first
     n_valid = neg.sum(1).clamp(max=n)                                      # (M,)
     hard = cols.detach()[hard_idx]                                         # (M, n, D)
-    r = torch.rand(m, 3 * s + 2 * s_prime, generator=g)                    # (M, 3s + 2s')
+    r = torch.rand(m, 3 * s + 2 * s_prime, generator=g).to(sim.device)     # (M, 3s + 2s'), drawn on the CPU
     nv = n_valid.view(m, 1).float()
     pair_i = (r[:, :s] * nv).long().clamp(max=n - 1)                       # (M, s) in [0, n_valid)
     pair_j = (r[:, s:2 * s] * (nv - 1).clamp(min=0)).long()                # (M, s) in [0, n_valid - 1)

@@ -53,7 +53,7 @@ def local_global_loss(q: torch.Tensor, z: torch.Tensor, traj, label, window, ban
     cols = candidate_embeddings(z, bank)                                   # (N, D) detached
     b_traj = traj if bank is None else torch.cat([traj, bank.traj])        # (N,)
     b_window = window if bank is None else torch.cat([window, bank.window])
-    c_valid = torch.ones(cols.shape[0], dtype=torch.bool)
+    c_valid = torch.ones(cols.shape[0], dtype=torch.bool, device=cols.device)
     if bank is not None:
         c_valid[m:] = bank.valid
     # own global: same-trajectory candidates other than the anchor's own window (other view, stale copies)
@@ -65,7 +65,8 @@ def local_global_loss(q: torch.Tensor, z: torch.Tensor, traj, label, window, ban
     g_own = F.normalize(own.float() @ cols, dim=1)                         # (M, D)
     # every trajectory's global from all its valid candidates
     codes, inv = torch.unique(b_traj[c_valid], return_inverse=True)        # (U,), (N_valid,)
-    g_all = F.normalize(torch.zeros(len(codes), cols.shape[1]).index_add_(0, inv, cols[c_valid]), dim=1)  # (U, D)
+    sums = torch.zeros(len(codes), cols.shape[1], dtype=cols.dtype, device=cols.device)
+    g_all = F.normalize(sums.index_add_(0, inv, cols[c_valid]), dim=1)    # (U, D) one global per trajectory
     other = codes.view(1, -1) != traj.view(m, 1)                           # (M, U)
     l_own = (q * g_own).sum(1, keepdim=True) / tau                         # (M, 1)
     l_other = (q @ g_all.T / tau).masked_fill(~other, NEG_INF)             # (M, U)

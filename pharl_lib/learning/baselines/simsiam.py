@@ -46,7 +46,7 @@ def simsiam_loss(p: torch.Tensor, q: torch.Tensor, n_views: int) -> torch.Tensor
     pv = F.normalize(p.detach(), dim=1).view(v, -1, p.shape[1])            # (V, B, D) stop-gradient targets
     qv = F.normalize(q, dim=1).view(v, -1, q.shape[1])                     # (V, B, D)
     cos = torch.einsum("abd,cbd->acb", qv, pv).mean(2)                     # (V, V) mean cos(q_a, p_c)
-    off = ~torch.eye(v, dtype=torch.bool)
+    off = ~torch.eye(v, dtype=torch.bool, device=p.device)
     return -cos[off].mean()
 
 
