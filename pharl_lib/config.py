@@ -130,6 +130,7 @@ class TrainConfig:
     bank_size: int = 1024
     label_mode: str = "union"
     var_on: str = "p"            # where L_var acts: "p" pre-normalisation projections, "z" sqrt(D) * z
+    augment: str = "default"     # view augmentation preset (learning.views.VIEW_PRESETS)
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     num_threads: int = 2
 
@@ -285,6 +286,7 @@ def validate(cfg: Config) -> Config:
     _check(t.label_mode in TRAIN_LABEL_COLUMNS, "train.label_mode",
            f"{t.label_mode!r} is not one of {TRAIN_LABEL_COLUMNS}")
     _check(t.var_on in ("p", "z"), "train.var_on", f"{t.var_on!r} is not 'p' or 'z'")
+    _check(t.augment in ("default", "strong"), "train.augment", f"{t.augment!r} is not 'default' or 'strong'")
     _check(len(t.seeds) >= 1, "train.seeds", "at least one seed")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
     return cfg

@@ -414,10 +414,11 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     return out
 
 
-def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = True) -> dict:
+def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = True, evaluate: bool = True) -> dict:
     """Train one method and seed (cached), then embed and evaluate it (cached by :func:`eval_key`).
 
     Writes ``metrics.json`` into the run folder and returns it: per checkpoint, per target, per split.
+    ``evaluate=False`` only trains and returns the trainer's result.
     """
     from .learning.train import get_method, train_run
 
@@ -436,8 +437,13 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
         if stored.get("eval_key") == key:
             return stored
     t0 = time.time()
-    result = train_run(cfg, clip_arr, lab, method, seed, rdir, progress=progress)
+    from .learning.views import VIEW_PRESETS
+
+    result = train_run(cfg, clip_arr, lab, method, seed, rdir, progress=progress,
+                       view_cfg=VIEW_PRESETS[cfg.train.augment])
     t_train = time.time() - t0
+    if not evaluate:
+        return result
     _, wlab, wclips = world(cfg, progress)
     metrics = {"method": method, "seed": seed, "label_mode": spec.label_column(cfg.train),
                "reference": spec.reference, "train": result, "provenance": provenance(cfg)}

@@ -129,9 +129,11 @@ def crop_resize(frame: np.ndarray, box: np.ndarray, size: tuple[int, int]) -> np
     x0, y0, x1, y1 = (float(v) for v in box)
     sx, sy = out_w / (x1 - x0), out_h / (y1 - y0)
     src = frame
-    if sx < 0.5 or sy < 0.5:                     # shrink by a box filter first so the warp does not alias
-        k = max(1, int(round(1 / min(sx, sy))))
-        src = cv2.blur(frame, (k, k))
+    s = min(sx, sy)
+    if s < 0.5:                                  # bilinear averages 2 px; a centred box filter covers the rest
+        k = (max(1, int(1 / s) - 1)) | 1         # odd, so the filter does not shift the image
+        if k > 1:
+            src = cv2.blur(frame, (k, k))
     M = np.array([[sx, 0.0, -x0 * sx + 0.5 * sx - 0.5], [0.0, sy, -y0 * sy + 0.5 * sy - 0.5]])
     return cv2.warpAffine(src, M, (out_w, out_h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 

@@ -39,6 +39,14 @@ class ViewConfig:
     temporal_jitter: int = 1             # max frame shift (each way), edges clamped
 
 
+# ``train.augment`` presets. "strong" widens colour and crop variety, so that two views of a window
+# share less of the trajectory's appearance (room colours, lighting) and more of the body's motion.
+VIEW_PRESETS = {
+    "default": ViewConfig(),
+    "strong": ViewConfig(crop_scale=(0.25, 1.0), brightness=0.8, contrast=0.8, saturation=0.8, p_gray=0.5),
+}
+
+
 def _as_tensor(clips) -> torch.Tensor:
     if isinstance(clips, np.ndarray):
         arr = np.ascontiguousarray(clips)

@@ -1,0 +1,114 @@
+"""The lever study: what makes the representation carry physics rather than trajectory identity.
+
+Each lever changes one thing against a common starting point and trains PHARL (and, for the input
+levers, motion-only ``vanilla``) for seed 0. Every variant is scored on the *selection world*: a SimFall
+draw with its own generator seed (:data:`SELECTION_WORLD_SEED`), used only to choose settings, never for
+the numbers the artifact reports (those come from the evaluation world, ``world.seed``). Measured per
+variant: Spearman rho and POA against the pipeline's ``union`` labels and rho against the generator's
+``gt_union``, the contact and fall probes, the share of windows whose nearest neighbour is in their own
+trajectory, the class means along the severity axis, and the training cost.
+
+``python -m pharl_lib.studies.levers`` runs the variants that are missing (cached like every run) and
+writes ``figures/03_lever_study.{csv,md,tex}``; notebook 03 shows the table.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+
+import pandas as pd
+
+from .. import pipeline
+from ..config import load_config
+
+SELECTION_WORLD_SEED = 2000
+
+
+def _deep_merge(a: dict, b: dict) -> dict:
+    out = copy.deepcopy(a)
+    for k, v in b.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+CROP = {"clips": {"crop": "person"}}
+
+# (variant, lever, overrides on the `cpu` profile of the landed artifact, methods)
+LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
+    ("full frame 64x48", "input", {}, ("pharl", "vanilla")),
+    ("person crop 64x48", "input", CROP, ("pharl", "vanilla")),
+    ("person crop, L_var on sqrt(D) z", "variance term", _deep_merge(CROP, {"train": {"var_on": "z"}}), ("pharl",)),
+    ("person crop 96x72", "clip resolution", _deep_merge(CROP, {"clips": {"width": 96, "height": 72}}), ("pharl",)),
+    ("person crop, 4 frames per window", "frames per window", _deep_merge(CROP, {"windows": {"fps": 4.0}}),
+     ("pharl",)),
+    ("person crop, 20 epochs", "epochs", _deep_merge(CROP, {"train": {"epochs": 20, "warmup_epochs": 4}}),
+     ("pharl",)),
+    ("person crop, 2x training trajectories", "training trajectories",
+     _deep_merge(CROP, {"simfall": {"counts": {"caucafall": [26, 26], "gmdcsa24": [40, 40], "le2i": [64, 32],
+                                               "urfd": [32, 20]}}}), ("pharl",)),
+    ("person crop, strong colour/crop augmentation", "appearance variety",
+     _deep_merge(CROP, {"train": {"augment": "strong"}}), ("pharl",)),
+]
+
+
+def variant_config(overrides: dict):
+    """The `cpu` profile with ``overrides``, scored on the selection world (same size as the training world)."""
+    base = load_config("cpu")
+    world = {"world": {"seed": SELECTION_WORLD_SEED, "counts": copy.deepcopy(base.simfall.counts)}}
+    return load_config("cpu", _deep_merge(world, overrides))
+
+
+def _row(variant: str, lever: str, method: str, m: dict) -> dict:
+    best = m["best"]
+    u, g = best["union"]["world"], best.get("gt_union", {}).get("world", {})
+    cm = u["category_means"]
+    means = [cm.get(c, {}).get("mean", float("nan")) for c in ("Supported", "Trunk", "Head")]
+    hist = m["train"].get("history", [])
+    return {
+        "lever": lever, "variant": variant, "method": method,
+        "spearman_rho": u["metrics"]["spearman_rho"], "spearman_rho_lo": u["ci"]["spearman_rho"]["lo"],
+        "spearman_rho_hi": u["ci"]["spearman_rho"]["hi"], "poa_macro": u["metrics"]["poa_macro"],
+        "rho_gt": g.get("metrics", {}).get("spearman_rho", float("nan")),
+        "contact_auc": u["metrics"]["contact_auc"], "fall_auc": u["metrics"]["fall_auc"],
+        "same_traj_nn": best["same_trajectory_nn"]["world"],
+        "mean_S": means[0], "mean_T": means[1], "mean_H": means[2],
+        "ordered": bool(means[0] < means[1] < means[2]),
+        "train_s": m["seconds"]["train"] if isinstance(m.get("seconds"), dict) else float("nan"),
+        "windows_per_s": (sum(h["windows_per_s"] for h in hist) / len(hist)) if hist else float("nan"),
+    }
+
+
+def run_levers(progress: bool = False, only: str | None = None) -> pd.DataFrame:
+    """Train and score every variant (cached); one row per (variant, method)."""
+    rows = []
+    for variant, lever, overrides, methods in LEVERS:
+        if only and only not in variant:
+            continue
+        cfg = variant_config(overrides)
+        for method in methods:
+            t0 = time.time()
+            m = pipeline.train(cfg, method, 0, progress=progress)
+            rows.append(_row(variant, lever, method, m))
+            print(f"{variant:45s} {method:8s} rho {rows[-1]['spearman_rho']:+.3f} POA {rows[-1]['poa_macro']:.3f} "
+                  f"nn {rows[-1]['same_traj_nn']:.2f} ({time.time() - t0:.0f} s)", flush=True)
+    return pd.DataFrame(rows)
+
+
+def main(argv=None) -> int:
+    from ..evaluation.tables import write_table
+
+    ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.levers", description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=None, help="run only variants whose name contains this text")
+    ap.add_argument("--no-table", action="store_true", help="do not write figures/03_lever_study.*")
+    args = ap.parse_args(argv)
+    df = run_levers(only=args.only)
+    if not args.no_table and args.only is None:
+        write_table(df, "03_lever_study", best={"spearman_rho": "max", "poa_macro": "max", "rho_gt": "max", "same_traj_nn": "min"}, digits=3,
+                    groups=None)
+    print(df.round(3).to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
