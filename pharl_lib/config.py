@@ -34,7 +34,7 @@ TRAIN_LABEL_COLUMNS = LABEL_MODES + tuple(f"gt_{m}" for m in LABEL_MODES)
 CLIP_CROPS = ("full", "person")
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
-_NOT_HASHED = frozenset({"workers"})
+_NOT_HASHED = frozenset({"workers", "num_threads"})
 
 
 class ConfigError(ValueError):

@@ -56,6 +56,18 @@ def benchmark_key(cfg: Config, index: pd.DataFrame) -> str:
                                                         index=False).sum().item())
 
 
+def video_key(cfg: Config) -> dict:
+    """What the video files depend on beyond the index: SimFall's generator settings (its render width
+    changes every frame but no index column) and the real datasets' roots."""
+    d = cfg.to_dict()
+    sim = {k: v for k, v in d["simfall"].items() if k != "workers"} if "simfall" in cfg.data.datasets else None
+    return {"simfall": sim, "roots": {k: v for k, v in sorted(cfg.data.roots.items()) if k in cfg.data.datasets}}
+
+
+def clips_key(cfg: Config, index: pd.DataFrame) -> str:
+    return _key(benchmark_key(cfg, index), video_key(cfg), cfg.section_hash("windows", "clips"))
+
+
 def windows(cfg: Config, index: pd.DataFrame | None = None) -> pd.DataFrame:
     """Fixed-length overlapping windows of every trajectory (docs/design.md §8 base columns)."""
     from .data.windows import make_windows
@@ -229,6 +241,10 @@ def simfall_ground_truth(cfg: Config, index: pd.DataFrame, traj_ids=None) -> dic
     return out
 
 
+def labels_key(contacts_folder: Path) -> str:
+    return _key(Path(contacts_folder).name)
+
+
 def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True) -> pd.DataFrame:
     """``windows.csv`` with every label mode (docs/design.md §8), and ``gt_<mode>`` for SimFall windows."""
     from .physics.labels import window_labels
@@ -236,7 +252,7 @@ def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True
     index = benchmark(cfg, progress) if index is None else index
     win = windows(cfg, index)
     cdir = contacts(cfg, index, win, progress)
-    out_dir = paths.stage_dir("labels", _key(cdir.name))
+    out_dir = paths.stage_dir("labels", labels_key(cdir))
     dst = out_dir / "windows.csv"
     if dst.exists():
         return read_windows(dst)
@@ -267,7 +283,7 @@ def clips(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame | No
 
     index = benchmark(cfg) if index is None else index
     win = windows(cfg, index) if win is None else win
-    out_dir = paths.stage_dir("clips", _key(benchmark_key(cfg, index), cfg.section_hash("windows", "clips")))
+    out_dir = paths.stage_dir("clips", clips_key(cfg, index))
     path = build_clip_cache(win, index, cfg, out_dir, video_path_fn(cfg))
     return load_clips(path)
 
@@ -294,9 +310,11 @@ def world_config(cfg: Config) -> Config:
 
 def world_settings(cfg: Config | dict) -> dict:
     """What an evaluation world's windows and labels depend on besides its own seed and counts."""
+    from .config import _NOT_HASHED
+
     d = cfg if isinstance(cfg, dict) else cfg.to_dict()
-    out = {k: d[k] for k in WORLD_SHARED}
-    out["simfall"] = {k: v for k, v in d["simfall"].items() if k not in _WORLD_SIMFALL_OWN}
+    out = {k: {f: v for f, v in d[k].items() if f not in _NOT_HASHED} for k in WORLD_SHARED}
+    out["simfall"] = {k: v for k, v in d["simfall"].items() if k not in _WORLD_SIMFALL_OWN + tuple(_NOT_HASHED)}
     return out
 
 
@@ -345,12 +363,30 @@ def run_dir(cfg: Config, method: str, seed: int, label_mode: str | None = None) 
     return paths.artifacts_root() / "runs" / key / method / str(seed)
 
 
+def eval_settings_key(cfg: Config) -> str:
+    """The evaluation settings, targets, splits and evaluation world a run's metrics depend on."""
+    return _key("eval", cfg.section_hash("evaluation"), EVAL_TARGETS, EVAL_SPLITS, world_key(cfg))
+
+
 def eval_key(cfg: Config, lab: pd.DataFrame) -> str:
-    """What a run's metrics depend on besides its weights: the evaluation settings, the targets, the
-    labelled windows and the evaluation world. A change re-evaluates; it never retrains."""
+    """What a run's metrics depend on besides its weights: :func:`eval_settings_key` and the labelled
+    windows. A change re-evaluates; it never retrains."""
     sig = pd.util.hash_pandas_object(lab[["window_id", "split"] + [c for c in EVAL_TARGETS if c in lab]],
                                      index=False).sum().item()
-    return _key("eval", cfg.section_hash("evaluation"), EVAL_TARGETS, EVAL_SPLITS, sig, world_key(cfg))
+    return _key(eval_settings_key(cfg), sig)
+
+
+def stage_keys(cfg: Config, index: pd.DataFrame) -> dict:
+    """Every stage's cache key for ``cfg`` on the trajectory ``index``, computed without building anything.
+
+    The reproducibility contract: a stage's key changes exactly when a setting it reads changes
+    (``tests/test_pipeline.py``); worker counts change none.
+    """
+    cdir = contacts_dir(cfg, index)
+    return {"simfall": cfg.section_hash("simfall"), "benchmark": benchmark_key(cfg, index),
+            "motion": motion_dir(cfg, index).name, "contacts": cdir.name, "labels": labels_key(cdir),
+            "clips": clips_key(cfg, index), "train": run_dir(cfg, "pharl", 0).parent.parent.name,
+            "evaluation": eval_settings_key(cfg)}
 
 
 def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.DataFrame, wclips,

@@ -76,6 +76,7 @@ def _row(variant: str, lever: str, method: str, m: dict) -> dict:
         "ordered": bool(means[0] < means[1] < means[2]),
         "train_s": m["seconds"]["train"] if isinstance(m.get("seconds"), dict) else float("nan"),
         "windows_per_s": (sum(h["windows_per_s"] for h in hist) / len(hist)) if hist else float("nan"),
+        "var_hinge_last": hist[-1].get("var", float("nan")) if hist else float("nan"),
     }
 
 

@@ -1,0 +1,69 @@
+"""The stage keys are the reproducibility contract: each changes exactly when a setting it reads does."""
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from pharl_lib import pipeline
+from pharl_lib.config import load_config
+
+ALL = {"simfall", "benchmark", "motion", "contacts", "labels", "clips", "train", "evaluation"}
+INDEX = pd.DataFrame({"traj_id": ["a", "b", "c"], "split": ["train", "val", "test"], "n_frames": [90, 120, 60]})
+
+# (section, field, new value) -> the stages whose key must change (and no other)
+CHANGES = [
+    ("simfall", "width", 96, {"simfall", "clips", "train", "evaluation"}),
+    ("simfall", "duration_s", 5.0, {"simfall", "clips", "train", "evaluation"}),
+    ("motion", "noise_level", 0.5, {"motion", "contacts", "labels", "train", "evaluation"}),
+    ("physics", "friction", 0.8, {"contacts", "labels", "train", "evaluation"}),
+    ("physics", "impulse_threshold", 5.0, {"contacts", "labels", "train", "evaluation"}),
+    ("windows", "stride_s", 0.25, {"contacts", "labels", "clips", "train", "evaluation"}),
+    ("windows", "fps", 2.0, {"clips", "train", "evaluation"}),          # samples clip frames only
+    ("clips", "width", 96, {"clips", "train", "evaluation"}),
+    ("clips", "crop", "person", {"clips", "train", "evaluation"}),
+    ("train", "epochs", 3, {"train"}),
+    ("train", "var_on", "z", {"train"}),
+    ("evaluation", "bootstrap", 10, {"evaluation"}),
+    ("evaluation", "knn_k", 5, {"evaluation"}),
+    ("world", "seed", 7, {"evaluation"}),
+]
+
+
+def _keys(overrides=None, index=INDEX):
+    return pipeline.stage_keys(load_config("smoke", overrides), index)
+
+
+@pytest.mark.parametrize("section,field,value,expected", CHANGES, ids=[f"{c[0]}.{c[1]}" for c in CHANGES])
+def test_a_change_reruns_exactly_the_stages_that_read_it(section, field, value, expected):
+    base, changed = _keys(), _keys({section: {field: value}})
+    assert {k for k in ALL if base[k] != changed[k]} == expected
+
+
+def test_worker_counts_change_no_key():
+    assert _keys() == _keys({"simfall": {"workers": 1}, "physics": {"workers": 1}, "train": {"num_threads": 1}})
+
+
+def test_another_index_changes_every_stage_built_on_it():
+    other = INDEX.assign(n_frames=[90, 121, 60])
+    base, changed = _keys(), _keys(index=other)
+    assert {k for k in ALL if base[k] != changed[k]} == {"benchmark", "motion", "contacts", "labels", "clips"}
+
+
+def test_two_builds_give_identical_keys():
+    code = ("import json, pandas as pd; from pharl_lib import pipeline; from pharl_lib.config import load_config;"
+            f"idx = pd.DataFrame({INDEX.to_dict('list')!r});"
+            "print(json.dumps(pipeline.stage_keys(load_config('smoke'), idx)))")
+    outs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env={"PYTHONHASHSEED": str(h), "PATH": ""}).stdout for h in (1, 2)]
+    assert json.loads(outs[0]) == json.loads(outs[1]) == _keys()
+
+
+def test_a_run_is_refused_on_a_world_built_with_other_settings():
+    cfg = load_config("smoke")
+    pipeline.check_world(cfg, pipeline.world_config(cfg))                   # its own world: fine
+    other = load_config("smoke", {"physics": {"friction": 0.5}})
+    with pytest.raises(pipeline.WorldMismatch, match=r"physics\.friction") as e:
+        pipeline.check_world(cfg, pipeline.world_config(other))
+    assert "settings" in str(e.value) and str(e.value).count("settings") >= 2   # both configurations named
