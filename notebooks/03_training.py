@@ -7,127 +7,216 @@
 # ---
 
 # %% [markdown]
-# # 03 · Training PHARL and the evaluation suite
+# # 03 · Training PHARL, and evidence that can decide
 #
-# This notebook trains the PHARL encoder (paper §3.3, Eq. 3-7: the masked trajectory loss, the
-# exact-class physics loss and the variance term) on the benchmark's windows, and judges it only post
-# hoc with the seven metrics of §4.2. Beside it, the same encoder trained with $\mathcal{L}_{motion}$
-# alone (`vanilla`: no mask, no physics term, plain sampler), the paper's physics-free baseline with the
-# same architecture. Runs are cached under `artifacts/runs/`, so re-running the notebook only re-reads them.
+# This notebook trains the PHARL encoder (paper §3.3, Eq. 3-7) and the same encoder with
+# $\mathcal{L}_{motion}$ alone (`vanilla`, the paper's physics-free baseline), and scores both only post
+# hoc with the seven metrics of §4.2. Three reference rows bound the scale: `random` (the untrained
+# encoder), `supervised` (cross-entropy on the physics labels) and `pharl-gt` (PHARL on SimFall's
+# ground-truth labels).
+#
+# Every run is scored against one fixed target, the pipeline's `union` labels (and, on SimFall, the
+# generator's `gt_union`), on two test sets: the in-split test trajectories, and an **evaluation world**,
+# a second, larger SimFall draw with its own generator seed, rooms, camera mounts and actors that no
+# training or setting choice ever saw. Methods are compared by a bootstrap over trajectories of their
+# paired difference on the same windows. Runs are cached under `artifacts/runs/`.
 
 # %% tags=["parameters"]
 profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
 datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
-methods = "pharl,vanilla"   # methods to train and compare
+methods = "pharl,vanilla"                     # the compared methods
+references = "random,supervised,pharl-gt"     # reference rows, kept apart in every table
 
 # %%
 import pandas as pd
 from IPython.display import Markdown, display
 
-from pharl_lib import load_config, pipeline
+from pharl_lib import load_config, pipeline, paths
 from pharl_lib.provenance import run_note
 
 cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
 run_note(cfg);
 from pharl_lib.evaluation import plots, tables
-from pharl_lib.evaluation.metrics import METRICS, METRIC_LABELS
+from pharl_lib.evaluation.compare import paired_difference
+from pharl_lib.evaluation.metrics import METRICS, probe_sensitivity
 from pharl_lib.outcomes import CLASS_NAMES
 
 method_list = [m for m in methods.split(",") if m]
+ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
 seeds = list(cfg.train.seeds)
-mode = cfg.train.label_mode
+n_boot = cfg.evaluation.bootstrap
 
 # %% [markdown]
-# ## Training data: windows and their physics labels
+# ## Two test sets
 #
-# The encoder sees only RGB clips; the physics labels (mode `union`, paper §3.4) shape which windows are
-# positives and which negatives are masked. Counts of windows per split and class:
+# The training world's windows (with its in-split test trajectories) and the evaluation world, labelled
+# by the same pipeline. Windows per split and `union` class:
 
 # %%
 lab = pipeline.labels(cfg)
-pd.crosstab(lab["split"], lab[mode].map(dict(enumerate(CLASS_NAMES)))).reindex(["train", "val", "test"])
+wcfg, wlab, _ = pipeline.world(cfg)
+both = pd.concat([lab, wlab])
+counts = pd.crosstab(both["split"], both["union"].map(dict(enumerate(CLASS_NAMES)))).reindex(["train", "val", "test", "world"])
+counts.insert(0, "trajectories", both.groupby("split").traj_id.nunique().reindex(counts.index))
+counts
 
 # %% [markdown]
-# ## Train
+# ## The input: person-centred clips from the video alone
 #
-# One run per method and seed (AdamW at 1e-4, the profile's epochs; best checkpoint by validation loss
-# and the final one are both kept).
+# In a full 64×48 frame the person is 10-20 px tall, and 99 % of windows had their nearest neighbour in
+# their own trajectory: the encoder learned rooms and cameras. With `clips.crop = "person"` every window
+# is cut around the person, found by background subtraction (all four public datasets film with static
+# cameras; `pharl_lib/data/person_box.py`), so the same preprocessing runs on real videos. Below: how
+# well that track matches SimFall's ground-truth boxes (projected joints) on the evaluation world.
 
 # %%
-results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in method_list}
-pd.DataFrame([{"method": m, "seed": s, "epochs": r["train"].get("epochs_done", r["train"].get("epochs")),
-               "best epoch": r["train"].get("best_epoch"), "minutes": round(r["seconds"] / 60, 1)}
-              for m, rs in results.items() for s, r in rs.items()])
+from pharl_lib.data.simfall.generate import simfall_root
+from pharl_lib.data.simfall.gt_boxes import track_iou_table
+
+if cfg.clips.crop == "person" and "simfall" in cfg.data.datasets:
+    widx = pipeline.benchmark(wcfg, progress=False)
+    iou = track_iou_table(widx, paths.stage_dir("clips", pipeline.clips_key(wcfg, widx)) / "boxes",
+                          simfall_root(wcfg) / "joints")
+    per_domain = iou.groupby("domain")[["iou_median", "iou_q10", "found"]].median()
+    per_domain.loc["all"] = iou[["iou_median", "iou_q10", "found"]].median()
+    tables.write_table(per_domain.reset_index(), "03_person_track_iou", best={},
+                       caption="Person track against ground-truth boxes (evaluation world; medians over trajectories).")
+    display(per_domain.round(3))
 
 # %% [markdown]
-# ## Loss terms and validation loss per epoch
+# ## What makes the representation carry physics: the lever study
 #
-# PHARL, first seed. Left: the training objective and its terms; right: validation loss (bank frozen,
-# full $\lambda_{phys}$), which selects the best checkpoint.
+# One lever at a time against the landed `cpu` setting, PHARL (and `vanilla` for the input lever), seed 0,
+# scored on a **selection world** (SimFall seed 2000) that is neither the training world nor the
+# evaluation world, so the choice below cannot flatter the reported numbers. `same_traj_nn` is the share of
+# windows whose nearest neighbour lies in their own trajectory (lower: less memorisation);
+# `var_hinge_last` the variance term's value in the last epoch. The study is expensive (ten runs), so
+# `make paper` shows the committed table; `make levers` re-runs it (`pharl_lib/studies/levers.py`).
+
+# %%
+lever_csv = paths.figures_dir() / "03_lever_study.csv"
+if lever_csv.exists():
+    lever = pd.read_csv(lever_csv)
+    display(lever[["lever", "variant", "method", "spearman_rho", "poa_macro", "rho_gt", "same_traj_nn",
+                   "ordered", "var_hinge_last", "train_s"]].round(3))
+
+# %% [markdown]
+# ## Train every method and reference, three seeds
+#
+# AdamW at 1e-4 for the profile's epochs; the checkpoint with the lowest validation loss is the one
+# scored (the final one is kept too). `random` is not trained.
+
+# %%
+all_methods = method_list + ref_list
+results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in all_methods}
+cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
+                      "train s": round(r["seconds"]["train"]), "evaluate s": round(r["seconds"]["evaluate"])}
+                     for m, rs in results.items() for s, r in rs.items()])
+cost.groupby("method", sort=False)[["train s", "evaluate s"]].median()
+
+# %% [markdown]
+# ## Loss terms per epoch
+#
+# PHARL, first seed: the objective, its terms (the variance term included) and the validation loss that
+# selects the checkpoint.
 
 # %%
 plots.plot_loss_curves(pipeline.run_dir(cfg, method_list[0], seeds[0]) / "log.jsonl", name="03_loss_curves");
 
 # %% [markdown]
-# ## The seven metrics on the test split
+# ## The seven metrics on both test sets
 #
-# Mean ± standard deviation over seeds, for the best-by-validation and the final checkpoint. Spearman ρ
-# and POA (macro, exact over all cross-class pairs) are the paper's primary evidence of zero-shot
-# ordinality; the probes are logistic regressions fitted on train-split embeddings.
+# Mean ± sd over seeds, best checkpoint, against the pipeline's `union` labels. Methods first, then the
+# reference rows (a separate block: they are bounds, not competitors).
+
+# %%
+def seed_table(split, target="union"):
+    rows = [{"method": m, **{k: r["best"][target][split]["metrics"][k] for k in METRICS}}
+            for m, rs in results.items() for r in rs.values() if split in r["best"][target]]
+    return tables.aggregate_seeds(pd.DataFrame(rows))
+
+
+for split, title in (("world", "evaluation world"), ("test", "in-split test set")):
+    t = seed_table(split)
+    tables.write_table(t, f"03_comparison_{split}", midrule_before=[len(method_list)],
+                       caption=f"PHARL, motion-only and the references on the {title} (union labels; mean ± sd over seeds).")
+    display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t)))
+
+# %% [markdown]
+# The same on the evaluation world against the generator's ground truth (`gt_union`): what the encoders
+# learned about the true contacts, free of the labeller's errors.
+
+# %%
+if "gt_union" in results[method_list[0]][seeds[0]]["best"]:
+    t = seed_table("world", "gt_union")
+    tables.write_table(t, "03_comparison_world_gt", midrule_before=[len(method_list)],
+                       caption="On the evaluation world against SimFall's ground-truth labels (mean ± sd over seeds).")
+    display(Markdown(tables.render_markdown(t)))
+
+# %% [markdown]
+# ## PHARL against motion-only: the paired difference
+#
+# Δ = PHARL − `vanilla` (seed means), with the 95 % interval of a bootstrap over the test set's
+# trajectories (one draw shared by all six runs, so the difference is paired on the same windows).
+# `p_le_0` is the share of resamples in which PHARL is not ahead.
+
+# %%
+paired = []
+for split in ("world", "test"):
+    for target in ("union", "gt_union"):
+        if target not in results[method_list[0]][seeds[0]]["best"]:
+            continue
+        d = paired_difference(pipeline.run_scores(cfg, "pharl", seeds, split, target),
+                              pipeline.run_scores(cfg, "vanilla", seeds, split, target), n_boot=n_boot, seed=0)
+        paired.append(d.assign(split=split, target=target))
+paired = pd.concat(paired)[["split", "target", "metric", "a_mean", "a_sd", "b_mean", "b_sd", "delta", "lo", "hi", "p_le_0"]]
+tables.write_table(paired.rename(columns={"a_mean": "pharl", "b_mean": "vanilla"}), "03_paired_pharl_vs_vanilla", best={},
+                   caption="PHARL - vanilla, paired trajectory bootstrap (95% interval).")
+paired[paired.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])].round(3)
+
+# %% [markdown]
+# ## Category means along the severity axis, per seed
+#
+# The paper's ordinal claim: Head ≻ Trunk ≻ Supported along the axis from the train-split Supported
+# centroid to the Head centroid (Eq. 8), on the evaluation world.
 
 # %%
 rows = []
-for ckpt in ("best", "final"):
-    for m, rs in results.items():
-        for s, r in rs.items():
-            rows.append({"method": f"{m} ({ckpt})", **{k: r[ckpt]["test"]["metrics"][k] for k in METRICS}})
-summary = tables.aggregate_seeds(pd.DataFrame(rows))
-tables.write_table(summary, "03_pharl_vs_motion", caption="PHARL against L_motion alone (test split, mean ± sd over seeds).")
-display(Markdown(tables.render_markdown(summary)))
+for m, rs in results.items():
+    for s, r in rs.items():
+        cm = r["best"]["union"]["world"]["category_means"]
+        mu = [cm.get(c, {}).get("mean", float("nan")) for c in CLASS_NAMES]
+        rows.append({"method": m, "seed": s, **dict(zip(CLASS_NAMES, mu)), "Head > Trunk > Supported": mu[2] > mu[1] > mu[0]})
+order = pd.DataFrame(rows)
+plots.plot_category_means({m: results[m][seeds[0]]["best"]["union"]["world"]["category_means"] for m in all_methods},
+                          name="03_category_means")
+order.round(3)
 
 # %% [markdown]
-# ### Bootstrap intervals
+# ## Probe protocol
 #
-# First seed, best checkpoint: 95 % percentile intervals from resampling test trajectories (the axis and
-# the probes stay fixed).
+# The contact and fall probes are logistic regressions on standardised embeddings; C is chosen on the
+# train split by trajectory-grouped 5-fold cross-validation (the same procedure for every method). How
+# much the AUCs move between reasonable settings, for PHARL seed 0 on the evaluation world:
 
 # %%
-ci = tables.results_table({m: results[m][seeds[0]]["best"]["test"] for m in method_list}, with_ci=True)
-tables.write_table(ci, "03_pharl_vs_motion_ci", caption="Test metrics with trajectory-bootstrap 95% intervals (seed 0, best checkpoint).")
-display(Markdown(tables.render_markdown(ci)))
+import numpy as np
+
+rd = pipeline.run_dir(cfg, "pharl", seeds[0])
+emb = np.concatenate([np.load(rd / "embeddings_best.npy"), np.load(rd / "world_embeddings_best.npy")])
+probe_sensitivity(emb, pd.concat([lab, wlab], ignore_index=True), "union", "world").round(3)
 
 # %% [markdown]
-# ### Generalisation or memorisation?
+# ## Generalisation or memorisation?
 #
-# A trajectory-contrastive encoder can satisfy its loss by recognising each trajectory (room, camera,
-# actor) rather than the body's motion. Two diagnostics: the share of windows whose nearest neighbour in
-# the embedding comes from their own trajectory, and the probes' AUC on the train split they were fitted
-# on against the test split.
+# The share of evaluation-world windows whose nearest neighbour comes from their own trajectory, and the
+# spread of the embedding (mean per-dimension std of z; an isotropic embedding has 1/√D ≈ 0.088).
 
 # %%
-diag = pd.DataFrame([{
-    "method": m, "seed": s,
-    "same-trajectory nearest neighbour": r["best"]["same_trajectory_nn"],
-    "contact AUC train": r["best"]["train"]["metrics"]["contact_auc"],
-    "contact AUC test": r["best"]["test"]["metrics"]["contact_auc"],
-    "fall AUC train": r["best"]["train"]["metrics"]["fall_auc"],
-    "fall AUC test": r["best"]["test"]["metrics"]["fall_auc"],
-    "Spearman train": r["best"]["train"]["metrics"]["spearman_rho"],
-    "Spearman test": r["best"]["test"]["metrics"]["spearman_rho"]} for m, rs in results.items() for s, r in rs.items()])
-tables.write_table(diag.groupby("method", sort=False).mean(numeric_only=True).drop(columns="seed").reset_index(),
-                   "03_memorisation", best={}, caption="Memorisation diagnostics (best checkpoint, mean over seeds).")
-diag.groupby("method", sort=False).mean(numeric_only=True).drop(columns="seed").round(3)
-
-# %% [markdown]
-# ## Category means along the severity axis
-#
-# The axis runs from the train-split Supported centroid to the Head centroid (Eq. 8). The paper's claim is
-# an ordering Head ≻ Trunk ≻ Supported of the test-split class means.
-
-# %%
-means = {m: results[m][seeds[0]]["best"]["test"]["category_means"] for m in method_list}
-plots.plot_category_means(means, name="03_category_means")
-for m, cm in means.items():
-    mu = [cm.get(c, {}).get("mean", float("nan")) for c in CLASS_NAMES]
-    print(f"{m:10s} " + "  ".join(f"{c} {v:+.3f}" for c, v in zip(CLASS_NAMES, mu))
-          + f"   Head > Trunk > Supported: {mu[2] > mu[1] > mu[0]}")
+mem = pd.DataFrame([{"method": m, "same-trajectory NN (world)": r["best"]["same_trajectory_nn"]["world"],
+                     "same-trajectory NN (training world)": r["best"]["same_trajectory_nn"]["training_world"],
+                     "embedding std (world)": r["best"]["embedding_std"]["world"]}
+                    for m, rs in results.items() for r in rs.values()])
+mem = mem.groupby("method", sort=False).mean().reset_index()
+tables.write_table(mem, "03_memorisation", best={}, caption="Memorisation diagnostics (best checkpoint, mean over seeds).")
+mem.round(3)

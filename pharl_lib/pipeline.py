@@ -487,3 +487,15 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
     metrics["seconds"] = {"train": t_train, "evaluate": time.time() - t0 - t_train}
     paths.write_json(dst, metrics)
     return metrics
+
+
+def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", target: str = "union",
+               ckpt: str = "best") -> list:
+    """The stored per-window scores of a method's runs (one per seed), for
+    :func:`pharl_lib.evaluation.compare.paired_difference`. Trains and evaluates what is missing."""
+    from .evaluation.compare import load_run_scores
+
+    seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
+    for s in seeds:
+        train(cfg, method, s, progress=False)
+    return [load_run_scores(run_dir(cfg, method, s), split, target, ckpt) for s in seeds]

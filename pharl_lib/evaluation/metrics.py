@@ -646,3 +646,38 @@ def same_trajectory_nn_rate(emb, traj) -> float:
         s[np.arange(len(s)), np.arange(start, start + len(s))] = -np.inf
         hits += int((t[s.argmax(axis=1)] == t[start:start + len(s)]).sum())
     return hits / len(z)
+
+
+def probe_sensitivity(emb, windows_df: pd.DataFrame, label_col: str = "union", test_split: str = "test",
+                      train_split: str = "train", Cs=PROBE_CS, group_col: str = "traj_id",
+                      fall_col: str = "fall") -> pd.DataFrame:
+    """How much the contact and fall AUCs move with the probe's settings, on one set of embeddings.
+
+    Rows: every fixed C on standardised features, the project's protocol (C by grouped CV), and a plain
+    logistic regression on the raw embeddings (C = 1, no standardisation). Columns: ``setting``, ``C``,
+    ``contact_auc``, ``fall_auc`` on ``test_split``.
+    """
+    from sklearn.linear_model import LogisticRegression
+
+    z = np.asarray(emb, dtype=np.float64)
+    split = windows_df["split"].astype(str).to_numpy()
+    tr, te = split == train_split, split == test_split
+    y = _as_labels(windows_df[label_col].to_numpy())
+    fall = _as_bool(windows_df[fall_col], fall_col).astype(np.int64)
+    groups = windows_df[group_col].astype(str).to_numpy()[tr]
+    targets = {"contact_auc": (y > 0).astype(np.int64), "fall_auc": fall}
+    rows = []
+    for C in [*Cs, None]:
+        row = {"setting": "standardised, C by grouped CV" if C is None else "standardised", "C": C}
+        for name, t in targets.items():
+            p = fit_linear_probe(z[tr], t[tr], name, groups=groups if C is None else None, C=C)
+            row[name] = roc_auc(t[te], p.scores(z[te]))
+            if C is None:
+                row[f"{name.split('_')[0]}_C"] = p.C
+        rows.append(row)
+    raw = {"setting": "raw features, C = 1", "C": 1.0}
+    for name, t in targets.items():
+        m = LogisticRegression(**PROBE_SETTINGS).fit(z[tr], t[tr])
+        raw[name] = roc_auc(t[te], m.decision_function(z[te]))
+    rows.append(raw)
+    return pd.DataFrame(rows)

@@ -52,10 +52,13 @@ LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
 ]
 
 
-def variant_config(overrides: dict):
-    """The `cpu` profile with ``overrides``, scored on the selection world (same size as the training world)."""
+def variant_config(overrides: dict, threads: int | None = None):
+    """The `cpu` profile with ``overrides``, scored on the selection world (same size as the training world).
+    ``threads`` sets torch's thread count (not part of any key)."""
     base = load_config("cpu")
     world = {"world": {"seed": SELECTION_WORLD_SEED, "counts": copy.deepcopy(base.simfall.counts)}}
+    if threads:
+        world["train"] = {"num_threads": int(threads)}
     return load_config("cpu", _deep_merge(world, overrides))
 
 
@@ -80,14 +83,21 @@ def _row(variant: str, lever: str, method: str, m: dict) -> dict:
     }
 
 
-def run_levers(progress: bool = False, only: str | None = None) -> pd.DataFrame:
-    """Train and score every variant (cached); one row per (variant, method)."""
+def run_levers(progress: bool = False, only: str | None = None, part: tuple[int, int] = (0, 1),
+               threads: int | None = None) -> pd.DataFrame:
+    """Train and score every variant (cached); one row per (variant, method).
+
+    ``part = (k, n)`` runs only every n-th (variant, method) job starting at k, so n processes with one
+    torch thread each can share the machine (on 2 cores that is faster than one 2-thread process when
+    anything else runs: OpenMP barriers stall whenever one thread is preempted).
+    """
     rows = []
-    for variant, lever, overrides, methods in LEVERS:
-        if only and only not in variant:
+    jobs = [(v, lv, ov, m) for v, lv, ov, ms in LEVERS for m in ms if not only or only in v]
+    for j, (variant, lever, overrides, method) in enumerate(jobs):
+        if j % part[1] != part[0]:
             continue
-        cfg = variant_config(overrides)
-        for method in methods:
+        cfg = variant_config(overrides, threads)
+        if True:
             t0 = time.time()
             m = pipeline.train(cfg, method, 0, progress=progress)
             rows.append(_row(variant, lever, method, m))
@@ -102,9 +112,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.levers", description=__doc__.splitlines()[0])
     ap.add_argument("--only", default=None, help="run only variants whose name contains this text")
     ap.add_argument("--no-table", action="store_true", help="do not write figures/03_lever_study.*")
+    ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
     args = ap.parse_args(argv)
-    df = run_levers(only=args.only)
-    if not args.no_table and args.only is None:
+    k, n = (int(x) for x in args.part.split("/"))
+    df = run_levers(only=args.only, part=(k, n), threads=args.threads)
+    if not args.no_table and args.only is None and n == 1:
         write_table(df, "03_lever_study", best={"spearman_rho": "max", "poa_macro": "max", "rho_gt": "max", "same_traj_nn": "min"}, digits=3,
                     groups=None)
     print(df.round(3).to_string(index=False))
