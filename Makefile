@@ -4,15 +4,16 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
+POSE_VENV := .venv-pose
 PROFILE ?= cpu
 DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-.PHONY: help env test unit nbval smoke paper lab lock clean
+.PHONY: help env pose-env test unit nbval smoke paper lab lock pose-lock clean
 
 help:  ## list the targets
-	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-7s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
 	@echo "  variables: PROFILE=smoke|cpu|paper (default cpu), DATASETS=simfall,le2i,urfd,caucafall,gmdcsa24"
 	@echo "             dataset roots: PHARL_DATA_LE2I=... PHARL_DATA_URFD=... PHARL_DATA_CAUCAFALL=... PHARL_DATA_GMDCSA24=..."
 
@@ -24,6 +25,16 @@ $(VENV)/.stamp: environment.lock
 	touch $@
 
 env: $(VENV)/.stamp  ## create .venv from environment.lock
+
+# BlazePose (mediapipe) has its own environment: its opencv-contrib-python would overwrite the cv2 files of
+# the main environment's opencv-python-headless. The pose stage runs it as a subprocess and calls this
+# target on first use.
+$(POSE_VENV)/.stamp: envs/pose.lock
+	$(PYTHON) -m venv $(POSE_VENV)
+	$(POSE_VENV)/bin/pip install --quiet --disable-pip-version-check -r envs/pose.lock
+	touch $@
+
+pose-env: $(POSE_VENV)/.stamp  ## create .venv-pose (BlazePose) from envs/pose.lock
 
 test: unit nbval  ## unit tests, then every notebook under nbval in the smoke profile
 
@@ -54,6 +65,10 @@ lab: env  ## open JupyterLab on the notebooks
 lock:  ## re-pin environment.lock from the current .venv (torch without its +cpu tag)
 	{ head -n 2 environment.lock; $(VENV)/bin/pip freeze --exclude-editable | sed 's/^torch==\(.*\)+cpu$$/torch==\1/'; } > environment.lock.new
 	mv environment.lock.new environment.lock
+
+pose-lock:  ## re-pin envs/pose.lock from the current .venv-pose
+	{ head -n 3 envs/pose.lock; $(POSE_VENV)/bin/pip freeze --exclude-editable; } > envs/pose.lock.new
+	mv envs/pose.lock.new envs/pose.lock
 
 clean:  ## remove generated artifacts (keeps .venv, notebooks and figures)
 	rm -rf artifacts

@@ -1,6 +1,8 @@
 """Command line: ``python -m pharl_lib STAGE --profile P`` (DESIGN §4).
 
-Stages: benchmark, windows, motion, contacts, labels, clips, train. A stage builds the stages it needs.
+Stages: benchmark, windows, pose, motion, contacts, labels, clips, train. A stage builds the stages it needs.
+``python -m pharl_lib embed VIDEO... --run RUN_DIR [--out DIR]`` runs a trained encoder on video files
+(:mod:`pharl_lib.embed`).
 """
 from __future__ import annotations
 
@@ -11,10 +13,35 @@ import sys
 from . import pipeline
 from .config import ConfigError, load_config
 
-STAGES = ("benchmark", "windows", "motion", "contacts", "labels", "clips", "train")
+STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "train")
+
+
+def embed_main(argv: list[str]) -> int:
+    from .embed import EmbedError, embed_videos
+
+    ap = argparse.ArgumentParser(prog="python -m pharl_lib embed",
+                                 description="window embeddings and severity scores of video files")
+    ap.add_argument("videos", nargs="+", help="video files")
+    ap.add_argument("--run", required=True, help="a training run folder (metrics.json with an axis, best.pt)")
+    ap.add_argument("--out", default=None, help="output folder (default RUN/embed)")
+    ap.add_argument("--no-plot", action="store_true", help="write the CSVs only")
+    args = ap.parse_args(argv)
+    try:
+        rep = embed_videos(args.videos, args.run, args.out, plot=not args.no_plot)
+    except EmbedError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(rep.to_string(index=False))
+    for r in rep.itertuples():
+        if r.status != "ok":
+            print(f"error: {r.reason}", file=sys.stderr)
+    return 0 if (rep.status == "ok").all() else 1
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "embed":
+        return embed_main(argv[1:])
     ap = argparse.ArgumentParser(prog="python -m pharl_lib", description=__doc__.splitlines()[0])
     ap.add_argument("stage", choices=STAGES)
     ap.add_argument("--profile", default=None, help="smoke | cpu | paper (PHARL_PROFILE overrides)")
@@ -39,6 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     elif args.stage == "windows":
         w = pipeline.windows(cfg)
         print(w.groupby(["dataset", "split"]).size().unstack(fill_value=0).to_string())
+    elif args.stage == "pose":
+        from .pose.stage import pose
+
+        out = pose(cfg, pipeline.benchmark(cfg))
+        print(out)
+        print((out / "pose.csv").read_text())
     elif args.stage == "motion":
         print(pipeline.motion(cfg))
     elif args.stage == "contacts":

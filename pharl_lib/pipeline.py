@@ -72,8 +72,19 @@ def video_path_fn(cfg: Config):
 
 # ---------------------------------------------------------------- motion, contacts, labels (paper §3.4)
 
+def _uses_pose(index: pd.DataFrame) -> bool:
+    """True when some real trajectory's motion comes from the ``pose`` stage (no ``PHARL_MOTION_<DATASET>``)."""
+    real = set(index.dataset[index.dataset != "simfall"])
+    return any(not os.environ.get(f"PHARL_MOTION_{ds.upper()}") for ds in real)
+
+
 def motion_dir(cfg: Config, index: pd.DataFrame) -> Path:
-    return paths.stage_dir("motion", _key(benchmark_key(cfg, index), cfg.section_hash("motion")))
+    parts = [benchmark_key(cfg, index), cfg.section_hash("motion")]
+    if _uses_pose(index):   # SimFall-only keys stay as they were
+        from .pose.stage import settings_key
+
+        parts.append(("pose", settings_key()))
+    return paths.stage_dir("motion", _key(*parts))
 
 
 def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
@@ -81,8 +92,10 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
 
     SimFall: ground-truth joints through the estimator-noise model, so the labeller never sees the true
     motion. Real datasets: external motion files in the DESIGN §6 format, looked up as
-    ``$PHARL_MOTION_<DATASET>/<traj_id>.npz``; a trajectory without one is reported (its windows
-    are labelled Supported and flagged ``no_contacts``).
+    ``$PHARL_MOTION_<DATASET>/<traj_id>.npz`` when that variable is set; otherwise BlazePose through
+    the ``pose`` stage, grounded by :mod:`pharl_lib.pose.grounding`. A trajectory without motion (no
+    file, unreadable video, no person found) is reported; its windows get no contacts and are flagged
+    ``no_contacts`` (and ``no_pose`` by :func:`labels`).
     """
     from .data.simfall.generate import simfall_root
     from .motion import MotionError, load_motion, noisy_motion_from_gt, save_motion
@@ -90,6 +103,12 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
     index = benchmark(cfg) if index is None else index
     out = motion_dir(cfg, index)
     report = []
+    pdir = None
+    if _uses_pose(index):
+        from .pose.stage import motion_from_pose, pose
+
+        pdir = pose(cfg, index, datasets=[d for d in set(index.dataset) if d != "simfall"
+                                          and not os.environ.get(f"PHARL_MOTION_{d.upper()}")])
     for row in index.itertuples(index=False):
         dst = out / f"{row.traj_id}.npz"
         if dst.exists():
@@ -100,6 +119,13 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
                 meta = json.loads(row.meta) if isinstance(row.meta, str) else {}
                 cam = np.asarray(meta.get("camera", {}).get("pos", [3.0, 0.0, 1.5]), dtype=float)
                 m = noisy_motion_from_gt(gt["joints"], float(gt["fps"]), cam, cfg.motion, row.traj_id)
+            elif not os.environ.get(f"PHARL_MOTION_{row.dataset.upper()}"):
+                src = pdir / f"{row.traj_id}.npz"
+                if not src.exists():
+                    report.append({"traj_id": row.traj_id, "stage": "motion",
+                                   "reason": "no pose file (see the pose stage's report.csv)", "action": "skipped"})
+                    continue
+                m, _ = motion_from_pose(src, row.traj_id)
             else:
                 ext = os.environ.get(f"PHARL_MOTION_{row.dataset.upper()}")
                 src = Path(ext) / f"{row.traj_id}.npz" if ext else None
@@ -110,7 +136,7 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
                     continue
                 m = load_motion(src)
             save_motion(dst, m.joints, m.conf, m.fps, m.source)
-        except (OSError, KeyError, ValueError, MotionError) as exc:
+        except (OSError, KeyError, ValueError, MotionError) as exc:   # PoseError is a ValueError
             report.append({"traj_id": row.traj_id, "stage": "motion", "reason": f"{type(exc).__name__}: {exc}",
                            "action": "skipped"})
     _write_report(out, report)
@@ -239,6 +265,11 @@ def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True
                         threshold=cfg.physics.impulse_threshold)
     if (index.dataset == "simfall").any():
         lab = lab.join(gt_labels(cfg, index, win))
+    if _uses_pose(index):   # real windows with too few frames with a pose: flagged no_pose, never silent
+        from .pose.stage import flag_no_pose, pose_dir, window_pose_share
+
+        real = lab.dataset.map(lambda d: d != "simfall" and not os.environ.get(f"PHARL_MOTION_{d.upper()}"))
+        lab = flag_no_pose(lab, window_pose_share(lab, pose_dir(cfg, index)), real.to_numpy())
     paths.write_csv(dst, lab)
     paths.write_json(out_dir / "labels.json", provenance(cfg, ("physics", "motion", "windows")))
     return lab

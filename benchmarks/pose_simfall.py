@@ -1,0 +1,160 @@
+"""Validate the pose stage against SimFall ground truth (issue 12, deliverable 3).
+
+A subset of the `cpu` profile's SimFall tasks (the generator's own seeding, ``generate.sample_task``)
+is simulated and rendered again at ``--width`` px (default 640; the benchmark's 128 px is far below
+BlazePose's input size), with the generator's camera noise. BlazePose runs on every frame; the track is
+grounded twice, with the default field of view (:data:`pharl_lib.pose.grounding.DEFAULT_HFOV_DEG`) and
+with the scene's true one. Prints per trajectory and overall: detection rate, frames/s of BlazePose,
+MPJPE (pelvis-aligned and yaw-aligned world), root-height error, and the peak downward pelvis / head
+speed against ground truth (:mod:`pharl_lib.pose.validate`). Writes ``figures/pose_simfall.csv`` and,
+with ``--figure``, ``figures/pose_simfall_example.{pdf,png}`` (pelvis and head height of one fall).
+
+    nice -n 19 .venv/bin/python benchmarks/pose_simfall.py --per-domain 2 --width 640
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import pandas as pd
+
+from pharl_lib import paths, seeding
+from pharl_lib.config import load_config
+from pharl_lib.data.simfall import generate as gen
+from pharl_lib.motion import J, prepare_motion
+from pharl_lib.pose.blazepose import BlazePose
+from pharl_lib.pose.grounding import DEFAULT_HFOV_DEG, ground_track
+from pharl_lib.pose.validate import pose_errors
+
+
+def render_task(task, cfg, width):
+    import mujoco
+
+    from pharl_lib.data.simfall.render import FrameRenderer, add_camera_noise
+
+    backend = gen._resolve_backend(gen.DEFAULT_BACKEND)
+    s = cfg.simfall
+    for attempt in range(s.max_retries + 1):
+        try:
+            scene, scen = gen.sample_task(task, s.seed, width, s.duration_s, attempt, backend)
+            res = backend.simulate(scen, scene, sim_dt=s.sim_dt)
+            break
+        except Exception as exc:  # noqa: BLE001 (unstable draw: the generator retries the same way)
+            if attempt == s.max_retries or not gen._is_unstable(exc, backend):
+                raise
+    model = gen._load_model(backend, res.model_xml)
+    data = mujoco.MjData(model)
+    r = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
+    try:
+        frames = r.render_trajectory(data, np.asarray(res.qpos))
+    finally:
+        r.close()
+    frames = add_camera_noise(frames, seeding.rng(s.seed, task["domain"], task["index"], attempt, "noise"),
+                              scene.camera_noise, night=scene.lighting == "night")
+    fovy = float(scene.meta["camera"]["fovy"])
+    hfov = float(np.degrees(2 * np.arctan(np.tan(np.radians(fovy) / 2) * scene.width / scene.height)))
+    return frames, np.asarray(res.joints, float), float(scene.fps), hfov, scen, list(res.contacts)
+
+
+def first_impact(records) -> tuple[float, float, str]:
+    """(t_start, approach_speed, group) of the first trunk or head contact among window records."""
+    hits = [r for r in records if r.get("source", "window") == "window" and r.get("group") in ("trunk", "head")]
+    if not hits:
+        return float("nan"), float("nan"), ""
+    r = min(hits, key=lambda r: r["t_start"])
+    return float(r["t_start"]), float(r.get("approach_speed", np.nan)), r["group"]
+
+
+def simulated_contacts(motion, n_frames, fps, cfg):
+    """The labeller's contacts of a motion, with the run's window boundaries."""
+    from pharl_lib.data.windows import make_windows
+    from pharl_lib.physics.simulate import label_trajectory_contacts
+
+    row = {"traj_id": motion.name, "dataset": "simfall", "fps": fps, "n_frames": n_frames, "fall": True,
+           "fall_start": None, "fall_end": None, "split": "", "meta": "{}"}
+    win = make_windows(pd.DataFrame([row]), cfg.windows)
+    bounds = [(int(a), int(b)) for a, b in zip(win.t0, win.t1)]
+    return label_trajectory_contacts(motion, bounds, cfg, traj_id=motion.name)["records"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="cpu")
+    ap.add_argument("--per-domain", type=int, default=2, help="falls per domain")
+    ap.add_argument("--adl", type=int, default=0, help="daily activities per domain")
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--figure", action="store_true")
+    args = ap.parse_args()
+    cfg = load_config(args.profile)
+    tasks = gen.plan_tasks(cfg)
+    pick = []
+    for dom in sorted({t["domain"] for t in tasks}):
+        falls = [t for t in tasks if t["domain"] == dom and t["fall"]][: args.per_domain]
+        adls = [t for t in tasks if t["domain"] == dom and not t["fall"]][: args.adl]
+        pick += falls + adls
+    rows, example = [], None
+    bp = BlazePose()
+    for task in pick:
+        t0 = time.perf_counter()
+        frames, gt, fps, hfov_true, scen, res_contacts = render_task(task, cfg, args.width)
+        t_render = time.perf_counter() - t0
+        tr = bp.frames(frames, np.arange(len(frames)) / fps)
+        for label, hfov in (("default_fov", DEFAULT_HFOV_DEG), ("true_fov", hfov_true)):
+            m, d = ground_track(tr, hfov, name=task["traj_id"])
+            clean, _ = prepare_motion(m)
+            e = pose_errors(clean.joints, gt, fps)
+            if task["fall"]:
+                t_est, v_est, g_est = first_impact(simulated_contacts(m, len(gt), fps, cfg))
+                t_gt, v_gt, g_gt = first_impact(res_contacts)
+                e.update({"first_contact_est_s": t_est, "first_contact_gt_s": t_gt, "first_group_est": g_est,
+                          "first_group_gt": g_gt, "approach_speed_est": v_est, "approach_speed_gt": v_gt,
+                          "approach_speed_err": v_est - v_gt, "first_contact_err_s": t_est - t_gt})
+            rows.append({"traj_id": task["traj_id"], "domain": task["domain"], "fall": task["fall"],
+                         "kind": getattr(scen, "kind", ""), "fov": label, "hfov_deg": round(hfov, 1),
+                         "height_px": frames.shape[1], "detection_rate": tr.pose_share,
+                         "pose_fps": tr.n_frames / tr.seconds, "render_s": t_render,
+                         "up_source": d["up_source"], **e})
+            if args.figure and example is None and task["fall"] and label == "default_fov" and tr.pose_share > 0.8:
+                example = (task["traj_id"], clean.joints, gt, fps)
+        r = rows[-2]
+        print(f"{task['traj_id']}: {frames.shape[2]}x{frames.shape[1]}, pose in {tr.pose_share:.0%} of "
+              f"{tr.n_frames} frames at {r['pose_fps']:.1f} frames/s; MPJPE root {r['mpjpe_root_m']:.3f} m, "
+              f"world {r['mpjpe_world_m']:.3f} m; root height err {r['root_height_err_m']:.3f} m", flush=True)
+    df = pd.DataFrame(rows)
+    paths.write_csv(paths.figures_dir() / "pose_simfall.csv", df.round(4))
+    cols = [c for c in ["detection_rate", "mpjpe_root_m", "mpjpe_world_m", "root_height_err_m",
+                        "impact_speed_pelvis_err", "impact_speed_head_err", "approach_speed_err",
+                        "first_contact_err_s"] if c in df]
+    print("\nper trajectory (default field of view):")
+    show = ["traj_id", "kind", "detection_rate", "mpjpe_root_m", "mpjpe_world_m", "root_height_err_m",
+            "impact_speed_pelvis_est", "impact_speed_pelvis_gt", "impact_speed_head_est", "impact_speed_head_gt",
+            "first_group_est", "first_group_gt", "approach_speed_est", "approach_speed_gt", "first_contact_err_s"]
+    print(df[df.fov == "default_fov"][[c for c in show if c in df]].round(3).to_string(index=False))
+    print("\nmeans over trajectories (impact-speed errors: mean |err|):")
+    agg = df.groupby("fov")[cols].agg(lambda x: np.nanmean(np.abs(x)) if "err" in x.name else np.nanmean(x))
+    print(agg.round(3).to_string())
+    print(f"\nBlazePose frames/s over all frames: {df[df.fov == 'default_fov'].frames.sum() / (df[df.fov == 'default_fov'].frames / df[df.fov == 'default_fov'].pose_fps).sum():.1f}")
+    if example is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        tid, pred, gt, fps = example
+        t = np.arange(len(gt)) / fps
+        fig, ax = plt.subplots(figsize=(6, 2.8))
+        for j, c in (("pelvis", "C0"), ("head", "C3")):
+            ax.plot(t, gt[:, J[j], 2], c=c, lw=1.5, label=f"{j} ground truth")
+            ax.plot(t, pred[:, J[j], 2], c=c, ls="--", lw=1.2, label=f"{j} BlazePose, grounded")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("height above floor (m)")
+        ax.set_title(f"{tid} rendered at {args.width} px", fontsize=9)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        for ext in ("pdf", "png"):
+            fig.savefig(paths.figures_dir() / f"pose_simfall_example.{ext}", dpi=130)
+
+
+if __name__ == "__main__":
+    main()
