@@ -59,7 +59,10 @@ def main():
     print(table.round(2).to_string(index=False))
     out = paths.figures_dir()
     paths.write_csv(out / "pose_real_clips.csv", table.round(3))
-    (out / "pose_real_clips.md").write_text(table.round(2).to_markdown(index=False) + "\n")
+    t = table.round(2).map(lambda v: "" if pd.isna(v) else str(v))
+    md = ["| " + " | ".join(t.columns) + " |", "|" + "---|" * len(t.columns)]
+    md += ["| " + " | ".join(r) + " |" for r in t.itertuples(index=False)]
+    (out / "pose_real_clips.md").write_text("\n".join(md) + "\n")
     falls = table[table.fall & table.has_contacts]
     pick = args.clip or (falls.traj_id.iloc[0] if len(falls) else None)
     if pick is None:

@@ -14,7 +14,9 @@ with ``--figure``, ``figures/pose_simfall_example.{pdf,png}`` (pelvis and head h
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -23,7 +25,8 @@ from pharl_lib import paths, seeding
 from pharl_lib.config import load_config
 from pharl_lib.data.simfall import generate as gen
 from pharl_lib.motion import J, prepare_motion
-from pharl_lib.pose.blazepose import BlazePose
+from pharl_lib.pose.blazepose import load_pose
+from pharl_lib.pose.worker import run_jobs
 from pharl_lib.pose.grounding import DEFAULT_HFOV_DEG, ground_track
 from pharl_lib.pose.validate import pose_errors
 
@@ -94,12 +97,18 @@ def main():
         adls = [t for t in tasks if t["domain"] == dom and not t["fall"]][: args.adl]
         pick += falls + adls
     rows, example = [], None
-    bp = BlazePose()
+    tmp = Path(tempfile.mkdtemp(prefix="pose-simfall-"))
     for task in pick:
         t0 = time.perf_counter()
         frames, gt, fps, hfov_true, scen, res_contacts = render_task(task, cfg, args.width)
         t_render = time.perf_counter() - t0
-        tr = bp.frames(frames, np.arange(len(frames)) / fps)
+        np.save(tmp / "frames.npy", frames)
+        res = run_jobs([{"id": task["traj_id"], "frames": tmp / "frames.npy", "fps": fps,
+                         "out": tmp / f"{task['traj_id']}.npz"}], progress=False)[0]
+        if res["status"] != "ok":
+            print(f"{task['traj_id']}: pose failed: {res['reason']}")
+            continue
+        tr = load_pose(tmp / f"{task['traj_id']}.npz")
         for label, hfov in (("default_fov", DEFAULT_HFOV_DEG), ("true_fov", hfov_true)):
             m, d = ground_track(tr, hfov, name=task["traj_id"])
             clean, _ = prepare_motion(m)

@@ -115,7 +115,7 @@ def plot_real_fall(video, track, motion, diag, records, windows: pd.DataFrame, o
     hw, hh = int(W * scale) // 2 * 2, int(H * scale) // 2 * 2
     hum = render_retargeted(rt, camera_of(diag, hw, hh), hw, hh)
     with plots.paper_style():
-        fig = plots.plt.figure(figsize=(7.2, 6.0))
+        fig = plots.plt.figure(figsize=(7.2, 4.6))
         gs = fig.add_gridspec(3, k, height_ratios=[1, 1, 1.3])
         for c, i in enumerate(idx):
             a = fig.add_subplot(gs[0, c])
