@@ -112,6 +112,7 @@ def main():
         for label, hfov in (("default_fov", DEFAULT_HFOV_DEG), ("true_fov", hfov_true)):
             m, d = ground_track(tr, hfov, name=task["traj_id"])
             clean, _ = prepare_motion(m)
+            np.savez_compressed(tmp / f"{task['traj_id']}_{label}.npz", pred=clean.joints, gt=gt, fps=fps)
             e = pose_errors(clean.joints, gt, fps)
             if task["fall"]:
                 t_est, v_est, g_est = first_impact(simulated_contacts(m, len(gt), fps, cfg))
@@ -132,6 +133,7 @@ def main():
               f"world {r['mpjpe_world_m']:.3f} m; root height err {r['root_height_err_m']:.3f} m", flush=True)
     df = pd.DataFrame(rows)
     paths.write_csv(paths.figures_dir() / "pose_simfall.csv", df.round(4))
+    print(f"grounded joints and ground truth per trajectory: {tmp}")
     cols = [c for c in ["detection_rate", "mpjpe_root_m", "mpjpe_world_m", "root_height_err_m",
                         "impact_speed_pelvis_err", "impact_speed_head_err", "approach_speed_err",
                         "first_contact_err_s"] if c in df]

@@ -174,3 +174,48 @@ def test_blazepose_on_a_real_fall(tmp_path):
     z = m.joints[ok, J["pelvis"], 2]
     assert 0.6 < np.median(z[: len(z) // 4]) < 1.3                 # standing at the start
     assert z[-len(z) // 5:].mean() < np.median(z[: len(z) // 4]) - 0.3   # lower after the fall
+
+
+@pytest.mark.skipif(not backend_available(), reason=NO_POSE_ENV)
+def test_pipeline_no_person_gives_no_pose_windows(tmp_path, monkeypatch):
+    """A real-dataset clip without a person: pose -> motion -> contacts -> labels flags every window."""
+    from fixtures_datasets import GMDCSA_HEADER, video
+
+    from pharl_lib import pipeline
+    from pharl_lib.config import load_config
+
+    root = tmp_path / "gmdcsa24"
+    s = root / "Subject 1"
+    (s / "Fall").mkdir(parents=True)
+    (s / "ADL").mkdir(parents=True)
+    (s / "Fall.csv").write_text(GMDCSA_HEADER + "\n01.mp4,02,Day,Shirt,Falling, Falling (FW)[0.8 to 2]\n")
+    (s / "ADL.csv").write_text(GMDCSA_HEADER + "\n")
+    video(s / "Fall" / "01.mp4", 60, 30, w=64, h=48)                  # a brightness ramp, nobody in it
+    monkeypatch.setenv("PHARL_ARTIFACTS", str(tmp_path / "art"))
+    monkeypatch.setenv("PHARL_DATA_GMDCSA24", str(root))
+    monkeypatch.delenv("PHARL_MOTION_GMDCSA24", raising=False)
+    cfg = load_config("smoke", {"data": {"datasets": ["gmdcsa24"]}})
+    lab = pipeline.labels(cfg, progress=False)
+    assert len(lab) >= 2 and (lab["union"] == 0).all()
+    assert lab.label_flag.str.contains("no_pose").all() and (lab.pose_share == 0).all()
+    index = pipeline.benchmark(cfg, progress=False)
+    rep = pd.read_csv(ST.pose_dir(cfg, index) / "report.csv")
+    assert rep.reason.str.contains("no person").any()
+    mrep = pd.read_csv(pipeline.motion_dir(cfg, index) / "report.csv")
+    assert mrep.reason.str.contains("no_pose").any()
+
+
+def test_validation_errors_ignore_heading_and_origin():
+    from pharl_lib.pose.validate import pose_errors
+
+    tr, Xw, _ = synthetic_track()
+    m, _ = G.ground_track(tr, smooth_frames=1)
+    from pharl_lib.motion import blazepose33_to_h36m
+
+    gt, _ = blazepose33_to_h36m(Xw)
+    a = np.radians(70)
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    gt_turned = gt @ R.T + np.array([2.0, -1.0, 0.0])              # another heading and origin
+    e = pose_errors(m.joints, gt_turned, 30.0)
+    assert e["mpjpe_root_m"] < 0.02 and e["mpjpe_world_m"] < 0.05 and e["root_height_err_m"] < 0.05
+    assert abs(e["impact_speed_pelvis_err"]) < 0.1 and e["impact_speed_pelvis_gt"] > 1.0

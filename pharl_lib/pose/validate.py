@@ -1,7 +1,7 @@
 """Pose-stage errors against ground-truth H36M-17 joints (SimFall), used by ``benchmarks/pose_simfall.py``.
 
-- ``mpjpe_root_m``: per-frame pelvis-aligned MPJPE (the skeleton's shape error), over frames and joints
-  present in the estimate;
+- ``mpjpe_root_m``: per-frame pelvis-aligned MPJPE (the skeleton's shape and orientation error) after the
+  per-trajectory yaw alignment below, over frames and joints present in the estimate;
 - ``mpjpe_world_m``: MPJPE after one rigid motion per trajectory about the vertical (a yaw and a
   horizontal shift, fitted by least squares over all frames: the world frame's heading and origin are
   arbitrary for a monocular estimate) and no vertical change (z = 0 is the floor in both);
@@ -65,10 +65,10 @@ def pose_errors(pred: np.ndarray, gt: np.ndarray, fps: float) -> dict:
         raise ValueError(f"pred {pred.shape} and gt {gt.shape} differ")
     ok = np.isfinite(pred).all(-1)
     frames = ok[:, J["pelvis"]]
-    rel_p = pred - pred[:, J["pelvis"]:J["pelvis"] + 1]
+    aligned = yaw_align(pred, gt)
+    rel_p = aligned - aligned[:, J["pelvis"]:J["pelvis"] + 1]
     rel_g = gt - gt[:, J["pelvis"]:J["pelvis"] + 1]
     d_root = np.linalg.norm(rel_p - rel_g, axis=-1)[frames][:, 1:]
-    aligned = yaw_align(pred, gt)
     d_world = np.linalg.norm(aligned - gt, axis=-1)
     out = {"frames": int(len(gt)), "pose_frames": int(frames.sum()),
            "mpjpe_root_m": float(np.nanmean(d_root)) if d_root.size else float("nan"),
