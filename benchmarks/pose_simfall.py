@@ -81,6 +81,38 @@ def simulated_contacts(motion, n_frames, fps, cfg):
     return label_trajectory_contacts(motion, bounds, cfg, traj_id=motion.name)["records"]
 
 
+def summarize(df: pd.DataFrame) -> None:
+    """Print the per-trajectory table and the means over trajectories."""
+    cols = [c for c in ["detection_rate", "mpjpe_root_m", "mpjpe_root_upright_m", "mpjpe_root_down_m",
+                        "mpjpe_world_m", "root_height_err_m",
+                        "impact_speed_pelvis_err", "impact_speed_head_err", "approach_speed_err",
+                        "first_contact_err_s"] if c in df]
+    print("\nper trajectory (default field of view):")
+    show = ["traj_id", "kind", "detection_rate", "mpjpe_root_upright_m", "mpjpe_root_down_m", "mpjpe_world_m",
+            "root_height_err_m",
+            "impact_speed_pelvis_est", "impact_speed_pelvis_gt", "impact_speed_head_est", "impact_speed_head_gt",
+            "first_group_est", "first_group_gt", "approach_speed_est", "approach_speed_gt", "first_contact_err_s"]
+    print(df[df.fov == "default_fov"][[c for c in show if c in df]].round(3).to_string(index=False))
+    print("\nmeans over trajectories (impact-speed errors: mean |err|):")
+    agg = df.groupby("fov")[cols].agg(lambda x: np.nanmean(np.abs(x)) if "err" in x.name else np.nanmean(x))
+    print(agg.round(3).to_string())
+    print(f"\nBlazePose frames/s over all frames: {df[df.fov == 'default_fov'].frames.sum() / (df[df.fov == 'default_fov'].frames / df[df.fov == 'default_fov'].pose_fps).sum():.1f}")
+
+
+def resummarize(folder: Path) -> pd.DataFrame:
+    """Recompute the pose errors from a previous run's saved joints (``<traj>_<fov>.npz``), keeping the other
+    columns of ``figures/pose_simfall.csv``; rewrites that file and prints the summary."""
+    old = pd.read_csv(paths.figures_dir() / "pose_simfall.csv")
+    rows = []
+    for r in old.to_dict("records"):
+        z = np.load(folder / f"{r['traj_id']}_{r['fov']}.npz")
+        rows.append({**r, **pose_errors(z["pred"], z["gt"], float(z["fps"]))})
+    df = pd.DataFrame(rows)
+    paths.write_csv(paths.figures_dir() / "pose_simfall.csv", df.round(4))
+    summarize(df)
+    return df
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="cpu")
@@ -88,7 +120,11 @@ def main():
     ap.add_argument("--adl", type=int, default=0, help="daily activities per domain")
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--figure", action="store_true")
+    ap.add_argument("--summarize", default=None, help="recompute the errors from a previous run's folder of joints")
     args = ap.parse_args()
+    if args.summarize:
+        resummarize(Path(args.summarize))
+        return
     cfg = load_config(args.profile)
     tasks = gen.plan_tasks(cfg)
     pick = []
@@ -134,18 +170,7 @@ def main():
     df = pd.DataFrame(rows)
     paths.write_csv(paths.figures_dir() / "pose_simfall.csv", df.round(4))
     print(f"grounded joints and ground truth per trajectory: {tmp}")
-    cols = [c for c in ["detection_rate", "mpjpe_root_m", "mpjpe_world_m", "root_height_err_m",
-                        "impact_speed_pelvis_err", "impact_speed_head_err", "approach_speed_err",
-                        "first_contact_err_s"] if c in df]
-    print("\nper trajectory (default field of view):")
-    show = ["traj_id", "kind", "detection_rate", "mpjpe_root_m", "mpjpe_world_m", "root_height_err_m",
-            "impact_speed_pelvis_est", "impact_speed_pelvis_gt", "impact_speed_head_est", "impact_speed_head_gt",
-            "first_group_est", "first_group_gt", "approach_speed_est", "approach_speed_gt", "first_contact_err_s"]
-    print(df[df.fov == "default_fov"][[c for c in show if c in df]].round(3).to_string(index=False))
-    print("\nmeans over trajectories (impact-speed errors: mean |err|):")
-    agg = df.groupby("fov")[cols].agg(lambda x: np.nanmean(np.abs(x)) if "err" in x.name else np.nanmean(x))
-    print(agg.round(3).to_string())
-    print(f"\nBlazePose frames/s over all frames: {df[df.fov == 'default_fov'].frames.sum() / (df[df.fov == 'default_fov'].frames / df[df.fov == 'default_fov'].pose_fps).sum():.1f}")
+    summarize(df)
     if example is not None:
         import matplotlib
 

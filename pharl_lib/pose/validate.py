@@ -1,7 +1,9 @@
 """Pose-stage errors against ground-truth H36M-17 joints (SimFall), used by ``benchmarks/pose_simfall.py``.
 
 - ``mpjpe_root_m``: per-frame pelvis-aligned MPJPE (the skeleton's shape and orientation error) after the
-  per-trajectory yaw alignment below, over frames and joints present in the estimate;
+  per-trajectory yaw alignment below, over frames and joints present in the estimate; also split into
+  frames where the true pelvis is above :data:`UPRIGHT_PELVIS_M` (``_upright``) and below it (``_down``:
+  falling, sitting, lying);
 - ``mpjpe_world_m``: MPJPE after one rigid motion per trajectory about the vertical (a yaw and a
   horizontal shift, fitted by least squares over all frames: the world frame's heading and origin are
   arbitrary for a monocular estimate) and no vertical change (z = 0 is the floor in both);
@@ -17,6 +19,11 @@ import numpy as np
 from ..motion import J
 
 SPEED_SMOOTH_S = 0.1
+UPRIGHT_PELVIS_M = 0.6
+
+
+def _mean_rows(d: np.ndarray, rows: np.ndarray) -> float:
+    return float(np.nanmean(d[rows])) if rows.any() and np.isfinite(d[rows]).any() else float("nan")
 
 
 def yaw_align(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -68,11 +75,15 @@ def pose_errors(pred: np.ndarray, gt: np.ndarray, fps: float) -> dict:
     aligned = yaw_align(pred, gt)
     rel_p = aligned - aligned[:, J["pelvis"]:J["pelvis"] + 1]
     rel_g = gt - gt[:, J["pelvis"]:J["pelvis"] + 1]
-    d_root = np.linalg.norm(rel_p - rel_g, axis=-1)[frames][:, 1:]
+    d_rel = np.linalg.norm(rel_p - rel_g, axis=-1)[:, 1:]
+    d_root = d_rel[frames]
     d_world = np.linalg.norm(aligned - gt, axis=-1)
+    upright = gt[:, J["pelvis"], 2] > UPRIGHT_PELVIS_M
     out = {"frames": int(len(gt)), "pose_frames": int(frames.sum()),
            "mpjpe_root_m": float(np.nanmean(d_root)) if d_root.size else float("nan"),
            "mpjpe_world_m": float(np.nanmean(d_world[ok])) if ok.any() else float("nan"),
+           "mpjpe_root_upright_m": _mean_rows(d_rel, frames & upright),
+           "mpjpe_root_down_m": _mean_rows(d_rel, frames & ~upright),
            "root_height_err_m": float(np.nanmean(np.abs(pred[frames, J["pelvis"], 2] - gt[frames, J["pelvis"], 2])))
            if frames.any() else float("nan")}
     for joint in ("pelvis", "head"):
