@@ -18,7 +18,7 @@
 import os
 from pathlib import Path
 
-import numpy as np
+import pandas as pd
 
 from pharl_lib import paths, pipeline
 from pharl_lib.config import load_config
@@ -37,7 +37,7 @@ if HAVE_REAL:
     rlab = pipeline.labels(rcfg, rindex, progress=False)
     pdir, rcdir = pose_dir(rcfg, rindex), pipeline.contacts_dir(rcfg, rindex)
     table = R.onset_table(rindex, rlab, pdir, rcdir, load_timestamps(rindex.attrs["benchmark_dir"]))
-    summ = pipeline.pd.read_csv(pdir / "pose.csv")
+    summ = pd.read_csv(pdir / "pose.csv")
     s = R.summary_json(table, summ)
     print(f"BlazePose: a pose in {s['frames_with_pose']} of {s['frames']} frames, {s['pose_frames_per_s']:.1f} frames/s")
     display(table.round(2))
