@@ -99,17 +99,47 @@ def summarize(df: pd.DataFrame) -> None:
     print(f"\nBlazePose frames/s over all frames: {df[df.fov == 'default_fov'].frames.sum() / (df[df.fov == 'default_fov'].frames / df[df.fov == 'default_fov'].pose_fps).sum():.1f}")
 
 
-def resummarize(folder: Path) -> pd.DataFrame:
-    """Recompute the pose errors from a previous run's saved joints (``<traj>_<fov>.npz``), keeping the other
-    columns of ``figures/pose_simfall.csv``; rewrites that file and prints the summary."""
-    old = pd.read_csv(paths.figures_dir() / "pose_simfall.csv")
+def plot_example(tid, pred, gt, fps, width) -> None:
+    """Pelvis and head height of one fall, ground truth against the grounded BlazePose estimate."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.arange(len(gt)) / fps
+    fig, ax = plt.subplots(figsize=(6, 2.8))
+    for j, c in (("pelvis", "C0"), ("head", "C3")):
+        ax.plot(t, gt[:, J[j], 2], c=c, lw=1.5, label=f"{j} ground truth")
+        ax.plot(t, pred[:, J[j], 2], c=c, ls="--", lw=1.2, label=f"{j} BlazePose, grounded")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("height above floor (m)")
+    ax.set_title(f"{tid} rendered at {width} px, default field of view", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    for ext in ("pdf", "png"):
+        fig.savefig(paths.figures_dir() / f"pose_simfall_example.{ext}", dpi=130)
+
+
+def resummarize(folder: Path, width: int) -> pd.DataFrame:
+    """Recompute the pose errors of a previous (possibly interrupted) run from its folder: the grounded joints
+    and ground truth ``<traj>_<fov>.npz`` and the pose files ``<traj>.npz``. The contact columns need the
+    simulation and are left out. Rewrites ``figures/pose_simfall.csv`` and prints the summary."""
     rows = []
-    for r in old.to_dict("records"):
-        z = np.load(folder / f"{r['traj_id']}_{r['fov']}.npz")
-        rows.append({**r, **pose_errors(z["pred"], z["gt"], float(z["fps"]))})
+    for f in sorted(folder.glob("*_*_fov.npz")):
+        tid, fov = f.stem.rsplit("_", 2)[0], "_".join(f.stem.rsplit("_", 2)[1:])
+        z = np.load(f)
+        tr = load_pose(folder / f"{tid}.npz")
+        rows.append({"traj_id": tid, "domain": tid.split("-")[1], "fov": fov, "kind": "",
+                     "height_px": tr.height, "detection_rate": tr.pose_share, "pose_fps": tr.n_frames / tr.seconds,
+                     **pose_errors(z["pred"], z["gt"], float(z["fps"]))})
     df = pd.DataFrame(rows)
     paths.write_csv(paths.figures_dir() / "pose_simfall.csv", df.round(4))
     summarize(df)
+    ok = df[(df.fov == "default_fov") & (df.detection_rate > 0.9)]
+    if len(ok):
+        tid = ok.traj_id.iloc[0]
+        z = np.load(folder / f"{tid}_default_fov.npz")
+        plot_example(tid, z["pred"], z["gt"], float(z["fps"]), width)
     return df
 
 
@@ -123,7 +153,7 @@ def main():
     ap.add_argument("--summarize", default=None, help="recompute the errors from a previous run's folder of joints")
     args = ap.parse_args()
     if args.summarize:
-        resummarize(Path(args.summarize))
+        resummarize(Path(args.summarize), args.width)
         return
     cfg = load_config(args.profile)
     tasks = gen.plan_tasks(cfg)
@@ -172,24 +202,7 @@ def main():
     print(f"grounded joints and ground truth per trajectory: {tmp}")
     summarize(df)
     if example is not None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        tid, pred, gt, fps = example
-        t = np.arange(len(gt)) / fps
-        fig, ax = plt.subplots(figsize=(6, 2.8))
-        for j, c in (("pelvis", "C0"), ("head", "C3")):
-            ax.plot(t, gt[:, J[j], 2], c=c, lw=1.5, label=f"{j} ground truth")
-            ax.plot(t, pred[:, J[j], 2], c=c, ls="--", lw=1.2, label=f"{j} BlazePose, grounded")
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("height above floor (m)")
-        ax.set_title(f"{tid} rendered at {args.width} px", fontsize=9)
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        for ext in ("pdf", "png"):
-            fig.savefig(paths.figures_dir() / f"pose_simfall_example.{ext}", dpi=130)
+        plot_example(*example, args.width)
 
 
 if __name__ == "__main__":
