@@ -137,7 +137,7 @@ class TrainConfig:
 
 @dataclass
 class WorldConfig:
-    """The evaluation world (DESIGN §10): a second SimFall draw that training never sees.
+    """The evaluation world (docs/design.md §10): a second SimFall draw that training never sees.
 
     Its own generator seed gives it its own rooms, camera mounts and actors; every other SimFall,
     motion, physics, window and clip setting is the training world's, so it is labelled by the same

@@ -1,4 +1,4 @@
-"""Paired comparisons of two methods on the same windows (DESIGN §10): the table helper of every
+"""Paired comparisons of two methods on the same windows (docs/design.md §10): the table helper of every
 comparison the artifact reports (PHARL against a baseline, an ablation against full PHARL).
 
 A method is a list of runs (its seeds). For each run, :func:`load_run_scores` reads what

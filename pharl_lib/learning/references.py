@@ -1,4 +1,4 @@
-"""Reference rows that bound the scale of the comparison (DESIGN §9); never one of the paper's methods.
+"""Reference rows that bound the scale of the comparison (docs/design.md §9); never one of the paper's methods.
 
 - ``random``: the untrained encoder (its seeded initial weights): what the architecture and the input
   give with no learning at all.

@@ -151,7 +151,7 @@ def get_method(name: str) -> MethodSpec:
 register_method(MethodSpec("pharl", mask=True, physics=True, binary=False, stratified=True, var=True))
 register_method(MethodSpec("pharl-binary", mask=True, physics=True, binary=True, stratified=True, var=True))
 register_method(MethodSpec("vanilla"))
-# reference rows that bound the scale (DESIGN §9): pharl-gt here, random and supervised in .references
+# reference rows that bound the scale (docs/design.md §9): pharl-gt here, random and supervised in .references
 register_method(MethodSpec("pharl-gt", mask=True, physics=True, stratified=True, var=True, labels="gt_union",
                            reference=True))
 
