@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from pharl_lib.evaluation import metrics as M
-from pharl_lib.evaluation.compare import ComparisonError, RunScores, fast_metrics, paired_difference
+from pharl_lib.evaluation.compare import ComparisonError, RunScores, paired_difference
+from pharl_lib.evaluation.metrics import fast_metrics
 from pharl_lib.seeding import rng
 
 

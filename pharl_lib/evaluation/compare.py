@@ -19,11 +19,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from scipy.stats import kendalltau, rankdata
-
 from ..paths import read_json
 from ..seeding import rng
-from .metrics import METRICS, _block_distance_sums, _pcr_from_blocks, percentile_ci
+from .metrics import METRICS, _block_distance_sums, _pcr_from_blocks, fast_metrics, percentile_ci
 
 
 class ComparisonError(ValueError):
@@ -84,59 +82,6 @@ def _check_same(runs: list[RunScores]) -> None:
         if not np.array_equal(r.y, ref.y):
             raise ComparisonError(f"{r.name} and {ref.name} have different '{ref.target}' labels on the same "
                                   f"windows (another label configuration)")
-
-
-def _auc(t: np.ndarray, s: np.ndarray) -> float:
-    """ROC-AUC as the Mann-Whitney U of average ranks (= scikit-learn's, ties included); NaN if one class."""
-    n1 = int(t.sum())
-    n0 = t.size - n1
-    if n1 == 0 or n0 == 0:
-        return np.nan
-    return float((rankdata(s)[t].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
-
-
-def _ap(t: np.ndarray, s: np.ndarray) -> float:
-    """Average precision, sum over distinct thresholds of (R_n - R_{n-1}) P_n (scikit-learn's definition)."""
-    if not t.any() or t.all():
-        return np.nan
-    order = np.argsort(-s, kind="mergesort")
-    ss, ts = s[order], t[order]
-    last = np.r_[np.flatnonzero(np.diff(ss) != 0), ss.size - 1]          # last row of each distinct score
-    tp = np.cumsum(ts)[last]
-    fp = np.cumsum(~ts)[last]
-    rec = tp / tp[-1]
-    return float(np.sum(np.diff(np.r_[0.0, rec]) * tp / (tp + fp)))
-
-
-def _poa(s: np.ndarray, y: np.ndarray) -> float:
-    """Macro POA: mean over present class pairs a < b of P(s_a < s_b) + 0.5 P(tie)."""
-    vals = []
-    present = np.unique(y)
-    for i, a in enumerate(present):
-        for b in present[i + 1:]:
-            m = (y == a) | (y == b)
-            vals.append(_auc(y[m] == b, s[m]))
-    return float(np.mean(vals)) if vals else np.nan
-
-
-def fast_metrics(s, y, contact, fall_t, fall, pcr_fn) -> dict:
-    """The seven metrics of one (resampled) split, NaN where undefined: the same values as
-    :func:`pharl_lib.evaluation.metrics._test_metrics`, without its per-call overhead (the bootstrap's
-    inner loop; ``tests/test_compare.py`` checks the two agree)."""
-    out = dict.fromkeys(METRICS, np.nan)
-    if np.unique(y).size >= 2:
-        ry = rankdata(y)
-        rs = rankdata(s)
-        out["spearman_rho"] = float(np.corrcoef(rs, ry)[0, 1])
-        out["kendall_tau"] = float(kendalltau(s, y).statistic)
-        out["poa_macro"] = _poa(s, y)
-        out["pcr"] = float(pcr_fn())
-    t = y > 0
-    if contact is not None:
-        out["contact_ap"], out["contact_auc"] = _ap(t, contact), _auc(t, contact)
-    if fall is not None:
-        out["fall_auc"] = _auc(fall_t.astype(bool), fall)
-    return out
 
 
 class _Scorer:

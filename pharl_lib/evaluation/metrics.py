@@ -432,6 +432,63 @@ def _test_metrics(s, y, contact_scores, fall_t, fall_scores, pcr_fn) -> dict:
     return out
 
 
+# ------------------------------------------------------------------ fast path for the bootstrap loops
+from scipy.stats import kendalltau, rankdata  # noqa: E402
+
+
+def _auc(t: np.ndarray, s: np.ndarray) -> float:
+    """ROC-AUC as the Mann-Whitney U of average ranks (= scikit-learn's, ties included); NaN if one class."""
+    n1 = int(t.sum())
+    n0 = t.size - n1
+    if n1 == 0 or n0 == 0:
+        return np.nan
+    return float((rankdata(s)[t].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
+
+
+def _ap(t: np.ndarray, s: np.ndarray) -> float:
+    """Average precision, sum over distinct thresholds of (R_n - R_{n-1}) P_n (scikit-learn's definition)."""
+    if not t.any() or t.all():
+        return np.nan
+    order = np.argsort(-s, kind="mergesort")
+    ss, ts = s[order], t[order]
+    last = np.r_[np.flatnonzero(np.diff(ss) != 0), ss.size - 1]          # last row of each distinct score
+    tp = np.cumsum(ts)[last]
+    fp = np.cumsum(~ts)[last]
+    rec = tp / tp[-1]
+    return float(np.sum(np.diff(np.r_[0.0, rec]) * tp / (tp + fp)))
+
+
+def _poa(s: np.ndarray, y: np.ndarray) -> float:
+    """Macro POA: mean over present class pairs a < b of P(s_a < s_b) + 0.5 P(tie)."""
+    vals = []
+    present = np.unique(y)
+    for i, a in enumerate(present):
+        for b in present[i + 1:]:
+            m = (y == a) | (y == b)
+            vals.append(_auc(y[m] == b, s[m]))
+    return float(np.mean(vals)) if vals else np.nan
+
+
+def fast_metrics(s, y, contact, fall_t, fall, pcr_fn) -> dict:
+    """The seven metrics of one (resampled) split, NaN where undefined: the same values as
+    :func:`_test_metrics`, without its per-call overhead (the bootstrap's inner loop here and in
+    :mod:`.compare`; ``tests/test_compare.py`` checks the two agree)."""
+    out = dict.fromkeys(METRICS, np.nan)
+    if np.unique(y).size >= 2:
+        ry = rankdata(y)
+        rs = rankdata(s)
+        out["spearman_rho"] = float(np.corrcoef(rs, ry)[0, 1])
+        out["kendall_tau"] = float(kendalltau(s, y).statistic)
+        out["poa_macro"] = _poa(s, y)
+        out["pcr"] = float(pcr_fn())
+    t = y > 0
+    if contact is not None:
+        out["contact_ap"], out["contact_auc"] = _ap(t, contact), _auc(t, contact)
+    if fall is not None:
+        out["fall_auc"] = _auc(fall_t.astype(bool), fall)
+    return out
+
+
 def percentile_ci(values, level: float = 0.95) -> dict:
     """Percentile interval of the finite ``values`` (NaN bounds when there are none)."""
     v = np.asarray(values, dtype=np.float64)
@@ -549,14 +606,12 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
         pick = gen.integers(0, traj_codes.size, traj_codes.size)
         idx = np.concatenate([members[t] for t in pick])
         mult = np.bincount(pick, minlength=traj_codes.size).astype(np.float64)
-        vals = metrics_on(s[idx], y[idx],
-                          None if contact_scores is None else contact_scores[idx],
-                          fall_t[idx], None if fall_scores is None else fall_scores[idx],
-                          mult[block_traj])
+        w_blocks = mult[block_traj]
+        vals = fast_metrics(s[idx], y[idx], None if contact_scores is None else contact_scores[idx],
+                            fall_t[idx], None if fall_scores is None else fall_scores[idx],
+                            lambda: _pcr_from_blocks(S, count, bclass, w_blocks))
         for name in METRICS:
-            v = vals[name]
-            if not isinstance(v, MetricError):
-                boot[name][r] = v
+            boot[name][r] = vals[name]                       # NaN where undefined on this resample
         for c in range(3):
             m = y[idx] == c
             if m.any():
