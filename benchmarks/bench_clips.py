@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_clips.py                      # generated videos + real GMDCSA-24 clips
     .venv/bin/python benchmarks/bench_clips.py --repeats 5 --videos 6 --seconds 10 --profile paper
 
-Two sets of files: videos generated with ``pharl_lib.data.video.write_video`` (``--videos`` × ``--seconds``
+Two sets of files: videos generated with ``pharl_lib.video.write_video`` (``--videos`` × ``--seconds``
 at ``--fps``, ``--size`` WxH, textured moving content so decoding is not trivial), and the real GMDCSA-24
 clips in ``../shared/data/gmdcsa24`` when present (H.264, VFR). For each set and repeat, side by side in
 one run: (a) bare loop = ``cv2.VideoCapture`` + ``read()`` until the end, over every file; (b) the
@@ -31,7 +31,7 @@ import pandas as pd  # noqa: E402
 from pharl_lib.config import load_config  # noqa: E402
 from pharl_lib.data.clips import build_clip_cache  # noqa: E402
 from pharl_lib.data.readers.common import scan_video, video_row  # noqa: E402
-from pharl_lib.data.video import write_video  # noqa: E402
+from pharl_lib.video import write_video  # noqa: E402
 from pharl_lib.data.windows import make_windows  # noqa: E402
 from pharl_lib.seeding import rng  # noqa: E402
 

@@ -26,8 +26,8 @@ import numpy as np  # noqa: E402
 
 import pharl_lib  # noqa: E402,F401
 import mujoco  # noqa: E402
-from pharl_lib.data.simfall.render import FrameRenderer, visual_xml  # noqa: E402
-from pharl_lib.data.simfall.scene import DOMAINS, sample_scene  # noqa: E402
+from pharl_lib.physics.render import FrameRenderer, visual_xml  # noqa: E402
+from pharl_lib.simfall.scene import DOMAINS, sample_scene  # noqa: E402
 from pharl_lib.seeding import rng  # noqa: E402
 
 STANDIN = ('<body name="person" pos="{x} {y} 1.0"><freejoint/>'
@@ -77,7 +77,7 @@ def bench_render(width: int, frames: int, repeats: int) -> float:
 def bench_generate(profile: str, per_domain: int | None, workers: int | None, out: str | None) -> None:
     import pandas as pd
     from pharl_lib import load_config
-    from pharl_lib.data.simfall import generate as gen
+    from pharl_lib.simfall import generate as gen
 
     tmp = None
     if out is None:

@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import pharl_lib  # noqa: E402,F401  (sets MUJOCO_GL)
-from pharl_lib.data.simfall.scenarios import (SimulationUnstable, minimal_scene, sample_scenario,  # noqa: E402
+from pharl_lib.simfall.scenarios import (SimulationUnstable, minimal_scene, sample_scenario,  # noqa: E402
                                               simulate)
 from pharl_lib.seeding import rng  # noqa: E402
 
@@ -68,7 +68,7 @@ def fall_direction(sc, r):
 
 def stats_outcome(contacts):
     """(class, head speed, pelvis speed) as stats.trajectory_outcomes scores a trajectory's records."""
-    from pharl_lib.data.simfall.stats import record_outcome  # noqa: PLC0415
+    from pharl_lib.simfall.stats import record_outcome  # noqa: PLC0415
 
     out = record_outcome(contacts)
     return out["class"], out["head_speed"], out["pelvis_speed"]
@@ -116,7 +116,7 @@ def main_generator(a):
     """The profile's generated falls (and ADLs), seeded as the generator seeds attempt 0 (an unstable one
     is retried with the next attempt, as the generator does)."""
     from pharl_lib.config import load_config  # noqa: PLC0415
-    from pharl_lib.data.simfall.generate import plan_tasks, sample_task  # noqa: PLC0415
+    from pharl_lib.simfall.generate import plan_tasks, sample_task  # noqa: PLC0415
 
     cfg = load_config(a.profile)
     s = cfg.simfall

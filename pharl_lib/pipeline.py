@@ -45,7 +45,7 @@ def benchmark(cfg: Config, progress: bool = True) -> pd.DataFrame:
 
     sim = None
     if "simfall" in cfg.data.datasets:
-        from .data.simfall.generate import load_simfall_index
+        from .simfall.generate import load_simfall_index
 
         sim = load_simfall_index(cfg, progress=progress)
     return build_benchmark(cfg, simfall_index=sim)
@@ -84,7 +84,7 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
     ``$PHARL_MOTION_<DATASET>/<traj_id>.npz``; a trajectory without one is reported (its windows
     are labelled Supported and flagged ``no_contacts``).
     """
-    from .data.simfall.generate import simfall_root
+    from .simfall.generate import simfall_root
     from .motion import MotionError, load_motion, noisy_motion_from_gt, save_motion
 
     index = benchmark(cfg) if index is None else index
@@ -190,7 +190,7 @@ def gt_labels(cfg: Config, index: pd.DataFrame, win: pd.DataFrame) -> pd.DataFra
 
     The ground-truth continuation of a window is what really happened within the horizon after its end.
     """
-    from .data.simfall.generate import simfall_root
+    from .simfall.generate import simfall_root
     from .physics.fidelity import gt_contacts
     from .physics.labels import window_labels
 
@@ -206,7 +206,7 @@ def gt_labels(cfg: Config, index: pd.DataFrame, win: pd.DataFrame) -> pd.DataFra
 def simfall_ground_truth(cfg: Config, index: pd.DataFrame, traj_ids=None) -> dict:
     """SimFall ground truth per trajectory for the fidelity tools: ``{traj_id: {"joints", "fps",
     "camera_pos", "records", "fall"}}`` (DESIGN §6-7 files written by the generator)."""
-    from .data.simfall.generate import simfall_root
+    from .simfall.generate import simfall_root
 
     root = simfall_root(cfg)
     rows = index[index.dataset == "simfall"]

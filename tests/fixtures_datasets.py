@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pharl_lib.data.video import write_video
+from pharl_lib.video import write_video
 
 W, H = 32, 24
 

@@ -244,7 +244,7 @@ def test_gmdcsa_real(shared_data):
     assert 29 < by.loc["gmdcsa24-Subject_4-Fall-01", "fps"] < 31
     assert json.loads(by.loc["gmdcsa24-Subject_2-ADL-23", "meta"])["vfr"]
     # S4/Fall 01: Falling (SW)[1.8 to 4] -> frames by decoded timestamps, not t * 30
-    from pharl_lib.data.video import read_video
+    from pharl_lib.video import read_video
     _, ts = read_video(root / "Subject 4" / "Fall" / "01.mp4", size=(16, 12))
     fs = int(by.loc["gmdcsa24-Subject_4-Fall-01", "fall_start"])
     assert ts[fs] - ts[0] >= 1.8 - 1e-6 and ts[fs - 1] - ts[0] < 1.8

@@ -15,9 +15,9 @@ import pytest
 import pharl_lib  # noqa: F401
 import mujoco
 from pharl_lib import load_config
-from pharl_lib.data.simfall import generate as gen
-from pharl_lib.data.simfall.render import visual_xml
-from pharl_lib.data.video import probe_video, read_video
+from pharl_lib.simfall import generate as gen
+from pharl_lib.physics.render import visual_xml
+from pharl_lib.video import probe_video, read_video
 
 
 class SimulationUnstable(RuntimeError):
@@ -167,7 +167,7 @@ def test_seeding_deterministic_and_subjects(artifacts):
     assert len({t["traj_id"] for t in tasks}) == 12
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pharl_lib.data.simfall.scenarios") is None,
+@pytest.mark.skipif(importlib.util.find_spec("pharl_lib.simfall.scenarios") is None,
                     reason="scenarios module (H1) not present yet")
 def test_generate_real_backend(artifacts):
     cfg = _cfg({"le2i": [1, 0]}, width=32)

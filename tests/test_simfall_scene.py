@@ -6,8 +6,9 @@ import pytest
 
 import pharl_lib  # noqa: F401
 import mujoco
-from pharl_lib.data.simfall.render import FrameRenderer, add_camera_noise, visual_xml
-from pharl_lib.data.simfall.scene import (DOMAINS, PATH_AHEAD, PATH_BEHIND, Scene, _free_run, _rect_dist,
+from pharl_lib.physics.render import FrameRenderer, visual_xml
+from pharl_lib.simfall.camera_noise import add_camera_noise
+from pharl_lib.simfall.scene import (DOMAINS, PATH_AHEAD, PATH_BEHIND, Scene, _free_run, _rect_dist,
                                          sample_scene, scene_xml)
 from pharl_lib.seeding import rng
 
@@ -166,7 +167,7 @@ def _project(m, d, point):
 
 
 def test_aim_camera_keeps_furniture_in_view():
-    from pharl_lib.data.simfall.scene import aim_camera, focus_point
+    from pharl_lib.simfall.scene import aim_camera, focus_point
     checked = 0
     for domain in sorted(DOMAINS):
         for i in range(4):
@@ -203,7 +204,7 @@ def test_start_leaves_room_to_walk_and_fall():
 
 
 def test_project_points_matches_rendered_pixels():
-    from pharl_lib.data.simfall.render import in_view_fraction, project_points
+    from pharl_lib.physics.render import in_view_fraction, project_points
     sc = sample_scene("le2i", 128, rng(2, "proj"))
     x, y, _ = sc.area
     marker = f'<geom type="sphere" size="0.08" pos="{x + 0.3} {y - 0.2} 1.2" rgba="1 0 0 1" contype="0" conaffinity="0"/>'

@@ -10,7 +10,7 @@ from pharl_lib.config import load_config
 from pharl_lib.data import clips as clips_mod
 from pharl_lib.data.clips import build_clip_cache, load_clips
 from pharl_lib.data.readers.common import scan_video, video_row
-from pharl_lib.data.video import read_video
+from pharl_lib.video import read_video
 from pharl_lib.data.windows import WINDOW_COLUMNS, make_windows, n_clip_frames, window_frame_indices
 
 

@@ -168,9 +168,9 @@ roots are given (`PHARL_DATA_<NAME>`, `datasets=...`).
     code(SETUP + """
 import json
 import numpy as np
-from pharl_lib.data.simfall import stats
-from pharl_lib.data.simfall.generate import simfall_root
-from pharl_lib.data.video import sample_frames
+from pharl_lib.simfall import stats
+from pharl_lib.simfall.generate import simfall_root
+from pharl_lib.video import sample_frames
 from pharl_lib.evaluation import plots, tables
 
 index = pipeline.benchmark(cfg, progress=False)
@@ -259,7 +259,7 @@ Two simulations of one scenario that differ only in the protective response. The
 not scripted, so the response can change which body parts strike.
 """),
     code("""
-from pharl_lib.data.simfall.pairs import response_pair
+from pharl_lib.simfall.pairs import response_pair
 
 pair = response_pair(cfg, domain="urfd", seed=cfg.simfall.seed) if len(sim) else None
 if pair is None:
@@ -316,8 +316,8 @@ the paper could not: how right the labels are.
     code(SETUP + """
 import json
 import numpy as np
-from pharl_lib.data.simfall.generate import simfall_root
-from pharl_lib.data.video import sample_frames
+from pharl_lib.simfall.generate import simfall_root
+from pharl_lib.video import sample_frames
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.motion import load_motion, mpjpe
 from pharl_lib.physics import fidelity, labels as L

@@ -37,9 +37,9 @@ def _simfall_index(cfg, simfall_index):
     if simfall_index is not None:
         return simfall_index.copy()
     try:
-        from .simfall.generate import load_simfall_index
+        from ..simfall.generate import load_simfall_index
     except ImportError as exc:
-        raise BenchmarkError("data.datasets includes 'simfall' but pharl_lib.data.simfall.generate is not "
+        raise BenchmarkError("data.datasets includes 'simfall' but pharl_lib.simfall.generate is not "
                              f"available ({exc}); pass simfall_index=") from exc
     return load_simfall_index(cfg)
 
@@ -136,7 +136,7 @@ def video_path(row, cfg) -> Path:
     root = cfg.data.roots.get(key)
     if not root and key == "simfall":
         try:
-            from .simfall import generate
+            from ..simfall import generate
         except ImportError as exc:
             raise BenchmarkError(f"cannot locate SimFall videos: {exc}") from exc
         for name in ("simfall_root", "simfall_dir", "output_dir"):

@@ -2,7 +2,7 @@
 
 ``clips.npy`` has shape (N_windows, F, H, W, 3) RGB, row i = ``windows`` row i, F = ``length_s * fps``,
 H × W = ``clips.height × clips.width``. Each video is decoded **once**, frames resized at decode time
-(:func:`pharl_lib.data.video.iter_frames`, ``lazy=True``: the resize and RGB conversion run only for
+(:func:`pharl_lib.video.iter_frames`, ``lazy=True``: the resize and RGB conversion run only for
 frames some window sample uses); a frame is written straight into every (window, sample) slot it is
 the nearest frame of, so only the previous and the current decoded frame are in memory.
 The selection equals :func:`pharl_lib.data.windows.window_frame_indices` on the decoded timestamps.
@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from ..paths import write_csv, write_json
-from .video import VideoError, iter_frames
+from ..video import VideoError, iter_frames
 from .windows import n_clip_frames
 
 CLIPS_FILE = "clips.npy"

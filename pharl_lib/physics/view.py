@@ -12,7 +12,7 @@ from . import humanoid as H
 
 def camera_xml(pos, target, fovy: float, name: str = "cam") -> str:
     """An MJCF camera at ``pos`` aimed at ``target`` (vertical field of view ``fovy`` degrees)."""
-    from ..data.simfall.scene import look_at
+    from .render import look_at
 
     pos, target = np.asarray(pos, float), np.asarray(target, float)
     x, y = look_at(pos, target)
@@ -25,7 +25,7 @@ def render_retargeted(rt, camera: dict, width: int, height: int) -> np.ndarray:
     ``camera`` = ``{"pos", "target", "fovy"}`` (as SimFall's index ``meta`` records it)."""
     import mujoco
 
-    from ..data.simfall.render import FrameRenderer, visual_xml
+    from .render import FrameRenderer, visual_xml
 
     world = H.DEFAULT_FLOOR + "\n" + camera_xml(camera["pos"], camera["target"], camera.get("fovy", 45.0))
     model = H.load_model(H.compose_model_xml(rt.spec, worldbody_xml=world, visual_xml=visual_xml(width, height)))

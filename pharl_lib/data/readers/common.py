@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..video import VideoError, iter_frames, probe_video
+from ...video import VideoError, iter_frames, probe_video
 
 INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height",
                  "fall", "fall_start", "fall_end", "split", "meta"]

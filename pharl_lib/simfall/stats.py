@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ... import paths
-from ...physics.contacts import outcome_class
+from .. import paths
+from ..physics.contacts import outcome_class
 
 CLASS_NAMES = ("Supported", "Trunk", "Head")
 

@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..physics.render import look_at
+
 # Per-domain parameters. Like the real datasets, a domain films in a few rooms (``n_rooms``; None: one
 # room per synthetic subject, as CAUCAFall and GMDCSA-24 film each subject at home) from a few fixed
 # camera mounts per room (``n_mounts``): backgrounds recur across trajectories, so telling trajectories
@@ -137,19 +139,6 @@ def _even(x: float) -> int:
 
 def _yaw_quat(yaw: float) -> tuple:
     return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-
-
-def look_at(pos: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Camera x and y axes (MuJoCo cameras look along their -z) for a camera at ``pos`` aimed at ``target``."""
-    fwd = target - pos
-    fwd = fwd / np.linalg.norm(fwd)
-    up = np.array([0.0, 0.0, 1.0])
-    x = np.cross(fwd, up)
-    if np.linalg.norm(x) < 1e-6:           # looking straight down
-        x = np.array([1.0, 0.0, 0.0])
-    x = x / np.linalg.norm(x)
-    y = np.cross(x, fwd)
-    return x, y
 
 
 def _room_textures(rng: np.random.Generator) -> tuple[str, dict]:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...physics.humanoid import ANKLE_HEIGHT, JOINT_NAMES
+from ..physics.humanoid import ANKLE_HEIGHT, JOINT_NAMES
 
 JIDX = {j: i for i, j in enumerate(JOINT_NAMES)}
 STAND = {"l_shoulder_x": 6, "r_shoulder_x": 6, "l_elbow": 12, "r_elbow": 12}

@@ -1,4 +1,7 @@
-"""Offscreen rendering of SimFall trajectories and a camera-noise model (paper §4.1).
+"""Offscreen rendering of MuJoCo models: fast visual settings, a frame renderer, camera geometry.
+
+Shared by the SimFall generator (:mod:`pharl_lib.simfall.generate`) and the labeller's view of what it
+simulated (:mod:`pharl_lib.physics.view`).
 
 Rendering runs on ``MUJOCO_GL=egl`` (set by ``import pharl_lib``), which on a machine without a GPU is
 Mesa's software rasteriser: shadows, reflections and multisampling are turned off and the offscreen
@@ -18,7 +21,7 @@ QUALITY = {"shadowsize": 0, "offsamples": 0, "numslices": 12, "numstacks": 6, "n
 def visual_xml(width: int, height: int, scene=None) -> str:
     """The ``<visual>`` element for fast software rendering at ``width`` x ``height``.
 
-    With ``scene`` (a :class:`~pharl_lib.data.simfall.scene.Scene`) the headlight follows its lighting.
+    With ``scene`` (a :class:`~pharl_lib.simfall.scene.Scene`) the headlight follows its lighting.
     """
     q = " ".join(f'{k}="{v}"' for k, v in QUALITY.items())
     head = ""
@@ -139,86 +142,17 @@ class FrameRenderer:
             pass
 
 
-def _blur3(x: np.ndarray, axis: int, w: float) -> np.ndarray:
-    """Separable 3-tap blur [w, 1-2w, w] along ``axis`` with edge replication (float32, a new array)."""
-    if w <= 0:
-        return x
-
-    def sl(a, b):
-        idx = [slice(None)] * x.ndim
-        idx[axis] = slice(a, b)
-        return tuple(idx)
-
-    y = x * np.float32(1 - 2 * w)
-    wf = np.float32(w)
-    y[sl(1, None)] += wf * x[sl(None, -1)]
-    y[sl(None, -1)] += wf * x[sl(1, None)]
-    y[sl(0, 1)] += wf * x[sl(0, 1)]
-    y[sl(-1, None)] += wf * x[sl(-1, None)]
-    return y
-
-
-def add_camera_noise(frames: np.ndarray, rng: np.random.Generator, level: float, night: bool = False,
-                     chunk: int = 64) -> np.ndarray:
-    """A cheap camera model on RGB uint8 frames (T, H, W, 3) or (H, W, 3); returns uint8 of the same shape.
-
-    Per video: slight optical blur, fixed-pattern noise and (night) a gain that lifts the dim image,
-    desaturates it towards a bluish-grey IR look and amplifies noise. Per frame: signal-dependent shot
-    noise plus read noise with std ``level`` (fraction of full scale; mostly luminance, some colour), a
-    small global flicker, and 2x2 chroma averaging for a compressed look. Deterministic given ``rng``
-    and ``chunk``.
-    """
-    single = frames.ndim == 3
-    x_all = frames[None] if single else frames
-    if x_all.ndim != 4 or x_all.shape[-1] != 3:
-        raise ValueError(f"expected frames (T, H, W, 3), got {frames.shape}")
-    t_all, h, w, _ = x_all.shape
-    level = float(max(level, 0.0))
-    blur = float(rng.uniform(0.12, 0.22))
-    if night:
-        gain = float(rng.uniform(1.8, 2.6))
-        sat = float(rng.uniform(0.1, 0.35))
-        tint = np.array([0.92, 0.97, 1.08], dtype=np.float32) * np.float32(gain)
-    else:
-        gain, sat, tint = 1.0, 1.0, None
-    fixed = rng.normal(0.0, 0.25 * level * gain, (h, w, 1)).astype(np.float32)   # fixed-pattern noise
-    amp = np.float32(level * gain ** 0.5)
-    hh, ww = (h // 2) * 2, (w // 2) * 2
-    out = np.empty_like(x_all)
-    for s in range(0, t_all, chunk):
-        x = x_all[s:s + chunk].astype(np.float32)
-        x *= np.float32(1.0 / 255.0)                                             # (t, H, W, 3)
-        t = len(x)
-        x = _blur3(_blur3(x, 1, blur), 2, blur)
-        if night:
-            grey = (x[..., 0:1] + x[..., 1:2] + x[..., 2:3]) * np.float32(1 / 3)
-            x -= grey
-            x *= np.float32(sat)
-            x += grey
-            x *= tint
-        x *= (1.0 + rng.normal(0.0, 0.01, (t, 1, 1, 1))).astype(np.float32)      # flicker
-        sigma = np.clip(x, 0.0, 1.0)                                             # read + shot noise
-        sigma += np.float32(0.5)
-        np.sqrt(sigma, out=sigma)
-        sigma *= amp
-        # mostly luminance noise (shared by the channels), some colour noise
-        z = rng.standard_normal((t, h, w, 3), dtype=np.float32)
-        z *= np.float32(0.45)
-        z += np.float32(0.8) * rng.standard_normal((t, h, w, 1), dtype=np.float32)
-        sigma *= z
-        x += sigma
-        x += fixed
-        if hh and ww:                                                            # 2x2 chroma averaging
-            v = x[:, :hh, :ww]
-            y = (v[..., 0:1] + v[..., 1:2] + v[..., 2:3]) * np.float32(1 / 3)
-            c = (v - y).reshape(t, hh // 2, 2, ww // 2, 2, 3)
-            cm = c.mean(axis=(2, 4), keepdims=True, dtype=np.float32)
-            x[:, :hh, :ww] = (y.reshape(t, hh // 2, 2, ww // 2, 2, 1) + cm).reshape(t, hh, ww, 3)
-        x *= np.float32(255.0)
-        x += np.float32(0.5)
-        np.clip(x, 0, 255, out=x)
-        out[s:s + chunk] = x.astype(np.uint8)
-    return out[0] if single else out
+def look_at(pos: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Camera x and y axes (MuJoCo cameras look along their -z) for a camera at ``pos`` aimed at ``target``."""
+    fwd = target - pos
+    fwd = fwd / np.linalg.norm(fwd)
+    up = np.array([0.0, 0.0, 1.0])
+    x = np.cross(fwd, up)
+    if np.linalg.norm(x) < 1e-6:           # looking straight down
+        x = np.array([1.0, 0.0, 0.0])
+    x = x / np.linalg.norm(x)
+    y = np.cross(x, fwd)
+    return x, y
 
 
 def project_points(model: "mujoco.MjModel", data: "mujoco.MjData", points: np.ndarray, width: int, height: int,

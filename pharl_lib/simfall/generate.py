@@ -2,7 +2,7 @@
 
 Output under ``paths.stage_dir("simfall", cfg.section_hash("simfall"))``::
 
-    videos/<traj_id>.mp4      RGB video at the domain's fps (pharl_lib.data.video.write_video)
+    videos/<traj_id>.mp4      RGB video at the domain's fps (pharl_lib.video.write_video)
     joints/<traj_id>.npz      joints float32 (T, 17, 3), conf float32 (T, 17) = 1, fps, source = "simfall-gt"
     contacts/<traj_id>.json   {"records": [DESIGN §7 records], "meta": {scenario, seed, sim info, scene, timing, ...}}
     index.csv                 DESIGN §5 columns + head_contact (one row per written trajectory, sorted by traj_id)
@@ -39,10 +39,10 @@ from tqdm.auto import tqdm
 
 import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
 from pharl_lib import paths, seeding
-from pharl_lib.data.simfall.scene import aim_camera, focus_point, sample_scene
+from pharl_lib.simfall.scene import aim_camera, focus_point, sample_scene
 
 DATASET = "simfall"
-DEFAULT_BACKEND = "pharl_lib.data.simfall.scenarios"
+DEFAULT_BACKEND = "pharl_lib.simfall.scenarios"
 SUBJECT_DOMAINS = ("caucafall", "gmdcsa24")
 SUBJECT_GROUP = 5            # like CAUCAFall: 5 falls + 5 daily activities per subject
 INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height", "fall",
@@ -83,7 +83,7 @@ def plan_tasks(cfg) -> list[dict]:
 def site_of(domain: str, task: dict, seed: int) -> tuple[int, int]:
     """(room, camera mount) of a trajectory: rooms recur across a domain's trajectories (or one per
     subject), and each room has a few fixed mounts, as in the real datasets."""
-    from pharl_lib.data.simfall.scene import DOMAINS  # noqa: PLC0415
+    from pharl_lib.simfall.scene import DOMAINS  # noqa: PLC0415
 
     dom = DOMAINS[domain]
     n_rooms = dom.get("n_rooms")
@@ -185,8 +185,9 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
 
     ``ctx``: root, seed, width, sim_dt, duration_s, max_retries, backend (module name or object).
     """
-    from pharl_lib.data.simfall.render import FrameRenderer, add_camera_noise, in_view_fraction  # noqa: PLC0415
-    from pharl_lib.data.video import write_video  # noqa: PLC0415
+    from pharl_lib.physics.render import FrameRenderer, in_view_fraction
+    from pharl_lib.simfall.camera_noise import add_camera_noise  # noqa: PLC0415
+    from pharl_lib.video import write_video  # noqa: PLC0415
     import mujoco  # noqa: PLC0415
 
     root = Path(ctx["root"])

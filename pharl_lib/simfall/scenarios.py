@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...physics.contacts import ContactRecorder
-from ...physics.humanoid import (ANKLE_HEIGHT, DEFAULT_FLOOR, JOINT_NAMES, build_humanoid, compose_model_xml,
+from ..physics.contacts import ContactRecorder
+from ..physics.humanoid import (ANKLE_HEIGHT, DEFAULT_FLOOR, JOINT_NAMES, build_humanoid, compose_model_xml,
                                  load_model, site_positions)
 from .controller import JIDX, STAND, Controller, Key, Motion, leg_pose
 

@@ -10,7 +10,7 @@ import dataclasses
 
 import numpy as np
 
-from ... import seeding
+from .. import seeding
 from .stats import CLASS_NAMES, outcome_of
 
 PAIR_RESPONSES = ("none", "early_strong")
@@ -25,10 +25,10 @@ def response_pair(cfg, domain: str = "urfd", responses=PAIR_RESPONSES, seed: int
     """
     import mujoco
 
-    from .render import FrameRenderer
+    from ..physics.render import FrameRenderer
     from .scenarios import SimulationUnstable, sample_scenario, simulate
     from .scene import sample_scene
-    from ...physics.humanoid import load_model
+    from ..physics.humanoid import load_model
 
     for attempt in range(max_tries):
         r = seeding.rng(seed, "response-pair", domain, attempt)
