@@ -24,8 +24,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import pharl_lib  # noqa: E402,F401  (sets MUJOCO_GL)
-from pharl_lib.simfall.scenarios import (SimulationUnstable, minimal_scene, sample_scenario,  # noqa: E402
-                                              simulate)
+from pharl_lib.simfall.scenarios import sample_scenario  # noqa: E402
+from pharl_lib.simfall.scene import minimal_scene  # noqa: E402
+from pharl_lib.simfall.simulate import SimulationUnstable, simulate  # noqa: E402
 from pharl_lib.seeding import rng  # noqa: E402
 
 NAMES = {0: "Supported", 1: "Trunk", 2: "Head"}

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from pharl_lib.simfall.scenarios import (ADL_ACTIVITIES, CAUCA_ADLS, FALL_DIRECTIONS, INITIATIONS, RESPONSES,
-                                              SimulationUnstable, minimal_scene, sample_scenario, simulate)
+                                         sample_scenario)
+from pharl_lib.simfall.scene import minimal_scene
+from pharl_lib.simfall.simulate import SimulationUnstable, simulate
 from pharl_lib.physics.humanoid import build_humanoid
 from pharl_lib.seeding import rng
 
@@ -103,7 +105,7 @@ def test_caucafall_slots_cover_its_activities_and_subject_keeps_body():
 def test_neck_torque_is_capped_at_muscle_strength_after_onset():
     import mujoco
 
-    from pharl_lib.simfall import scenarios as S
+    from pharl_lib.simfall import falls as S
     from pharl_lib.simfall.controller import Controller
     from pharl_lib.physics.humanoid import DEFAULT_FLOOR, compose_model_xml, load_model
 

@@ -1,4 +1,4 @@
-"""Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.scenarios`).
+"""Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.simulate` and :mod:`.falls`).
 
 A :class:`Motion` is a list of keyframes (time, pelvis pose in the person's frame, joint targets in
 degrees) interpolated with smoothstep, plus an optional walking overlay (pelvis advances, gait joint

@@ -42,7 +42,7 @@ from pharl_lib import paths, seeding
 from pharl_lib.simfall.scene import aim_camera, focus_point, sample_scene
 
 DATASET = "simfall"
-DEFAULT_BACKEND = "pharl_lib.simfall.scenarios"
+DEFAULT_BACKEND = "pharl_lib.simfall.backend"
 SUBJECT_DOMAINS = ("caucafall", "gmdcsa24")
 SUBJECT_GROUP = 5            # like CAUCAFall: 5 falls + 5 daily activities per subject
 INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height", "fall",
@@ -287,7 +287,7 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
     """Generate (or resume) the SimFall benchmark for ``cfg``; returns the trajectory index.
 
     ``backend`` provides ``sample_scenario``, ``simulate`` and ``SimulationUnstable`` (and optionally
-    ``load_model``): a module name (the default, H1's ``scenarios``) or, for one worker, any object.
+    ``load_model``): a module name (the default, :mod:`pharl_lib.simfall.backend`) or, for one worker, any object.
     """
     s = cfg.simfall
     root = simfall_root(cfg)

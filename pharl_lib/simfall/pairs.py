@@ -26,7 +26,8 @@ def response_pair(cfg, domain: str = "urfd", responses=PAIR_RESPONSES, seed: int
     import mujoco
 
     from ..physics.render import FrameRenderer
-    from .scenarios import SimulationUnstable, sample_scenario, simulate
+    from .scenarios import sample_scenario
+    from .simulate import SimulationUnstable, simulate
     from .scene import sample_scene
     from ..physics.humanoid import load_model
 

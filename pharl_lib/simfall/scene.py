@@ -261,7 +261,7 @@ def _place_camera(dom: dict, rng: np.random.Generator, hx: float, hy: float, are
     return {"mode": mode, "pos": pos, "target": target, "fovy": fovy, "xaxis": xax, "yaxis": yax}
 
 
-# The path a scenario may use along its heading, relative to the start (m), as scenarios.py scripts it: an
+# The path a scenario may use along its heading, relative to the start (m), as scripts.py scripts it: an
 # ADL walk is centred on the start (about +-1.3 m), a walk that ends in a fall starts up to about 2.1 m
 # behind so that the fall happens near the start; the fall itself needs up to about 1.8 m ahead or to a side.
 PATH_BEHIND, PATH_AHEAD, PATH_SIDE = 2.2, 2.0, 1.3
@@ -535,3 +535,37 @@ def focus_point(scene: Scene, furniture: str | None, lead: float = 0.5) -> tuple
     n = float(np.linalg.norm(d))
     q = p + (d / n) * min(lead, n) if n > 1e-6 else p
     return float(q[0]), float(q[1])
+
+
+@dataclass
+class MinimalScene:
+    """Stand-in scene (floor, optional chair and bed boxes) with the fields of :class:`Scene`; for tests
+    and benchmarks that must not depend on the renderer's rooms."""
+
+    domain: str = "caucafall"
+    fps: float = 20.0
+    width: int = 64
+    height: int = 48
+    asset_xml: str = ""
+    worldbody_xml: str = ""
+    furniture: dict = field(default_factory=dict)
+    area: tuple = (0.0, 0.0, 0.0)
+    lighting: dict = field(default_factory=dict)
+    camera_noise: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+
+def minimal_scene(domain: str = "caucafall", chair: bool = True, bed: bool = True, fps: float = 20.0) -> MinimalScene:
+    """A floor with an optional chair (seat 0.45 m, facing -y) at (1.2, 0.8) and bed (top 0.5 m, free side
+    at +x) at (-1.5, 1.2)."""
+    geoms = ['<light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>',
+             '<geom name="floor" type="plane" size="10 10 0.1" rgba="0.6 0.6 0.6 1"/>',
+             '<camera name="cam" pos="0 -5 1.6" xyaxes="1 0 0 0 0.3 1"/>']
+    furn = {}
+    if chair:
+        furn["chair"] = {"type": "chair", "pos": [1.2, 0.8, 0.45], "size": [0.22, 0.22, 0.225], "yaw": -np.pi / 2}
+        geoms.append('<geom name="chair" type="box" pos="1.2 0.8 0.225" size="0.22 0.22 0.225" euler="0 0 -1.5708"/>')
+    if bed:
+        furn["bed"] = {"type": "bed", "pos": [-1.5, 1.2, 0.5], "size": [0.5, 1.0, 0.25], "yaw": 0.0}
+        geoms.append('<geom name="bed" type="box" pos="-1.5 1.2 0.25" size="0.5 1.0 0.25"/>')
+    return MinimalScene(domain=domain, fps=fps, worldbody_xml="\n".join(geoms), furniture=furn, area=(0.0, 0.0, 0.0))

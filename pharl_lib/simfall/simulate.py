@@ -1,0 +1,171 @@
+"""SimFall simulation: one scenario in one scene, sampled at the video frame rate (paper §4.1).
+
+How motion is driven. Daily activities and the motion before a fall are scripted: PD position
+actuators on every hinge track keyframed joint-angle targets (sitting, bending, kneeling, a walking
+gait, ...), and an assisting support, a soft weld of the pelvis to a mocap body, makes the pelvis
+follow a scripted path (walking forward, lowering onto a chair, a bed or the floor). Daily activities
+keep the support for their whole length, so they cannot fall, and reach the floor, bed or chair
+slowly. A fall releases the support at its onset, then the initiation acts: a slip (foot and floor
+friction lowered, feet driven out), a trip (the swing shank is stopped while the body keeps its
+walking momentum), a push (``xfrc_applied`` pulse on the thorax, 100-200 ms), a collapse (gains
+ramped to near zero) or a push off a chair or bed. After the reaction latency (0.1-0.3 s) the
+protective response acts: arms reach toward the fall with strength-scaled gains, knees and hips flex
+(deeply for knee-first landings), a righting reflex steers the hip and neck targets toward a
+world-upright trunk and head during the descent, after which the neck holds the head in line with the
+trunk, or the body goes limp (gains near zero, extra joint damping except at the floppy neck). From the
+onset the neck's torque is capped at a realistic muscle strength (``NECK_TORQUE``): it carries the
+head's weight but not its momentum when the trunk lands, so a head that reaches the floor strikes it.
+Controls are updated every 5 steps (10 ms). Which body parts strike and how hard is never scripted:
+it is measured by the humanoid's contact sensors (:class:`~pharl_lib.physics.contacts.ContactRecorder`).
+The response mix (``RESPONSE_P``) and the neck constants are calibrated with
+``benchmarks/simfall_outcomes.py --generator``: about 20-35 % of falls have a head contact, mostly
+striking at 1-5 m/s.
+
+Scene contract (``scene.Scene``): ``fps, width, height, asset_xml, worldbody_xml`` (static floor
+"floor" and furniture as direct children of ``<worldbody>``), ``furniture`` (name -> {"type", "pos":
+[x, y, z_top], "size": [hx, hy, z_top / 2], "yaw"}; local +x is the front, where a seated person faces
+and a bed's free long side is), ``area`` (x, y, heading) where the person starts.
+"""
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..physics.contacts import ContactRecorder
+from ..physics.humanoid import DEFAULT_FLOOR, build_humanoid, compose_model_xml, load_model, site_positions
+from .controller import Controller
+from .falls import Fall
+from .scenarios import Scenario
+from .scripts import build_motion
+
+MAX_SPEED = 30.0   # m/s; faster bodies mean the simulation blew up
+
+
+class SimulationUnstable(RuntimeError):
+    """The simulation produced a MuJoCo warning, NaN or exploding velocities; retry with a new seed."""
+
+
+@dataclass
+class SimResult:
+    """Simulated trajectory sampled at the video frame rate."""
+
+    model_xml: str
+    qpos: np.ndarray                # (T_frames, nq)
+    joints: np.ndarray              # float32 (T_frames, 17, 3), H36M sites
+    contacts: list                  # DESIGN §7 records, source "window"
+    fall_interval: tuple | None     # (start_frame, end_frame) or None
+    n_steps: int
+    sim_seconds: float              # simulated time, s
+    fps: float = 30.0
+    wall_seconds: float = 0.0
+    warnings: list = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+
+
+def _check(d, rec: ContactRecorder) -> str | None:
+    """Why the simulation is unstable (MuJoCo warning, NaN, exploding speed), or None."""
+    if any(int(x.number) for x in d.warning):
+        names = [i for i, x in enumerate(d.warning) if x.number]
+        return f"MuJoCo warning(s) {names} (mjtWarning ids) near t={d.time:.3f}s"
+    if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        return f"NaN state at t={d.time:.3f}s"
+    v = rec.last_speed()
+    if not np.isfinite(v) or v > MAX_SPEED:
+        return f"body speed above {MAX_SPEED} m/s at t={d.time:.3f}s"
+    return None
+
+
+def _fall_interval(sc, contacts, fps, T_frames):
+    """Frames from the onset (support release) to the end of the impact (last first-strike + 100 ms)."""
+    t_on = float(sc.onset_s)
+    late = [r for r in contacts if t_on <= r["t_start"] <= t_on + 3.0]
+    first = {}
+    for r in late:
+        if r["group"] in ("head", "trunk"):
+            first.setdefault(r["group"], r["t_start"])
+    if not first:
+        limbs = [r["t_start"] for r in late if not r["body"].endswith("foot")]
+        if limbs:
+            first["limb"] = min(limbs)
+    t_end = max(first.values()) + 0.1 if first else t_on + 1.0
+    s = min(int(np.floor(t_on * fps)), T_frames - 1)
+    e = min(max(int(np.ceil(t_end * fps)), s + 1), T_frames - 1)
+    return (s, e)
+
+
+CONTROL_EVERY = 5   # steps between control updates (10 ms at dt 2 ms)
+
+
+def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float | None = None) -> SimResult:
+    """Simulate ``scenario`` in ``scene``; qpos and H36M joints at the video frame rate, §7 contacts.
+
+    Raises :class:`SimulationUnstable` on a MuJoCo warning, NaN or a body faster than 30 m/s.
+    """
+    import mujoco
+
+    wall0 = _time.perf_counter()
+    sc = scenario
+    fps = float(frame_fps or getattr(scene, "fps", 30.0))
+    spec = build_humanoid(sc.stature, sc.mass, sc.sex, sc.rgba or None)
+    w, h = int(getattr(scene, "width", 320)), int(getattr(scene, "height", 240))
+    visual = getattr(scene, "visual_xml", None) or (
+        f'<visual><global offwidth="{max(w, 64)}" offheight="{max(h, 64)}"/><quality shadowsize="0"/></visual>')
+    xml = compose_model_xml(spec, getattr(scene, "worldbody_xml", None) or DEFAULT_FLOOR,
+                            getattr(scene, "asset_xml", "") or "", timestep=sim_dt, visual_xml=visual)
+    m = load_model(xml)
+    d = mujoco.MjData(m)
+    ctl = Controller(m, d, spec)
+    motion, warnings = build_motion(sc, spec, scene)
+    rec = ContactRecorder(m, capacity=int(sc.duration_s / sim_dt) + 16)
+
+    lo, hi = m.jnt_range[1:, 0], m.jnt_range[1:, 1]
+    pos, quat, q = motion.at(0.0)
+    d.qpos[:3], d.qpos[3:7] = pos, quat
+    d.qpos[7:] = d.ctrl[:] = np.clip(q, lo, hi)
+    ctl.support(True, pos, quat)
+    mujoco.mj_forward(m, d)
+
+    n_steps = int(round(sc.duration_s / sim_dt))
+    T_frames = int(round(sc.duration_s * fps))
+    frame_step = np.round(np.arange(T_frames) / fps / sim_dt).astype(int)
+    qpos = np.zeros((T_frames, m.nq))
+    joints = np.zeros((T_frames, 17, 3), dtype=np.float32)
+    fall = Fall(sc, ctl, motion, lo, hi) if sc.kind == "fall" and sc.onset_s is not None else None
+    fi = 0
+    for step in range(n_steps + 1):
+        if fi < T_frames and step == frame_step[fi]:
+            mujoco.mj_kinematics(m, d)
+            qpos[fi] = d.qpos
+            joints[fi] = site_positions(m, d)
+            fi += 1
+            bad = _check(d, rec)
+            if bad:
+                raise SimulationUnstable(bad)
+        if step == n_steps:
+            break
+        if step % CONTROL_EVERY == 0:
+            t = d.time
+            if fall is None or not fall.started:
+                pos, quat, q = motion.at(t)
+                d.mocap_pos[ctl.mocap], d.mocap_quat[ctl.mocap] = pos, quat
+                d.ctrl[:] = np.clip(q, lo, hi)
+                if fall is not None and t >= fall.t_on:
+                    fall.onset(t)
+            else:
+                fall.update(t)
+        mujoco.mj_step(m, d)
+        rec.record(d)
+    bad = _check(d, rec)
+    if bad:
+        raise SimulationUnstable(bad)
+    contacts = rec.descriptors("window", 0.0)
+    fint = _fall_interval(sc, contacts, fps, T_frames) if fall is not None else None
+    meta = {"humanoid": {"model": "de Leva 16-body capsule", "stature": spec.stature, "mass": spec.mass,
+                         "sex": spec.sex},
+            "timestep": sim_dt, "integrator": "implicitfast", "friction": 1.0, "solref": [0.02, 1.0],
+            "seed": sc.seed, "solver_warnings": [int(x.number) for x in d.warning]}
+    return SimResult(model_xml=xml, qpos=qpos, joints=joints, contacts=contacts, fall_interval=fint,
+                     n_steps=n_steps, sim_seconds=n_steps * sim_dt, fps=fps,
+                     wall_seconds=_time.perf_counter() - wall0, warnings=warnings, meta=meta)
