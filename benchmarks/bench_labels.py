@@ -1,7 +1,7 @@
 """Physics-labelling speed: seconds of video labelled per CPU-second (target >= 10) and the simulation
 step rate against a bare ``mj_step`` loop on the same model (target ratio >= 0.5). Medians over repeats.
 
-Test motion: ``simulate.synthetic_fall`` (the de Leva humanoid standing, pushed, falling nearly limp, plus
+Test motion: ``tests/synthetic_fall.py`` (the de Leva humanoid standing, pushed, falling nearly limp, plus
 one that keeps standing), its site positions passed through the estimator-noise model - so the numbers
 do not need the SimFall generator.
 
@@ -25,7 +25,12 @@ import mujoco  # noqa: E402
 from pharl_lib import load_config  # noqa: E402
 from pharl_lib import motion as M  # noqa: E402
 from pharl_lib.physics import retarget as RT  # noqa: E402
+from pharl_lib.physics import reference as REF  # noqa: E402
+from pharl_lib.physics import rollout as R  # noqa: E402
 from pharl_lib.physics import simulate as S  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from synthetic_fall import synthetic_fall  # noqa: E402  (test motion, kept beside the tests)
 
 
 def windows(T: int, fps: float, length_s: float, stride_s: float):
@@ -56,7 +61,7 @@ def main() -> None:
     cases = [("backward", True), ("forward", True), ("left", True), ("backward", False)]
     motions = []
     for k, (direction, fall) in enumerate(cases):
-        sf = S.synthetic_fall(direction=direction, duration_s=args.duration, release_s=2.0, fps=fps, fall=fall,
+        sf = synthetic_fall(direction=direction, duration_s=args.duration, release_s=2.0, fps=fps, fall=fall,
                               seed=k)
         j, c = M.add_estimator_noise(sf["joints"], fps, sf["camera_pos"], cfg.motion.noise_level, cfg.motion.seed,
                                      (f"bench-{k}",))
@@ -76,13 +81,13 @@ def main() -> None:
         # step rate: the tracking rollout vs a bare mj_step loop, same model and start
         mot = motions[0]
         rt = RT.retarget(mot.joints, mot.conf, mot.fps)
-        run = S._Run(rt, S.SimParams(dt=cfg.physics.sim_dt), 1, 0.033)
+        run = R._Run(rt, R.SimParams(dt=cfg.physics.sim_dt), 1, 0.033)
         ctrl = run._track_controls(run.p.dt)
         d = mujoco.MjData(run.m_track)
-        q0 = S.lift_out_of_floor(run.m_track, d, run.ref[0])
-        s0 = S.make_state(run.m_track, d, q0, run.vel[0])
+        q0 = REF.lift_out_of_floor(run.m_track, d, run.ref[0])
+        s0 = R.make_state(run.m_track, d, q0, run.vel[0])
         t = time.process_time()
-        S.mj_rollout.rollout(run.m_track, d, s0, ctrl[None], control_spec=S.TRACK_CTRL_SPEC)
+        R.mj_rollout.rollout(run.m_track, d, s0, ctrl[None], control_spec=R.TRACK_CTRL_SPEC)
         ours = len(ctrl) / (time.process_time() - t)
         bare = bare_step_rate(run.m_track, q0, run.vel[0], run.ctrl[0], len(ctrl))
         ratios.append(ours / bare)

@@ -10,12 +10,15 @@ from pharl_lib import load_config
 from pharl_lib import motion as M
 from pharl_lib.physics import humanoid as H
 from pharl_lib.physics import labels as L
+from pharl_lib.physics import reference as REF
+from pharl_lib.physics import rollout as R
 from pharl_lib.physics import simulate as S
+from synthetic_fall import synthetic_fall
 
 
 @pytest.fixture(scope="module")
 def fall():
-    return S.synthetic_fall(direction="backward", duration_s=3.0)
+    return synthetic_fall(direction="backward", duration_s=3.0)
 
 
 @pytest.fixture(scope="module")
@@ -28,19 +31,19 @@ def _windows(T, length=30, stride=15):
 
 
 def test_scripted_head_first_drop_impulse_matches_momentum():
-    p = S.SimParams(root_assist=None)
-    spec, m = S.build_model(1.75, 72.5, "male", p, assist=False)
+    p = R.SimParams(root_assist=None)
+    spec, m = R.build_model(1.75, 72.5, "male", p, assist=False)
     d = mujoco.MjData(m)
     q = m.qpos0.copy()
     q[3:7] = [0, 1, 0, 0]                      # upside down (180 deg about x)
-    q = S.place_on_floor(m, d, q, clearance=0.001)
+    q = REF.place_on_floor(m, d, q, clearance=0.001)
     v = np.zeros(m.nv)
     v[2] = -2.0                                # 2 m/s downward
-    s0 = S.make_state(m, d, q, v)
+    s0 = R.make_state(m, d, q, v)
     ctrl = np.zeros((1, 1, m.nu))
-    states, sens = S.mj_rollout.rollout(m, d, s0, ctrl, control_spec=S.CONT_CTRL_SPEC, nstep=100)
+    states, sens = R.mj_rollout.rollout(m, d, s0, ctrl, control_spec=R.CONT_CTRL_SPEC, nstep=100)
     lay = H.sensor_layout(m)
-    recs = S._descr(lay, sens[0], p.dt, 0.0, "continuation", 0)
+    recs = R._descr(lay, sens[0], p.dt, 0.0, "continuation", 0)
     assert recs[0]["group"] == "head" and recs[0]["t_start"] < 0.01
     assert all(r["group"] == "head" for r in recs if r["t_start"] < 0.1)
     # momentum balance over the head's first 100 ms: J = dP + M g dt
@@ -119,16 +122,16 @@ def test_divergence_is_retried_then_flagged(fall, cfg, monkeypatch):
 
 
 def test_check_detects_nan_and_reset():
-    _, m = S.build_model(1.75, 72.5, "male", S.SimParams(), assist=False)
-    n = mujoco.mj_stateSize(m, S.STATE_SPEC)
+    _, m = R.build_model(1.75, 72.5, "male", R.SimParams(), assist=False)
+    n = mujoco.mj_stateSize(m, R.STATE_SPEC)
     st = np.zeros((5, n))
     st[:, 0] = np.arange(5) * 0.002
     st[:, 3] = 0.9
-    assert S._check(m, st, 0.0) == ""
+    assert R._check(m, st, 0.0) == ""
     bad = st.copy(); bad[2, 5] = np.nan
-    assert "NaN" in S._check(m, bad, 0.0)
+    assert "NaN" in R._check(m, bad, 0.0)
     reset = st.copy(); reset[3, 0] = 0.0
-    assert "reset" in S._check(m, reset, 0.0)
+    assert "reset" in R._check(m, reset, 0.0)
 
 
 def test_perturbations_add_runs(fall):
@@ -167,8 +170,8 @@ def test_weak_assist_target_is_floor_consistent(fall):
     from pharl_lib.physics import retarget as RT
 
     rt = RT.retarget(fall["joints"], np.ones(fall["joints"].shape[:2]), 30.0, name="f")
-    p = S.SimParams(weak_assist=0.15, weak_floor=-0.05, weak_max_speed=None, lead_s=0.0)
-    run = S._Run(rt, p, 1, 0.033)
+    p = R.SimParams(weak_assist=0.15, weak_floor=-0.05, weak_max_speed=None, lead_s=0.0)
+    run = R._Run(rt, p, 1, 0.033)
     assert run.m_track.neq == 2 and not run.upright.all() and run.upright.any()
     dt = 1.0 / 30.0                                    # one control step per frame
     c = run._track_controls(dt)
@@ -182,7 +185,7 @@ def test_weak_assist_target_is_floor_consistent(fall):
     q[:, :3] = pos[:n][~up]
     np.testing.assert_allclose(RT.lowest_points(run.m_track, q), -0.05, atol=1e-6)
     # default SimParams: no second weld, mocap follows the reference
-    run0 = S._Run(rt, S.SimParams(lead_s=0.0), 1, 0.033)
+    run0 = R._Run(rt, R.SimParams(lead_s=0.0), 1, 0.033)
     c0 = run0._track_controls(dt)
     assert run0.m_track.neq == 1
     np.testing.assert_allclose(c0[:n, run0.m_track.nu + 1:run0.m_track.nu + 4], run0.ref[:n, :3])
@@ -192,7 +195,7 @@ def test_label_trajectory_contacts_weak_assist_default_and_off(fall, cfg):
     mot = M.validate_motion(fall["joints"], np.ones(fall["joints"].shape[:2]), 30, "test", "f")
     on = S.label_trajectory_contacts(mot, [(45, 75)], cfg)
     off = S.label_trajectory_contacts(mot, [(45, 75)], cfg, weak_assist=None)
-    assert on["meta"]["weak_assist"] == S.WEAK_ASSIST and off["meta"]["weak_assist"] is None
+    assert on["meta"]["weak_assist"] == R.WEAK_ASSIST and off["meta"]["weak_assist"] is None
     for out in (on, off):
         groups = {r["group"] for r in out["records"] if r["source"] == "window"}
         assert {"head", "trunk"} <= groups               # the limp fall still hits head and trunk
@@ -204,7 +207,7 @@ def test_weak_weld_leaves_descent_to_physics(fall):
     from pharl_lib.physics import retarget as RT
 
     rt = RT.retarget(fall["joints"], np.ones(fall["joints"].shape[:2]), 30.0, name="f")
-    run = S._Run(rt, S.SimParams(weak_assist=S.WEAK_ASSIST), 1, 0.033)
+    run = R._Run(rt, R.SimParams(weak_assist=R.WEAK_ASSIST), 1, 0.033)
     gate = run._weak_frames(len(run.ref), 1.0 / 30.0)
-    fast = np.linalg.norm(run.vel[:, :3], axis=1) >= S.WEAK_MAX_SPEED
+    fast = np.linalg.norm(run.vel[:, :3], axis=1) >= R.WEAK_MAX_SPEED
     assert fast.any() and not gate[fast].any() and gate[~fast].all()
