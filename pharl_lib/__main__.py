@@ -1,6 +1,8 @@
 """Command line: ``python -m pharl_lib STAGE --profile P`` (DESIGN §4).
 
 Stages: benchmark, windows, motion, contacts, labels, clips, train. A stage builds the stages it needs.
+Any config field can be overridden with ``--set section.field=value`` (repeatable), e.g.
+``python -m pharl_lib train --profile smoke --set train.epochs=3 --set simfall.seed=5``.
 """
 from __future__ import annotations
 
@@ -22,6 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default="pharl", help="train: method name (pharl, pharl-binary, vanilla, ...)")
     ap.add_argument("--seed", type=int, default=0, help="train: seed")
     ap.add_argument("--label-mode", default=None, help="train: union | window | continuation | trajectory")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="override one config field (repeatable), e.g. --set train.epochs=3")
     args = ap.parse_args(argv)
     overrides: dict = {}
     if args.datasets:
@@ -29,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.label_mode:
         overrides["train"] = {"label_mode": args.label_mode}
     try:
-        cfg = load_config(args.profile, overrides)
+        cfg = load_config(args.profile, overrides, sets=args.sets)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -2,8 +2,10 @@
 
 One :class:`Config` object carries every setting a stage reads. ``load_config(profile)`` resolves a
 named profile; the environment variable ``PHARL_PROFILE`` overrides the name a notebook passes, so
-``PHARL_PROFILE=smoke pytest --nbval-lax notebooks`` runs every notebook small. Invalid values raise
-:class:`ConfigError` naming the field (e.g. ``windows.length_s``).
+``PHARL_PROFILE=smoke pytest --nbval-lax notebooks`` runs every notebook small. ``sets`` (the command
+line's repeatable ``--set section.field=value``) override single fields, each value parsed to the
+field's type (:func:`parse_set`). Invalid values raise :class:`ConfigError` naming the field (e.g.
+``windows.length_s``) and, for an unknown name, the allowed ones.
 
 Each section belongs to one part of the paper:
 ``simfall`` (built-in benchmark, DESIGN §5), ``data`` (§4.1 datasets and splits), ``windows`` and
@@ -18,7 +20,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterable
 
 PROFILES = ("smoke", "cpu", "paper")
 DEFAULT_PROFILE = "cpu"
@@ -182,11 +184,26 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
 }
 
 
+SECTIONS = ("simfall", "data", "windows", "clips", "motion", "physics", "train", "evaluation")
+
+
+def _field_names(obj: Any) -> list[str]:
+    return [f.name for f in dataclasses.fields(obj)]
+
+
+def _unknown(name: str, obj: Any) -> ConfigError:
+    """The error for an unknown field ``name`` of ``obj`` (a Config or a section), listing the allowed ones."""
+    if isinstance(obj, Config):
+        return ConfigError(f"unknown config section '{name}'; sections: {', '.join(SECTIONS)}")
+    return ConfigError(f"unknown config field '{name}'; fields of {name.rpartition('.')[0]}: "
+                       f"{', '.join(_field_names(obj))}")
+
+
 def _apply(obj: Any, overrides: dict, where: str) -> None:
     for key, value in overrides.items():
         name = f"{where}.{key}" if where else key
-        if not hasattr(obj, key):
-            raise ConfigError(f"unknown config field '{name}'")
+        if not hasattr(obj, key) or (isinstance(obj, Config) and key not in SECTIONS and key != "profile"):
+            raise _unknown(name, obj)
         current = getattr(obj, key)
         if dataclasses.is_dataclass(current) and isinstance(value, dict):
             _apply(current, value, name)
@@ -202,7 +219,7 @@ def _check(cond: bool, name: str, why: str) -> None:
 def validate(cfg: Config) -> Config:
     """Check every field's type and range; raise :class:`ConfigError` naming the first bad field."""
     _check(cfg.profile in PROFILES, "profile", f"{cfg.profile!r} is not one of {PROFILES}")
-    for sec_name in ("simfall", "data", "windows", "clips", "motion", "physics", "train", "evaluation"):
+    for sec_name in SECTIONS:
         sec = getattr(cfg, sec_name)
         for f in dataclasses.fields(sec):
             v = getattr(sec, f.name)
@@ -250,9 +267,10 @@ def validate(cfg: Config) -> Config:
     _check(t.batch_size >= 4, "train.batch_size", "must be >= 4")
     _check(t.lr > 0, "train.lr", "must be > 0")
     _check(t.tau > 0 and t.tau_p > 0, "train.tau", "temperatures must be > 0")
-    _check(t.label_mode in ("union", "window", "continuation", "trajectory"), "train.label_mode",
-           f"{t.label_mode!r} is not a label mode")
-    _check(len(t.seeds) >= 1, "train.seeds", "at least one seed")
+    modes = ("union", "window", "continuation", "trajectory")
+    _check(t.label_mode in modes, "train.label_mode", f"{t.label_mode!r} is not one of {modes}")
+    _check(len(t.seeds) >= 1 and all(isinstance(x, int) and not isinstance(x, bool) for x in t.seeds),
+           "train.seeds", f"expected a non-empty list of integers, got {t.seeds!r}")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
     return cfg
 
@@ -265,10 +283,100 @@ def resolve_profile(profile: str | None = None) -> str:
     return name
 
 
-def load_config(profile: str | None = None, overrides: dict | None = None) -> Config:
-    """Resolve a named profile (``PHARL_PROFILE`` overrides it), apply ``overrides``, validate.
+_TRUE, _FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
 
-    Dataset roots are filled from ``PHARL_DATA_<NAME>`` environment variables.
+
+def _parse_value(text: str, default: Any, name: str, item: str) -> Any:
+    """``text`` as the type of ``default`` (a field's default value); ConfigError naming ``name`` if it is not."""
+    def bad(expected: str) -> ConfigError:
+        return ConfigError(f"invalid config field '{name}' (--set {item}): expected {expected}, got {text!r}")
+
+    def json_or_str(t: str) -> Any:
+        try:
+            return json.loads(t)
+        except ValueError:
+            return t
+
+    if isinstance(default, bool):
+        if text.strip().lower() not in _TRUE + _FALSE:
+            raise bad("true or false")
+        return text.strip().lower() in _TRUE
+    if isinstance(default, int):
+        try:
+            return int(text)
+        except ValueError:
+            raise bad("an integer") from None
+    if isinstance(default, float):
+        try:
+            return float(text)
+        except ValueError:
+            raise bad("a number") from None
+    if isinstance(default, list):
+        if text.strip().startswith("["):
+            value = json_or_str(text)
+            if not isinstance(value, list):
+                raise bad("a JSON list or comma-separated values")
+            return value
+        return [json_or_str(v.strip()) for v in text.split(",") if v.strip()]
+    if isinstance(default, dict):
+        value = json_or_str(text)
+        if not isinstance(value, dict):
+            raise bad('a JSON object, e.g. {"key": value}')
+        return value
+    return text
+
+
+def parse_set(item: str, cfg: Config | None = None) -> tuple[tuple[str, ...], Any]:
+    """Parse one ``section.field=value`` (or ``section.field.key=value`` for a dict field such as
+    ``simfall.counts.le2i=[3,3]``) into ``(path, value)``, the value typed like the field in ``cfg``.
+
+    Booleans take true/false/1/0/yes/no; lists take JSON (``[0, 1]``) or comma-separated values
+    (``simfall,le2i``); dicts and a dict's entries take JSON. Raises :class:`ConfigError` naming the
+    field, and listing the allowed sections or fields when a name is unknown.
+    """
+    cfg = cfg or Config()
+    key, sep, text = item.partition("=")
+    path = tuple(p.strip() for p in key.split("."))
+    if not sep or len(path) < 2 or not all(path):
+        raise ConfigError(f"--set expects section.field=value, got {item!r}; sections: {', '.join(SECTIONS)}")
+    sec_name, fname = path[0], path[1]
+    if sec_name not in SECTIONS:
+        raise _unknown(sec_name, cfg)
+    sec = getattr(cfg, sec_name)
+    if fname not in _field_names(sec):
+        raise _unknown(f"{sec_name}.{fname}", sec)
+    default = getattr(sec, fname)
+    name = ".".join(path)
+    if len(path) == 2:
+        return path, _parse_value(text, default, name, item)
+    if len(path) == 3 and isinstance(default, dict):
+        sample = next(iter(default.values()), "")
+        if isinstance(sample, str):                    # e.g. data.roots.le2i=/data/le2i
+            return path, text
+        try:
+            return path, json.loads(text)
+        except ValueError:
+            raise ConfigError(f"invalid config field '{name}' (--set {item}): expected JSON like "
+                              f"{json.dumps(sample)}, got {text!r}") from None
+    raise ConfigError(f"--set {item}: '{sec_name}.{fname}' is a {type(default).__name__}, not a dict; "
+                      f"use --set {sec_name}.{fname}=value")
+
+
+def _set(cfg: Config, path: tuple[str, ...], value: Any) -> None:
+    sec = getattr(cfg, path[0])
+    if len(path) == 2:
+        setattr(sec, path[1], copy.deepcopy(value))
+    else:
+        getattr(sec, path[1])[path[2]] = copy.deepcopy(value)
+
+
+def load_config(profile: str | None = None, overrides: dict | None = None,
+                sets: Iterable[str] = ()) -> Config:
+    """Resolve a named profile (``PHARL_PROFILE`` overrides it), apply ``overrides``, then ``sets``
+    (``["train.epochs=3", ...]``, see :func:`parse_set`), and validate.
+
+    Dataset roots are filled from ``PHARL_DATA_<NAME>`` environment variables (a ``--set data.roots.X``
+    wins over them).
     """
     name = resolve_profile(profile)
     cfg = Config(profile=name)
@@ -279,4 +387,6 @@ def load_config(profile: str | None = None, overrides: dict | None = None) -> Co
         env = os.environ.get(f"PHARL_DATA_{ds.upper()}")
         if env:
             cfg.data.roots[ds] = env
+    for item in sets:
+        _set(cfg, *parse_set(item, cfg))
     return validate(cfg)
