@@ -24,6 +24,7 @@ import pandas as pd
 
 from . import paths
 from .config import Config
+from .guards import check_main_guard, require
 from .provenance import provenance
 
 REPORT_COLUMNS = ["traj_id", "stage", "reason", "action"]
@@ -48,7 +49,10 @@ def benchmark(cfg: Config, progress: bool = True) -> pd.DataFrame:
         from .simfall.generate import load_simfall_index
 
         sim = load_simfall_index(cfg, progress=progress)
-    return build_benchmark(cfg, simfall_index=sim)
+    index = build_benchmark(cfg, simfall_index=sim)
+    require("benchmark", len(index), f"no trajectory in any of {cfg.data.datasets}",
+            Path(index.attrs.get("benchmark_dir", paths.artifacts_root() / "benchmark")) / "report_<dataset>.csv")
+    return index
 
 
 def benchmark_key(cfg: Config, index: pd.DataFrame) -> str:
@@ -61,6 +65,9 @@ def windows(cfg: Config, index: pd.DataFrame | None = None) -> pd.DataFrame:
     from .data.windows import make_windows
 
     index = benchmark(cfg) if index is None else index
+    bdir = index.attrs.get("benchmark_dir")
+    require("windows", len(index), "the trajectory index has no trajectories",
+            Path(bdir) / "index.csv" if bdir else None)
     return make_windows(index, cfg.windows)
 
 
@@ -158,6 +165,7 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
     report = []
     bar = tqdm(total=len(jobs), desc="contacts", disable=not progress or not jobs)
     if workers > 1 and len(jobs) > 1:
+        check_main_guard("the contacts stage", "physics.workers")
         with mp.get_context("spawn").Pool(workers) as pool:
             results = pool.imap_unordered(_contacts_job, jobs)
             for tid, err in results:
@@ -173,6 +181,8 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
     bar.close()
     if jobs or not (out / "report.csv").exists():   # nothing re-run: keep the report of the run that did
         _write_report(out, report)
+    require("contacts", len(jobs) - len(report) if jobs else 1,
+            f"all {len(jobs)} trajectories failed to simulate", out / "report.csv")
     return out
 
 

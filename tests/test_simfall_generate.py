@@ -149,14 +149,25 @@ def test_unstable_simulation_is_retried_and_recorded(artifacts):
     assert rep.to_dict("records") == [{"traj_id": "simfall-caucafall-0000", "attempt": 0,
                                        "reason": "SimulationUnstable: qacc blew up (injected)", "action": "retry"}]
     assert json.loads(index.loc[0, "meta"])["attempt"] == 1
-    # every attempt fails: the trajectory is dropped (not written) and the drop is recorded
-    cfg2 = _cfg({"caucafall": [1, 0]}, seed=1)
-    with pytest.warns(UserWarning, match="could not be generated"):
-        index2 = gen.generate_simfall(cfg2, backend=StandIn(fail_first=99), progress=False)
-    assert len(index2) == 0
+    # every attempt of one of two trajectories fails: it is dropped (not written), recorded, and warned about
+    cfg2 = _cfg({"caucafall": [2, 0]}, seed=1)
+    with pytest.warns(UserWarning, match="1 trajectories could not be generated"):
+        index2 = gen.generate_simfall(cfg2, backend=StandIn(fail_first=cfg2.simfall.max_retries + 1), progress=False)
+    assert index2["traj_id"].tolist() == ["simfall-caucafall-0001"]
     rep2 = pd.read_csv(gen.simfall_root(cfg2) / "report.csv")
     assert len(rep2) == cfg2.simfall.max_retries + 1 and rep2["action"].iloc[-1] == "dropped"
     assert not (gen.simfall_root(cfg2) / "contacts" / "simfall-caucafall-0000.json").exists()
+
+
+def test_no_trajectory_generated_stops_naming_the_report(artifacts):
+    from pharl_lib.guards import EmptyStageInput
+
+    cfg = _cfg({"caucafall": [1, 1]}, seed=2)
+    with pytest.raises(EmptyStageInput, match=r"^simfall: none of the 2 trajectories could be generated; see .*"
+                                               r"simfall/[0-9a-f]+/report\.csv$"):
+        gen.generate_simfall(cfg, backend=StandIn(fail_first=99), progress=False)
+    rep = pd.read_csv(gen.simfall_root(cfg) / "report.csv")   # the report that says why is written first
+    assert set(rep["action"]) == {"retry", "dropped"} and rep["traj_id"].nunique() == 2
 
 
 def test_seeding_deterministic_and_subjects(artifacts):

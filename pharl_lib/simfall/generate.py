@@ -16,7 +16,9 @@ domain, scenario kind / activity / direction / initiation / response, lighting, 
 
 Each trajectory is seeded by ``seeding.rng(cfg.simfall.seed, domain, index, attempt)``; an unstable
 simulation (``SimulationUnstable``) is retried with ``attempt + 1`` up to ``cfg.simfall.max_retries``
-times. The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
+times; when no trajectory at all could be generated the generator stops with
+:class:`~pharl_lib.guards.EmptyStageInput` naming ``report.csv`` (some failures only warn).
+The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
 Every file is written atomically and the contacts JSON last, so a trajectory whose three files exist is
 complete and a re-run skips it (resume). Work is spread over ``cfg.simfall.workers`` spawned processes,
 each building its own models and renderers (EGL contexts are not shared across processes).
@@ -39,6 +41,7 @@ from tqdm.auto import tqdm
 
 import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
 from pharl_lib import paths, seeding
+from pharl_lib.guards import check_main_guard, require
 from pharl_lib.simfall.scene import aim_camera, focus_point, sample_scene
 
 DATASET = "simfall"
@@ -310,6 +313,7 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
                 results.append(make_trajectory(t, ctx))
                 bar.update(1)
         else:
+            check_main_guard("the SimFall generator", "simfall.workers")
             # spawn: each worker starts clean and makes its own EGL context; a crashed worker breaks the pool
             # (BrokenProcessPool) instead of hanging it, and its trajectories are recorded as failed.
             with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
@@ -337,6 +341,8 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
     paths.write_csv(root / "timing.csv", timing)
     paths.write_csv(root / "index.csv", index)
     failed = [r["report"][-1]["traj_id"] for r in results if r["status"] == "failed"]
+    require("simfall", len(index), f"none of the {len(tasks)} trajectories could be generated" if tasks
+            else "simfall.counts asks for no trajectories", root / "report.csv" if tasks else None)
     if failed:
         warnings.warn(f"simfall: {len(failed)} trajectories could not be generated ({', '.join(failed[:5])}"
                       f"{', ...' if len(failed) > 5 else ''}); see {paths.relpath(root / 'report.csv')}")
