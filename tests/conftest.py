@@ -1,5 +1,7 @@
-"""Shared fixtures: an isolated artifacts folder, and the optional real data beside the project."""
+"""Shared fixtures: an isolated artifacts folder, the optional real data beside the project, and a
+method registry that methods registered by a test do not outlive."""
 import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -23,3 +25,23 @@ def shared_data():
     if not SHARED_DATA.is_dir():
         pytest.skip(f"real data folder not present ({SHARED_DATA.name}/ beside the project)")
     return SHARED_DATA
+
+
+@contextmanager
+def restored_methods():
+    """The method registry (``learning.train.METHODS``), put back as it was on exit."""
+    from pharl_lib.learning.train import METHODS
+
+    saved = dict(METHODS)
+    try:
+        yield METHODS
+    finally:
+        METHODS.clear()
+        METHODS.update(saved)
+
+
+@pytest.fixture
+def method_registry():
+    """For tests that call ``register_method``: their methods are removed after the test."""
+    with restored_methods() as methods:
+        yield methods

@@ -102,24 +102,37 @@ def test_caucafall_slots_cover_its_activities_and_subject_keeps_body():
     assert len({(s.stature, s.mass, s.sex, str(s.rgba)) for s in falls + adls}) == 1
 
 
-def test_neck_torque_is_capped_at_muscle_strength_after_onset():
-    import mujoco
+def test_fall_onset_caps_neck_torque_at_muscle_strength(monkeypatch):
+    """The real simulation's fall onset caps the neck (and nothing else) at NECK_TORQUE per kg·m, and the
+    neck's actuator torque stays within that cap for the rest of the fall."""
+    from pharl_lib.simfall import falls as F
+    from pharl_lib.simfall import simulate as S
 
-    from pharl_lib.simfall import falls as S
-    from pharl_lib.simfall.controller import Controller
-    from pharl_lib.physics.humanoid import DEFAULT_FLOOR, compose_model_xml, load_model
+    seen = {}
 
-    spec = build_humanoid(1.75, 75.0)
-    m = load_model(compose_model_xml(spec, DEFAULT_FLOOR, ""))
-    ctl = Controller(m, mujoco.MjData(m), spec)
-    fr0 = m.actuator_forcerange.copy()
-    ctl.set_torque_limit(S.NECK, S.NECK_TORQUE)
-    cap = S.NECK_TORQUE * 75.0 * 1.75
-    neck = [S.JIDX[j] for j in S.NECK]
+    class Spy(F.Fall):
+        def onset(self, t):
+            seen["before"] = self.m.actuator_forcerange.copy()
+            super().onset(t)
+            seen["after"] = self.m.actuator_forcerange.copy()
+            seen["torque"] = []
+
+        def update(self, t):
+            super().update(t)
+            seen["torque"].append(np.abs(self.d.actuator_force[neck]).max())
+
+    monkeypatch.setattr(S, "Fall", Spy)
+    sc, scene = _scenario("le2i", True, 0)
+    sc.response = "early_strong"                               # the strongest neck gains
+    neck = [F.JIDX[j] for j in F.NECK]
+    S.simulate(sc, scene)
+    cap = F.NECK_TORQUE * sc.mass * sc.stature
     assert 8.0 < cap < 30.0                                    # adult neck strength, N·m, above the head's weight
-    np.testing.assert_allclose(m.actuator_forcerange[neck], [[-cap, cap]] * 3)
-    rest = [i for i in range(m.nu) if i not in neck]
-    np.testing.assert_array_equal(m.actuator_forcerange[rest], fr0[rest])
+    assert (seen["before"][neck, 1] > cap).all()               # not capped before the onset ...
+    np.testing.assert_allclose(seen["after"][neck], [[-cap, cap]] * 3)   # ... capped by it
+    rest = [i for i in range(len(seen["after"])) if i not in neck]
+    np.testing.assert_array_equal(seen["after"][rest], seen["before"][rest])
+    assert len(seen["torque"]) > 100 and max(seen["torque"]) <= cap + 1e-6
 
 
 def test_head_contacts_of_falls_are_mostly_strikes():

@@ -134,7 +134,7 @@ def test_config_hash_mismatch_is_refused(tmp_path):
         train_run(_cfg(epochs=1), clips, windows, "vanilla", 1, tmp_path / "run", progress=False)
 
 
-def test_nan_loss_names_step_term_and_windows(tmp_path):
+def test_nan_loss_names_step_term_and_windows(tmp_path, method_registry):
     def nan_objective(*, z, **_):
         motion = (z * 0).sum()
         physics = motion + float("nan")
@@ -149,6 +149,18 @@ def test_nan_loss_names_step_term_and_windows(tmp_path):
     del err
 
 
+def test_registered_methods_do_not_outlive_the_registry_fixture():
+    from conftest import restored_methods
+    from pharl_lib.learning.train import METHODS
+
+    before = dict(METHODS)
+    with restored_methods():
+        register_method(MethodSpec("test-leak"))
+        register_method(MethodSpec("pharl", mask=False))           # even an overwritten built-in
+        assert get_method("test-leak").name == "test-leak"
+    assert METHODS == before and "test-leak" not in METHODS and get_method("pharl").mask
+
+
 def test_prefetched_views_equal_main_thread_views(tmp_path):
     clips, _ = _data(tmp_path)
     batches = [np.array([0, 1, 4, 5]), np.array([8, 9, 2, 3]), np.array([12, 13, 14])]
@@ -159,7 +171,7 @@ def test_prefetched_views_equal_main_thread_views(tmp_path):
         assert np.array_equal(ra, rb) and torch.equal(va, vb) and va.shape == (2 * len(ra), 2, 3, 16, 16)
 
 
-def test_method_hook_with_extra_module_trains_and_resumes(tmp_path):
+def test_method_hook_with_extra_module_trains_and_resumes(tmp_path, method_registry):
     """A later baseline (e.g. SimSiam) registers its own objective and trained extra module."""
     from pharl_lib.learning.objectives import motion_loss
 
