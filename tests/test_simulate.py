@@ -109,7 +109,7 @@ def test_zero_velocity_continuation_sees_less_mid_descent(fall, cfg):
 
 
 def test_divergence_is_retried_then_flagged(fall, cfg, monkeypatch):
-    monkeypatch.setattr(S, "MAX_QVEL", 1e-9)             # every run "explodes"
+    monkeypatch.setattr(R, "MAX_QVEL", 1e-9)             # every run "explodes"
     mot = M.validate_motion(fall["joints"], np.ones(fall["joints"].shape[:2]), 30, "test", "f")
     out = S.label_trajectory_contacts(mot, [(0, 30), (15, 45)], cfg)
     reasons = [f["reason"] for f in out["flags"]]
