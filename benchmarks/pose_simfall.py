@@ -23,7 +23,7 @@ import pandas as pd
 
 from pharl_lib import paths, seeding
 from pharl_lib.config import load_config
-from pharl_lib.data.simfall import generate as gen
+from pharl_lib.simfall import generate as gen
 from pharl_lib.motion import J, prepare_motion
 from pharl_lib.pose.blazepose import load_pose
 from pharl_lib.pose.worker import run_jobs
@@ -34,7 +34,8 @@ from pharl_lib.pose.validate import pose_errors
 def render_task(task, cfg, width):
     import mujoco
 
-    from pharl_lib.data.simfall.render import FrameRenderer, add_camera_noise
+    from pharl_lib.physics.render import FrameRenderer
+    from pharl_lib.simfall.camera_noise import add_camera_noise
 
     backend = gen._resolve_backend(gen.DEFAULT_BACKEND)
     s = cfg.simfall

@@ -31,9 +31,9 @@ cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",")
 run_note(cfg);
 import json
 import numpy as np
-from pharl_lib.data.simfall import stats
-from pharl_lib.data.simfall.generate import simfall_root
-from pharl_lib.data.video import sample_frames
+from pharl_lib.simfall import stats
+from pharl_lib.simfall.generate import simfall_root
+from pharl_lib.video import sample_frames
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.outcomes import CLASS_NAMES, HIERARCHY
 
@@ -127,7 +127,7 @@ if outcomes is not None:
 # not scripted, so the response can change which body parts strike.
 
 # %%
-from pharl_lib.data.simfall.pairs import response_pair
+from pharl_lib.simfall.pairs import response_pair
 
 pair = response_pair(cfg, domain="urfd", seed=cfg.simfall.seed) if len(sim) else None
 if pair is None:

@@ -33,8 +33,8 @@ cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",")
 run_note(cfg);
 import json
 import numpy as np
-from pharl_lib.data.simfall.generate import simfall_root
-from pharl_lib.data.video import sample_frames
+from pharl_lib.simfall.generate import simfall_root
+from pharl_lib.video import sample_frames
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.motion import load_motion, mpjpe
 from pharl_lib.outcomes import CLASS_NAMES, LABEL_MODES

@@ -70,8 +70,8 @@ counts
 # well that track matches SimFall's ground-truth boxes (projected joints) on the evaluation world.
 
 # %%
-from pharl_lib.data.simfall.generate import simfall_root
-from pharl_lib.data.simfall.gt_boxes import track_iou_table
+from pharl_lib.simfall.generate import simfall_root
+from pharl_lib.simfall.gt_boxes import track_iou_table
 
 if cfg.clips.crop == "person" and "simfall" in cfg.data.datasets:
     widx = pipeline.benchmark(wcfg, progress=False)

@@ -3,6 +3,8 @@
 Stages: benchmark, windows, pose, motion, contacts, labels, clips, train. A stage builds the stages it needs.
 ``python -m pharl_lib embed VIDEO... --run RUN_DIR [--out DIR]`` runs a trained encoder on video files
 (:mod:`pharl_lib.embed`).
+Any config field can be overridden with ``--set section.field=value`` (repeatable), e.g.
+``python -m pharl_lib train --profile smoke --set train.epochs=3 --set simfall.seed=5``.
 """
 from __future__ import annotations
 
@@ -49,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default="pharl", help="train: method name (pharl, pharl-binary, vanilla, hnm, bt, simsiam, cd, mgc, ...)")
     ap.add_argument("--seed", type=int, default=0, help="train: seed")
     ap.add_argument("--label-mode", default=None, help="train: union | window | continuation | trajectory")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="override one config field (repeatable), e.g. --set train.epochs=3")
     args = ap.parse_args(argv)
     overrides: dict = {}
     if args.datasets:
@@ -56,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.label_mode:
         overrides["train"] = {"label_mode": args.label_mode}
     try:
-        cfg = load_config(args.profile, overrides)
+        cfg = load_config(args.profile, overrides, sets=args.sets)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

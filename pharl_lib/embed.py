@@ -74,7 +74,7 @@ class _W:
 
 def video_windows(path, wcfg: dict) -> tuple[pd.DataFrame, np.ndarray]:
     """Windows of one video on its decoded clock (and the decoded timestamps)."""
-    from .data.video import iter_frames
+    from .video import iter_frames
     from .data.windows import make_windows
 
     ts = np.asarray([t for t, _ in iter_frames(path, lazy=True)], np.float64)
@@ -108,7 +108,7 @@ def plot_scores(table: pd.DataFrame, video, run: dict, n_frames: int = 6):
     """Score over time (window centres) with ``n_frames`` frames of the video under it."""
     import matplotlib.pyplot as plt
 
-    from .data.video import sample_frames
+    from .video import sample_frames
 
     frames, times = sample_frames(video, n_frames)
     fig = plt.figure(figsize=(8, 4.2))
@@ -141,7 +141,7 @@ def embed_videos(videos, run_dir, out_dir=None, plot: bool = True) -> pd.DataFra
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .data.video import VideoError
+    from .video import VideoError
 
     run = load_run(run_dir)
     out_dir = Path(out_dir) if out_dir else Path(run_dir) / "embed"

@@ -24,6 +24,7 @@ import pandas as pd
 
 from . import paths
 from .config import Config
+from .guards import check_main_guard, require
 from .provenance import provenance
 
 REPORT_COLUMNS = ["traj_id", "stage", "reason", "action"]
@@ -45,10 +46,13 @@ def benchmark(cfg: Config, progress: bool = True) -> pd.DataFrame:
 
     sim = None
     if "simfall" in cfg.data.datasets:
-        from .data.simfall.generate import load_simfall_index
+        from .simfall.generate import load_simfall_index
 
         sim = load_simfall_index(cfg, progress=progress)
-    return build_benchmark(cfg, simfall_index=sim)
+    index = build_benchmark(cfg, simfall_index=sim)
+    require("benchmark", len(index), f"no trajectory in any of {cfg.data.datasets}",
+            Path(index.attrs.get("benchmark_dir", paths.artifacts_root() / "benchmark")) / "report_<dataset>.csv")
+    return index
 
 
 def benchmark_key(cfg: Config, index: pd.DataFrame) -> str:
@@ -73,6 +77,9 @@ def windows(cfg: Config, index: pd.DataFrame | None = None) -> pd.DataFrame:
     from .data.windows import make_windows
 
     index = benchmark(cfg) if index is None else index
+    bdir = index.attrs.get("benchmark_dir")
+    require("windows", len(index), "the trajectory index has no trajectories",
+            Path(bdir) / "index.csv" if bdir else None)
     return make_windows(index, cfg.windows)
 
 
@@ -109,7 +116,7 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
     file, unreadable video, no person found) is reported; its windows get no contacts and are flagged
     ``no_contacts`` (and ``no_pose`` by :func:`labels`).
     """
-    from .data.simfall.generate import simfall_root
+    from .simfall.generate import simfall_root
     from .motion import MotionError, load_motion, noisy_motion_from_gt, save_motion
 
     index = benchmark(cfg) if index is None else index
@@ -202,6 +209,7 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
     report = []
     bar = tqdm(total=len(jobs), desc="contacts", disable=not progress or not jobs)
     if workers > 1 and len(jobs) > 1:
+        check_main_guard("the contacts stage", "physics.workers")
         with mp.get_context("spawn").Pool(workers) as pool:
             results = pool.imap_unordered(_contacts_job, jobs)
             for tid, err in results:
@@ -217,6 +225,8 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
     bar.close()
     if jobs or not (out / "report.csv").exists():   # nothing re-run: keep the report of the run that did
         _write_report(out, report)
+    require("contacts", len(jobs) - len(report) if jobs else 1,
+            f"all {len(jobs)} trajectories failed to simulate", out / "report.csv")
     return out
 
 
@@ -234,7 +244,7 @@ def gt_labels(cfg: Config, index: pd.DataFrame, win: pd.DataFrame) -> pd.DataFra
 
     The ground-truth continuation of a window is what really happened within the horizon after its end.
     """
-    from .data.simfall.generate import simfall_root
+    from .simfall.generate import simfall_root
     from .physics.fidelity import gt_contacts
     from .physics.labels import window_labels
 
@@ -250,7 +260,7 @@ def gt_labels(cfg: Config, index: pd.DataFrame, win: pd.DataFrame) -> pd.DataFra
 def simfall_ground_truth(cfg: Config, index: pd.DataFrame, traj_ids=None) -> dict:
     """SimFall ground truth per trajectory for the fidelity tools: ``{traj_id: {"joints", "fps",
     "camera_pos", "records", "fall"}}`` (docs/design.md §6-7 files written by the generator)."""
-    from .data.simfall.generate import simfall_root
+    from .simfall.generate import simfall_root
 
     root = simfall_root(cfg)
     rows = index[index.dataset == "simfall"]

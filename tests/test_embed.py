@@ -8,7 +8,7 @@ import torch
 from pharl_lib import paths
 from pharl_lib.__main__ import main
 from pharl_lib.config import load_config
-from pharl_lib.data.video import write_video
+from pharl_lib.video import write_video
 from pharl_lib.embed import EmbedError, load_run
 from pharl_lib.learning.model import PHARLEncoder
 

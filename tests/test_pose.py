@@ -143,7 +143,7 @@ NO_POSE_ENV = "BlazePose unavailable: no mediapipe here and no pose environment 
 
 @pytest.mark.skipif(not backend_available(), reason=NO_POSE_ENV)
 def test_blazepose_no_person_and_unreadable(tmp_path):
-    from pharl_lib.data.video import write_video
+    from pharl_lib.video import write_video
 
     write_video(tmp_path / "blank.mp4", np.full((6, 96, 128, 3), 90, np.uint8), 10.0)
     (tmp_path / "broken.mp4").write_bytes(b"\x00" * 100)
@@ -158,7 +158,7 @@ def test_blazepose_no_person_and_unreadable(tmp_path):
 
 @pytest.mark.skipif(not backend_available() or not REAL.is_dir(), reason="needs BlazePose and ../shared/data")
 def test_blazepose_on_a_real_fall(tmp_path):
-    from pharl_lib.data.video import read_video
+    from pharl_lib.video import read_video
     from pharl_lib.pose.worker import run_jobs
 
     frames, ts = read_video(REAL / "Subject 4" / "Fall" / "01.mp4")

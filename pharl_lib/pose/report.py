@@ -98,7 +98,7 @@ def plot_real_fall(video, track, motion, diag, records, windows: pd.DataFrame, o
                    k: int = 6, title: str = ""):
     """Frames with BlazePose landmarks, the humanoid retargeted to the grounded motion (rendered from the
     grounded camera), and the simulated contacts over the window labels."""
-    from ..data.video import read_video
+    from ..video import read_video
     from ..evaluation import plots
     from ..physics.retarget import retarget
     from ..physics.view import render_retargeted

@@ -51,7 +51,7 @@ def ensure_pose_env() -> Path:
 
 
 def _run_here(jobs: list[dict], progress: bool) -> list[dict]:
-    from ..data.video import VideoError
+    from ..video import VideoError
 
     bp = BlazePose()
     out = []

@@ -2,7 +2,7 @@
 
 Output under ``paths.stage_dir("simfall", cfg.section_hash("simfall"))``::
 
-    videos/<traj_id>.mp4      RGB video at the domain's fps (pharl_lib.data.video.write_video)
+    videos/<traj_id>.mp4      RGB video at the domain's fps (pharl_lib.video.write_video)
     joints/<traj_id>.npz      joints float32 (T, 17, 3), conf float32 (T, 17) = 1, fps, source = "simfall-gt"
     contacts/<traj_id>.json   {"records": [docs/design.md §7 records],
                                "meta": {scenario, seed, sim info, scene, timing, ...}}
@@ -18,7 +18,9 @@ domain, scenario kind / activity / direction / initiation / response, lighting, 
 
 Each trajectory is seeded by ``seeding.rng(cfg.simfall.seed, domain, index, attempt)``; an unstable
 simulation (``SimulationUnstable``) is retried with ``attempt + 1`` up to ``cfg.simfall.max_retries``
-times. The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
+times; when no trajectory at all could be generated the generator stops with
+:class:`~pharl_lib.guards.EmptyStageInput` naming ``report.csv`` (some failures only warn).
+The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
 Every file is written atomically and the contacts JSON last, so a trajectory whose three files exist is
 complete and a re-run skips it (resume). Work is spread over ``cfg.simfall.workers`` spawned processes,
 each building its own models and renderers (EGL contexts are not shared across processes).
@@ -41,10 +43,11 @@ from tqdm.auto import tqdm
 
 import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
 from pharl_lib import paths, seeding
-from pharl_lib.data.simfall.scene import aim_camera, focus_point, sample_scene
+from pharl_lib.guards import check_main_guard, require
+from pharl_lib.simfall.scene import aim_camera, focus_point, sample_scene
 
 DATASET = "simfall"
-DEFAULT_BACKEND = "pharl_lib.data.simfall.scenarios"
+DEFAULT_BACKEND = "pharl_lib.simfall.backend"
 SUBJECT_DOMAINS = ("caucafall", "gmdcsa24")
 SUBJECT_GROUP = 5            # like CAUCAFall: 5 falls + 5 daily activities per subject
 INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height", "fall",
@@ -85,7 +88,7 @@ def plan_tasks(cfg) -> list[dict]:
 def site_of(domain: str, task: dict, seed: int) -> tuple[int, int]:
     """(room, camera mount) of a trajectory: rooms recur across a domain's trajectories (or one per
     subject), and each room has a few fixed mounts, as in the real datasets."""
-    from pharl_lib.data.simfall.scene import DOMAINS  # noqa: PLC0415
+    from pharl_lib.simfall.scene import DOMAINS  # noqa: PLC0415
 
     dom = DOMAINS[domain]
     n_rooms = dom.get("n_rooms")
@@ -187,8 +190,9 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
 
     ``ctx``: root, seed, width, sim_dt, duration_s, max_retries, backend (module name or object).
     """
-    from pharl_lib.data.simfall.render import FrameRenderer, add_camera_noise, in_view_fraction  # noqa: PLC0415
-    from pharl_lib.data.video import write_video  # noqa: PLC0415
+    from pharl_lib.physics.render import FrameRenderer, in_view_fraction
+    from pharl_lib.simfall.camera_noise import add_camera_noise  # noqa: PLC0415
+    from pharl_lib.video import write_video  # noqa: PLC0415
     import mujoco  # noqa: PLC0415
 
     root = Path(ctx["root"])
@@ -288,7 +292,7 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
     """Generate (or resume) the SimFall benchmark for ``cfg``; returns the trajectory index.
 
     ``backend`` provides ``sample_scenario``, ``simulate`` and ``SimulationUnstable`` (and optionally
-    ``load_model``): a module name (the default, H1's ``scenarios``) or, for one worker, any object.
+    ``load_model``): a module name (the default, :mod:`pharl_lib.simfall.backend`) or, for one worker, any object.
     """
     s = cfg.simfall
     root = simfall_root(cfg)
@@ -311,6 +315,7 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
                 results.append(make_trajectory(t, ctx))
                 bar.update(1)
         else:
+            check_main_guard("the SimFall generator", "simfall.workers")
             # spawn: each worker starts clean and makes its own EGL context; a crashed worker breaks the pool
             # (BrokenProcessPool) instead of hanging it, and its trajectories are recorded as failed.
             with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
@@ -338,6 +343,8 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
     paths.write_csv(root / "timing.csv", timing)
     paths.write_csv(root / "index.csv", index)
     failed = [r["report"][-1]["traj_id"] for r in results if r["status"] == "failed"]
+    require("simfall", len(index), f"none of the {len(tasks)} trajectories could be generated" if tasks
+            else "simfall.counts asks for no trajectories", root / "report.csv" if tasks else None)
     if failed:
         warnings.warn(f"simfall: {len(failed)} trajectories could not be generated ({', '.join(failed[:5])}"
                       f"{', ...' if len(failed) > 5 else ''}); see {paths.relpath(root / 'report.csv')}")

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ... import paths
-from ...outcomes import CLASS_NAMES
-from ...physics.contacts import outcome_class
+from .. import paths
+from ..outcomes import CLASS_NAMES
+from ..physics.contacts import outcome_class
 
 
 def outcome_of(records: list[dict], threshold: float = 0.0) -> int:

@@ -10,8 +10,8 @@ import dataclasses
 
 import numpy as np
 
-from ... import seeding
-from ...outcomes import CLASS_NAMES
+from .. import seeding
+from ..outcomes import CLASS_NAMES
 from .stats import outcome_of
 
 PAIR_RESPONSES = ("none", "early_strong")
@@ -26,10 +26,11 @@ def response_pair(cfg, domain: str = "urfd", responses=PAIR_RESPONSES, seed: int
     """
     import mujoco
 
-    from .render import FrameRenderer
-    from .scenarios import SimulationUnstable, sample_scenario, simulate
+    from ..physics.render import FrameRenderer
+    from .scenarios import sample_scenario
+    from .simulate import SimulationUnstable, simulate
     from .scene import sample_scene
-    from ...physics.humanoid import load_model
+    from ..physics.humanoid import load_model
 
     for attempt in range(max_tries):
         r = seeding.rng(seed, "response-pair", domain, attempt)

@@ -1,4 +1,4 @@
-"""Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.scenarios`).
+"""Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.simulate` and :mod:`.falls`).
 
 A :class:`Motion` is a list of keyframes (time, pelvis pose in the person's frame, joint targets in
 degrees) interpolated with smoothstep, plus an optional walking overlay (pelvis advances, gait joint
@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...physics.humanoid import ANKLE_HEIGHT, JOINT_NAMES
+from ..physics.humanoid import ANKLE_HEIGHT, JOINT_NAMES
 
 JIDX = {j: i for i, j in enumerate(JOINT_NAMES)}
 STAND = {"l_shoulder_x": 6, "r_shoulder_x": 6, "l_elbow": 12, "r_elbow": 12}

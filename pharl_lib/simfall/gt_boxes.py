@@ -56,7 +56,7 @@ def track_iou_table(index, boxes_dir, joints_dir) -> "pd.DataFrame":
 
     import pandas as pd
 
-    from ..person_box import box_iou
+    from ..data.person_box import box_iou
 
     rows = []
     for r in index.itertuples(index=False):
