@@ -13,7 +13,7 @@ export MUJOCO_GL := egl
 <<<<<<< HEAD
 .PHONY: help env test unit nbval smoke paper lab sync lock clean
 =======
-.PHONY: help env pose-env test unit nbval smoke paper lab lock pose-lock clean
+.PHONY: help env pose-env test unit nbval smoke paper levers lab lock pose-lock clean
 >>>>>>> pose
 
 help:  ## list the targets
@@ -64,6 +64,9 @@ paper: sync  ## rebuild every table and figure: notebooks run in order, in place
 	  PHARL_PROFILE=$(PROFILE) $(PY) -m papermill $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
 	$(PY) tools/sync_notebooks.py
+
+levers: env  ## re-run the lever study that set the cpu profile (figures/03_lever_study.*; about ten training runs)
+	$(PY) -m pharl_lib.studies.levers
 
 lab: env  ## open JupyterLab on the notebooks (jupytext saves each .ipynb and its .py pair together)
 	$(VENV)/bin/jupyter lab notebooks
