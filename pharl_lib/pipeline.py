@@ -356,9 +356,11 @@ EVAL_SPLITS = ("test", "val", "world")
 
 def run_dir(cfg: Config, method: str, seed: int, label_mode: str | None = None) -> Path:
     """``artifacts/runs/<key>/<method>/<seed>``; the key hashes what training reads (not evaluation)."""
-    from .learning.train import get_method
+    from .learning.train import get_method, method_view
 
-    mode = label_mode or get_method(method).label_column(cfg.train)
+    spec = get_method(method)
+    mode = label_mode or spec.label_column(cfg.train)
+    cfg = method_view(cfg, spec)
     key = _key(cfg.section_hash("simfall", "data", "motion", "physics", "windows", "clips", "train"), mode)
     return paths.artifacts_root() / "runs" / key / method / str(seed)
 

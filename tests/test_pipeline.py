@@ -67,3 +67,9 @@ def test_a_run_is_refused_on_a_world_built_with_other_settings():
     with pytest.raises(pipeline.WorldMismatch, match=r"physics\.friction") as e:
         pipeline.check_world(cfg, pipeline.world_config(other))
     assert "settings" in str(e.value) and str(e.value).count("settings") >= 2   # both configurations named
+
+
+def test_a_setting_a_method_never_reads_does_not_retrain_it():
+    a, b = load_config("smoke"), load_config("smoke", {"train": {"var_on": "z"}})
+    assert pipeline.run_dir(a, "vanilla", 0) == pipeline.run_dir(b, "vanilla", 0)   # no variance term
+    assert pipeline.run_dir(a, "pharl", 0) != pipeline.run_dir(b, "pharl", 0)

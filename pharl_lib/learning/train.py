@@ -36,6 +36,7 @@ the epoch's last step); the bank's masks are built before the batch is enqueued 
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -197,8 +198,19 @@ def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Da
     return _Data(traj.astype(np.int64), label, wid, train_rows, val_rows, phase)
 
 
+def method_view(cfg: Config, spec: MethodSpec) -> Config:
+    """``cfg`` with the train settings ``spec`` never reads set to their defaults, so they key no run of it
+    (a method without the variance term does not retrain when ``train.var_on`` changes)."""
+    if spec.var or cfg.train.var_on == "p":
+        return cfg
+    out = copy.deepcopy(cfg)
+    out.train.var_on = "p"
+    return out
+
+
 def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFrame) -> str:
     """Hash of everything a run's numbers depend on (train/clips/windows config, method, seed, data)."""
+    cfg = method_view(cfg, spec)
     train = dataclasses.asdict(cfg.train)
     train.pop("seeds", None)
     train.pop("num_threads", None)
