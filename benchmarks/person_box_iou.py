@@ -14,7 +14,7 @@ from pharl_lib import pipeline
 from pharl_lib.config import load_config
 from pharl_lib.data.person_box import track_person
 from pharl_lib.simfall.generate import simfall_root
-from pharl_lib.simfall.gt_boxes import track_iou_table
+from pharl_lib.data.person_box import track_iou_table
 from pharl_lib.video import read_video
 
 

@@ -1,6 +1,6 @@
 """Real GMDCSA-24 clips through pose -> motion -> contacts -> labels (issue 12, deliverable 4).
 
-Runs the pipeline on the dataset at ``$PHARL_DATA_GMDCSA24`` (default ``../shared/data/gmdcsa24``
+Runs the pipeline on the dataset at ``$PHARL_DATA_GMDCSA24`` (default: the GMDCSA-24 sample
 beside the repository), then prints the pose stage's speed and detection rate and the per-clip table
 (pose share, annotated fall onset, first trunk/head contact of the labeller's simulation, window labels),
 and writes ``figures/pose_real_clips.csv`` / ``.md`` and ``figures/pose_real_end_to_end.{pdf,png}``

@@ -71,7 +71,7 @@ counts
 
 # %%
 from pharl_lib.simfall.generate import simfall_root
-from pharl_lib.simfall.gt_boxes import track_iou_table
+from pharl_lib.data.person_box import track_iou_table
 
 if cfg.clips.crop == "person" and "simfall" in cfg.data.datasets:
     widx = pipeline.benchmark(wcfg, progress=False)

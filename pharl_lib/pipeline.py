@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
 import json
 import multiprocessing as mp
 import os
@@ -24,14 +23,14 @@ import pandas as pd
 
 from . import paths
 from .config import Config
+from .keys import index_key, stage_key
 from .guards import check_main_guard, require
 from .provenance import provenance
 
 REPORT_COLUMNS = ["traj_id", "stage", "reason", "action"]
 
 
-def _key(*parts) -> str:
-    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:12]
+_key = stage_key   # the one stage-key helper (keys.py)
 
 
 def _write_report(out_dir: Path, rows: list[dict]) -> None:
@@ -56,8 +55,7 @@ def benchmark(cfg: Config, progress: bool = True) -> pd.DataFrame:
 
 
 def benchmark_key(cfg: Config, index: pd.DataFrame) -> str:
-    return _key("benchmark", pd.util.hash_pandas_object(index[["traj_id", "split", "n_frames"]],
-                                                        index=False).sum().item())
+    return index_key(index)
 
 
 def video_key(cfg: Config) -> dict:
@@ -447,7 +445,6 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     if (rdir / "run.json").exists():
         check_world(paths.read_json(rdir / "run.json")["config"], cfg, "the windows and labels to score")
     targets = [t for t in EVAL_TARGETS if t in lab.columns and t in wlab.columns]
-    train_rows = lab[lab.split == "train"]
     both = pd.concat([lab, wlab], ignore_index=True)
     out = {"targets": targets, "world": world_key(cfg), "eval_key": eval_key(cfg, lab)}
     point = dataclasses.replace(cfg.evaluation, bootstrap=0)

@@ -49,7 +49,7 @@ def test_the_checker_sees_citations():
 
 
 def test_nothing_points_outside_the_repository():
-    outside = re.compile(r"\.\./shared|shared/(?:docs|paper|data)|DESIGN\.md|\bdocs/design.md §")
+    outside = re.compile(r"\.\./shared|shared/(?:docs|paper|data)|DESIGN\.md|\bDESIGN §")
     hits = [f"{p.relative_to(ROOT)}:{i}" for p in SOURCES if p.name != "test_docs.py"
             for i, line in enumerate(p.read_text().splitlines(), 1) if outside.search(line)]
     assert not hits, hits

@@ -10,7 +10,8 @@ from pharl_lib import pipeline
 from pharl_lib.config import load_config
 
 ALL = {"simfall", "benchmark", "motion", "contacts", "labels", "clips", "train", "evaluation"}
-INDEX = pd.DataFrame({"traj_id": ["a", "b", "c"], "split": ["train", "val", "test"], "n_frames": [90, 120, 60]})
+INDEX = pd.DataFrame({"traj_id": ["a", "b", "c"], "split": ["train", "val", "test"], "n_frames": [90, 120, 60],
+                      "dataset": ["simfall"] * 3})
 
 # (section, field, new value) -> the stages whose key must change (and no other)
 CHANGES = [

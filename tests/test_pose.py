@@ -156,7 +156,7 @@ def test_blazepose_no_person_and_unreadable(tmp_path):
     assert "broken.mp4" in rep.reason[rep.traj_id == "broken"].iloc[0]
 
 
-@pytest.mark.skipif(not backend_available() or not REAL.is_dir(), reason="needs BlazePose and ../shared/data")
+@pytest.mark.skipif(not backend_available() or not REAL.is_dir(), reason="needs BlazePose and the real GMDCSA-24 sample")
 def test_blazepose_on_a_real_fall(tmp_path):
     from pharl_lib.video import read_video
     from pharl_lib.pose.worker import run_jobs

@@ -8,7 +8,7 @@ exceeds ``k_noise`` times the video's median difference (its camera noise; at le
 largest connected blob (plus every blob of at least a third of its area, so a limb split off by the
 threshold stays in). Frames with no blob keep the nearest detected frame's box (``found`` says which
 frames were detected). Nothing here looks at ground truth: SimFall's boxes from projected joints are
-only used to measure these (:func:`box_iou`, ``benchmarks/person_box_iou.py``).
+only used to measure these (:func:`track_iou_table`, ``benchmarks/person_box_iou.py``).
 
 Known limit: a person who stays still for more than half of the video becomes part of the median
 background; the frames where the person is elsewhere then show a "ghost" at that place, and the box
@@ -147,3 +147,35 @@ def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     area = lambda x: np.clip(x[..., 2] - x[..., 0], 0, None) * np.clip(x[..., 3] - x[..., 1], 0, None)  # noqa: E731
     union = area(a) + area(b) - inter
     return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
+
+
+def track_iou_table(index, boxes_dir, joints_dir) -> "pd.DataFrame":
+    """Per trajectory: the person track's IoU with the ground-truth boxes (median and 10th percentile
+    over frames), the share of frames where the track found the person, and the trajectory's domain.
+
+    ``boxes_dir``: the clip stage's ``boxes/`` folder (``<traj_id>.npz`` from the person track);
+    ``joints_dir``: the generator's ``joints/`` folder. Trajectories without both files are skipped.
+    """
+    import json
+    from pathlib import Path
+
+    import pandas as pd
+
+    from ..simfall.gt_boxes import gt_person_boxes
+
+
+    rows = []
+    for r in index.itertuples(index=False):
+        bf, jf = Path(boxes_dir) / f"{r.traj_id}.npz", Path(joints_dir) / f"{r.traj_id}.npz"
+        if not (bf.exists() and jf.exists()):
+            continue
+        tr = np.load(bf)
+        joints = np.load(jf)["joints"]
+        n = min(len(tr["boxes"]), len(joints))
+        meta = json.loads(r.meta) if isinstance(r.meta, str) else {}
+        gt = gt_person_boxes(joints[:n], meta["camera"], int(r.width), int(r.height))
+        iou = box_iou(tr["boxes"][:n], gt)
+        rows.append({"traj_id": r.traj_id, "domain": meta.get("domain", ""), "fall": bool(r.fall),
+                     "iou_median": float(np.median(iou)), "iou_q10": float(np.quantile(iou, 0.1)),
+                     "found": float(tr["found"][:n].mean())})
+    return pd.DataFrame(rows)

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .. import paths
+from ..keys import index_key, stage_key
 from .blazepose import MODEL_NAME, PoseError, load_pose
 from .grounding import DEFAULT_HFOV_DEG, DEFAULT_SMOOTH_FRAMES, ground_track
 
@@ -37,9 +38,7 @@ def real_rows(index: pd.DataFrame) -> pd.DataFrame:
 
 
 def pose_dir(cfg, index: pd.DataFrame) -> Path:
-    from ..pipeline import _key, benchmark_key
-
-    return paths.stage_dir("pose", _key(benchmark_key(cfg, index), settings_key()))
+    return paths.stage_dir("pose", stage_key(index_key(index), settings_key()))
 
 
 def run_videos(items, out_dir: Path, progress: bool = True) -> pd.DataFrame:

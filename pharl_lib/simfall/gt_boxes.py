@@ -43,33 +43,3 @@ def gt_person_boxes(joints: np.ndarray, camera: dict, width: int, height: int,
     box[:, [1, 3]] = box[:, [1, 3]].clip(0, height)
     return box
 
-
-def track_iou_table(index, boxes_dir, joints_dir) -> "pd.DataFrame":
-    """Per trajectory: the person track's IoU with the ground-truth boxes (median and 10th percentile
-    over frames), the share of frames where the track found the person, and the trajectory's domain.
-
-    ``boxes_dir``: the clip stage's ``boxes/`` folder (``<traj_id>.npz`` from the person track);
-    ``joints_dir``: the generator's ``joints/`` folder. Trajectories without both files are skipped.
-    """
-    import json
-    from pathlib import Path
-
-    import pandas as pd
-
-    from ..data.person_box import box_iou
-
-    rows = []
-    for r in index.itertuples(index=False):
-        bf, jf = Path(boxes_dir) / f"{r.traj_id}.npz", Path(joints_dir) / f"{r.traj_id}.npz"
-        if not (bf.exists() and jf.exists()):
-            continue
-        tr = np.load(bf)
-        joints = np.load(jf)["joints"]
-        n = min(len(tr["boxes"]), len(joints))
-        meta = json.loads(r.meta) if isinstance(r.meta, str) else {}
-        gt = gt_person_boxes(joints[:n], meta["camera"], int(r.width), int(r.height))
-        iou = box_iou(tr["boxes"][:n], gt)
-        rows.append({"traj_id": r.traj_id, "domain": meta.get("domain", ""), "fall": bool(r.fall),
-                     "iou_median": float(np.median(iou)), "iou_q10": float(np.quantile(iou, 0.1)),
-                     "found": float(tr["found"][:n].mean())})
-    return pd.DataFrame(rows)
