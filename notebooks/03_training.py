@@ -26,6 +26,7 @@ profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
 datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
 methods = "pharl,vanilla"                     # the compared methods
 references = "random,supervised,pharl-gt"     # reference rows, kept apart in every table
+seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
 
 # %%
 import pandas as pd
@@ -43,7 +44,7 @@ from pharl_lib.outcomes import CLASS_NAMES
 
 method_list = [m for m in methods.split(",") if m]
 ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
-seeds = list(cfg.train.seeds)
+seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
 n_boot = cfg.evaluation.bootstrap
 
 # %% [markdown]

@@ -83,7 +83,7 @@ class ClipConfig:
 
     width: int = 64
     height: int = 48
-    crop: str = "full"          # "full": the whole frame; "person": a per-window box around the person
+    crop: str = "person"        # "person": a per-window box around the person (the lever study); "full": the frame
     crop_margin: float = 0.25   # person crop: margin around the window's union box, per side (fraction)
     crop_min_frac: float = 0.35  # person crop: at least this fraction of the frame height
 

@@ -23,7 +23,7 @@ CHANGES = [
     ("windows", "stride_s", 0.25, {"contacts", "labels", "clips", "train", "evaluation"}),
     ("windows", "fps", 2.0, {"clips", "train", "evaluation"}),          # samples clip frames only
     ("clips", "width", 96, {"clips", "train", "evaluation"}),
-    ("clips", "crop", "person", {"clips", "train", "evaluation"}),
+    ("clips", "crop", "full", {"clips", "train", "evaluation"}),
     ("train", "epochs", 3, {"train"}),
     ("train", "var_on", "z", {"train"}),
     ("evaluation", "bootstrap", 10, {"evaluation"}),

@@ -157,7 +157,11 @@ def physics_loss(z, traj, label, window, bank: Candidates | None = None, tau_p: 
 def variance_loss(x: torch.Tensor, gamma: float = 1.0, eps: float = 1e-4) -> torch.Tensor:
     """VICReg variance hinge: mean_j relu(gamma - sqrt(Var(x_:,j) + eps)); ``x`` (M, D), unbiased Var.
 
-    Apply it to the **pre-normalisation** projections ``p`` (as the trainer does). On unit-norm z the
+    Where it applies is ``train.var_on``. Measured on the `cpu` PHARL run (full frames, seed 0): on the
+    pre-normalisation projections ``p`` the hinge is 0.74 in epoch 0, 0.15 in epoch 1 and 0.0002-0.004
+    from epoch 2 on (``p`` grows its norm and the term switches off), while on ``sqrt(D) z`` of the same
+    trained encoder it is 0.30 (per-dimension std of z 0.064 against 0.088 for an isotropic embedding),
+    i.e. it would still act. Apply it to the **pre-normalisation** projections ``p`` (``var_on="p"``). On unit-norm z the
     per-dimension std is at most ~1/sqrt(D) << gamma = 1, so the hinge would never switch off
     (docs/objectives.md §7 pitfall); on ``p`` it only acts when a dimension's spread falls below gamma.
     """

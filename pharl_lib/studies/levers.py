@@ -36,7 +36,7 @@ CROP = {"clips": {"crop": "person"}}
 
 # (variant, lever, overrides on the `cpu` profile of the landed artifact, methods)
 LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
-    ("full frame 64x48", "input", {}, ("pharl", "vanilla")),
+    ("full frame 64x48", "input", {"clips": {"crop": "full"}}, ("pharl", "vanilla")),
     ("person crop 64x48", "input", CROP, ("pharl", "vanilla")),
     ("person crop, L_var on sqrt(D) z", "variance term", _deep_merge(CROP, {"train": {"var_on": "z"}}), ("pharl",)),
     ("person crop 96x72", "clip resolution", _deep_merge(CROP, {"clips": {"width": 96, "height": 72}}), ("pharl",)),
