@@ -84,12 +84,13 @@ def _row(variant: str, lever: str, method: str, m: dict) -> dict:
 
 
 def run_levers(progress: bool = False, only: str | None = None, part: tuple[int, int] = (0, 1),
-               threads: int | None = None) -> pd.DataFrame:
+               threads: int | None = None, collect: bool = False) -> pd.DataFrame:
     """Train and score every variant (cached); one row per (variant, method).
 
     ``part = (k, n)`` runs only every n-th (variant, method) job starting at k, so n processes with one
     torch thread each can share the machine (on 2 cores that is faster than one 2-thread process when
-    anything else runs: OpenMP barriers stall whenever one thread is preempted).
+    anything else runs: OpenMP barriers stall whenever one thread is preempted). ``collect`` trains
+    nothing: variants without a finished run get a row marked ``not run``.
     """
     rows = []
     jobs = [(v, lv, ov, m) for v, lv, ov, ms in LEVERS for m in ms if not only or only in v]
@@ -97,10 +98,13 @@ def run_levers(progress: bool = False, only: str | None = None, part: tuple[int,
         if j % part[1] != part[0]:
             continue
         cfg = variant_config(overrides, threads)
+        if collect and not (pipeline.run_dir(cfg, method, 0) / "result.json").exists():
+            rows.append({"lever": lever, "variant": variant, "method": method, "status": "not run"})
+            continue
         if True:
             t0 = time.time()
             m = pipeline.train(cfg, method, 0, progress=progress)
-            rows.append(_row(variant, lever, method, m))
+            rows.append({**_row(variant, lever, method, m), "status": "done"})
             print(f"{variant:45s} {method:8s} rho {rows[-1]['spearman_rho']:+.3f} POA {rows[-1]['poa_macro']:.3f} "
                   f"nn {rows[-1]['same_traj_nn']:.2f} ({time.time() - t0:.0f} s)", flush=True)
     return pd.DataFrame(rows)
@@ -114,9 +118,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-table", action="store_true", help="do not write figures/03_lever_study.*")
     ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
+    ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished variants")
     args = ap.parse_args(argv)
     k, n = (int(x) for x in args.part.split("/"))
-    df = run_levers(only=args.only, part=(k, n), threads=args.threads)
+    df = run_levers(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
     if not args.no_table and args.only is None and n == 1:
         write_table(df, "03_lever_study", best={"spearman_rho": "max", "poa_macro": "max", "rho_gt": "max", "same_traj_nn": "min"}, digits=3,
                     groups=None)
