@@ -101,12 +101,11 @@ def run_levers(progress: bool = False, only: str | None = None, part: tuple[int,
         if collect and not (pipeline.run_dir(cfg, method, 0) / "result.json").exists():
             rows.append({"lever": lever, "variant": variant, "method": method, "status": "not run"})
             continue
-        if True:
-            t0 = time.time()
-            m = pipeline.train(cfg, method, 0, progress=progress)
-            rows.append({**_row(variant, lever, method, m), "status": "done"})
-            print(f"{variant:45s} {method:8s} rho {rows[-1]['spearman_rho']:+.3f} POA {rows[-1]['poa_macro']:.3f} "
-                  f"nn {rows[-1]['same_traj_nn']:.2f} ({time.time() - t0:.0f} s)", flush=True)
+        t0 = time.time()
+        m = pipeline.train(cfg, method, 0, progress=progress)
+        rows.append({**_row(variant, lever, method, m), "status": "done"})
+        print(f"{variant:45s} {method:8s} rho {rows[-1]['spearman_rho']:+.3f} POA {rows[-1]['poa_macro']:.3f} "
+              f"nn {rows[-1]['same_traj_nn']:.2f} ({time.time() - t0:.0f} s)", flush=True)
     return pd.DataFrame(rows)
 
 
