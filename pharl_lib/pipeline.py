@@ -418,8 +418,8 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
         np.save(rdir / f"world_embeddings_{ckpt}.npy", wemb)
         z = np.concatenate([emb, wemb])
         res, scores = {}, {}
+        probes: dict = {}             # fitted once per checkpoint: contact per target, fall once
         for target in targets:
-            probes: dict = {}
             res[target] = {}
             for split in EVAL_SPLITS:
                 ecfg = cfg.evaluation if ckpt == "best" and split != "val" else point

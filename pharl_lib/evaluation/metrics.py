@@ -67,6 +67,7 @@ PROBE_SETTINGS = dict(C=1.0, solver="lbfgs", max_iter=2000, tol=1e-6)
 # choice does not reward memorising trajectories.
 PROBE_CS = (0.001, 0.01, 0.1, 1.0, 10.0)
 PROBE_FOLDS = 5
+PROBE_CV_FIT = dict(tol=1e-4, max_iter=500)   # the folds only rank C; the final refit uses PROBE_SETTINGS
 
 
 class MetricError(ValueError):
@@ -239,7 +240,7 @@ def select_probe_C(x, t, groups, Cs=PROBE_CS, folds: int = PROBE_FOLDS) -> tuple
         for a, b in splits:
             mean, scale = x[a].mean(0), x[a].std(0)
             scale[scale < 1e-12] = 1.0
-            m = LogisticRegression(**{**PROBE_SETTINGS, "C": C}).fit((x[a] - mean) / scale, t[a])
+            m = LogisticRegression(**{**PROBE_SETTINGS, **PROBE_CV_FIT, "C": C}).fit((x[a] - mean) / scale, t[a])
             aucs.append(roc_auc_score(t[b], m.decision_function((x[b] - mean) / scale)))
         scores[float(C)] = float(np.mean(aucs))
     best = max(scores.values())
