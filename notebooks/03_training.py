@@ -202,7 +202,7 @@ order.round(3)
 # %%
 import numpy as np
 
-rd = pipeline.run_dir(cfg, "pharl", seeds[0])
+rd = pipeline.eval_dir(cfg, "pharl", seeds[0])
 emb = np.concatenate([np.load(rd / "embeddings_best.npy"), np.load(rd / "world_embeddings_best.npy")])
 probe_sensitivity(emb, pd.concat([lab, wlab], ignore_index=True), "union", "world").round(3)
 

@@ -392,21 +392,23 @@ def stage_keys(cfg: Config, index: pd.DataFrame) -> dict:
 
 
 def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.DataFrame, wclips,
-                 seed: int) -> dict:
+                 seed: int, out_dir: Path | None = None) -> dict:
     """Embed the training world and the evaluation world with the best and final checkpoints and score
     them against every target in :data:`EVAL_TARGETS` on the test, val and world splits.
 
     The severity axis and the probes are fitted on the training world's train split. The best
     checkpoint gets bootstrap intervals on test and world; val and the final checkpoint are point
-    values. Per-window scores go to ``scores_<ckpt>.npz`` (for paired comparisons).
+    values. Embeddings and per-window scores (``scores_<ckpt>.npz``, for paired comparisons) go to
+    ``out_dir`` (default: the run folder).
     """
     from .evaluation.metrics import MetricError, evaluate, same_trajectory_nn_rate
     from .learning.train import embed, load_encoder
 
+    out_dir = Path(rdir if out_dir is None else out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     if (rdir / "run.json").exists():
         check_world(paths.read_json(rdir / "run.json")["config"], cfg, "the windows and labels to score")
     targets = [t for t in EVAL_TARGETS if t in lab.columns and t in wlab.columns]
-    train_rows = lab[lab.split == "train"]
     both = pd.concat([lab, wlab], ignore_index=True)
     out = {"targets": targets, "world": world_key(cfg), "eval_key": eval_key(cfg, lab)}
     point = dataclasses.replace(cfg.evaluation, bootstrap=0)
@@ -414,8 +416,8 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
         model = load_encoder(rdir / f"{ckpt}.pt")
         emb = embed(model, clip_arr)                                          # (N, D)
         wemb = embed(model, wclips)                                           # (N_world, D)
-        np.save(rdir / f"embeddings_{ckpt}.npy", emb)
-        np.save(rdir / f"world_embeddings_{ckpt}.npy", wemb)
+        np.save(out_dir / f"embeddings_{ckpt}.npy", emb)
+        np.save(out_dir / f"world_embeddings_{ckpt}.npy", wemb)
         z = np.concatenate([emb, wemb])
         res, scores = {}, {}
         probes: dict = {}             # fitted once per checkpoint: contact per target, fall once
@@ -443,13 +445,29 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
             rows = np.flatnonzero((both.split == sp).to_numpy())
             scores[f"{sp}/window_id"] = both.window_id.to_numpy()[rows].astype(str)
             scores[f"{sp}/row"] = rows                      # rows of [embeddings; world embeddings]
-        paths.write_npz(rdir / f"scores_{ckpt}.npz", **scores)
+        paths.write_npz(out_dir / f"scores_{ckpt}.npz", **scores)
         res["same_trajectory_nn"] = {"training_world": same_trajectory_nn_rate(emb, lab.traj_id.to_numpy()),
                                      "world": same_trajectory_nn_rate(wemb, wlab.traj_id.to_numpy())}
         res["embedding_std"] = {"training_world": float(np.std(emb[m[:len(emb)]], axis=0).mean()),
                                 "world": float(np.std(wemb, axis=0).mean())}
         out[ckpt] = res
     return out
+
+
+def _adopt_root_evaluation(rdir: Path, edir: Path, key: str) -> bool:
+    """Move an evaluation written in the run folder itself (before per-key folders) into ``edir``."""
+    legacy = rdir / "metrics.json"
+    if not legacy.exists() or paths.read_json(legacy).get("eval_key") != key:
+        return False
+    edir.mkdir(parents=True, exist_ok=True)
+    for f in [*rdir.glob("*embeddings_*.npy"), *rdir.glob("scores_*.npz"), legacy]:
+        os.replace(f, edir / f.name)
+    return True
+
+
+def eval_dir(cfg: Config, method: str, seed: int) -> Path:
+    """The folder of a run's evaluation under ``cfg``'s evaluation settings and world."""
+    return run_dir(cfg, method, seed) / "eval" / eval_key(cfg, labels(cfg, progress=False))
 
 
 def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = True, evaluate: bool = True) -> dict:
@@ -468,12 +486,13 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
         raise ValueError(f"method {method!r} trains on '{spec.label_column(cfg.train)}', which the labels "
                          f"of this benchmark do not have (ground truth exists only for SimFall)")
     rdir = run_dir(cfg, method, seed)
-    dst = rdir / "metrics.json"
     key = eval_key(cfg, lab)
+    edir = rdir / "eval" / key          # one folder per evaluation key: re-scoring never overwrites another
+    dst = edir / "metrics.json"
     if dst.exists():
-        stored = paths.read_json(dst)
-        if stored.get("eval_key") == key:
-            return stored
+        return paths.read_json(dst)
+    if _adopt_root_evaluation(rdir, edir, key):
+        return paths.read_json(dst)
     t0 = time.time()
     from .learning.views import VIEW_PRESETS
 
@@ -485,7 +504,7 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
     _, wlab, wclips = world(cfg, progress)
     metrics = {"method": method, "seed": seed, "label_mode": spec.label_column(cfg.train),
                "reference": spec.reference, "train": result, "provenance": provenance(cfg)}
-    metrics.update(evaluate_run(cfg, rdir, lab, clip_arr, wlab, wclips, seed))
+    metrics.update(evaluate_run(cfg, rdir, lab, clip_arr, wlab, wclips, seed, out_dir=edir))
     metrics["seconds"] = {"train": t_train, "evaluate": time.time() - t0 - t_train}
     paths.write_json(dst, metrics)
     return metrics
@@ -500,4 +519,4 @@ def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", targe
     seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
     for s in seeds:
         train(cfg, method, s, progress=False)
-    return [load_run_scores(run_dir(cfg, method, s), split, target, ckpt) for s in seeds]
+    return [load_run_scores(eval_dir(cfg, method, s), split, target, ckpt) for s in seeds]
