@@ -10,11 +10,7 @@ DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-<<<<<<< HEAD
-.PHONY: help env test unit nbval smoke paper lab sync lock clean
-=======
-.PHONY: help env pose-env test unit nbval smoke paper levers lab lock pose-lock clean
->>>>>>> pose
+.PHONY: help env pose-env test unit nbval smoke paper levers lab sync lock pose-lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
