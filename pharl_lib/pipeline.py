@@ -504,6 +504,12 @@ def _adopt_root_evaluation(rdir: Path, edir: Path, key: str) -> bool:
     return True
 
 
+def is_evaluated(cfg: Config, method: str, seed: int) -> bool:
+    """Whether the run exists and was scored under ``cfg``'s evaluation settings and world."""
+    edir = eval_dir(cfg, method, seed)
+    return (edir / "metrics.json").exists() or _adopt_root_evaluation(edir.parent.parent, edir, edir.name)
+
+
 def eval_dir(cfg: Config, method: str, seed: int) -> Path:
     """The folder of a run's evaluation under ``cfg``'s evaluation settings and world."""
     return run_dir(cfg, method, seed) / "eval" / eval_key(cfg, labels(cfg, progress=False))

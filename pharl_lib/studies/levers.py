@@ -98,8 +98,9 @@ def run_levers(progress: bool = False, only: str | None = None, part: tuple[int,
         if j % part[1] != part[0]:
             continue
         cfg = variant_config(overrides, threads)
-        if collect and not (pipeline.run_dir(cfg, method, 0) / "result.json").exists():
-            rows.append({"lever": lever, "variant": variant, "method": method, "status": "not run"})
+        if collect and not pipeline.is_evaluated(cfg, method, 0):
+            status = "trained" if (pipeline.run_dir(cfg, method, 0) / "result.json").exists() else "not run"
+            rows.append({"lever": lever, "variant": variant, "method": method, "status": status})
             continue
         t0 = time.time()
         m = pipeline.train(cfg, method, 0, progress=progress)
