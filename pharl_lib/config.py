@@ -131,7 +131,7 @@ class TrainConfig:
     warmup_epochs: int = 2       # lambda_phys ramps up linearly over these epochs
     bank_size: int = 1024
     label_mode: str = "union"
-    var_on: str = "p"            # where L_var acts: "p" pre-normalisation projections, "z" sqrt(D) * z
+    var_on: str = "z"            # where L_var acts: "z" sqrt(D) * z (the lever study), "p" pre-normalisation projections
     augment: str = "default"     # view augmentation preset (learning.views.VIEW_PRESETS)
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     num_threads: int = 2

@@ -25,7 +25,7 @@ CHANGES = [
     ("clips", "width", 96, {"clips", "train", "evaluation"}),
     ("clips", "crop", "full", {"clips", "train", "evaluation"}),
     ("train", "epochs", 3, {"train"}),
-    ("train", "var_on", "z", {"train"}),
+    ("train", "var_on", "p", {"train"}),
     ("evaluation", "bootstrap", 10, {"evaluation"}),
     ("evaluation", "knn_k", 5, {"evaluation"}),
     ("world", "seed", 7, {"evaluation"}),
@@ -71,6 +71,6 @@ def test_a_run_is_refused_on_a_world_built_with_other_settings():
 
 
 def test_a_setting_a_method_never_reads_does_not_retrain_it():
-    a, b = load_config("smoke"), load_config("smoke", {"train": {"var_on": "z"}})
+    a, b = load_config("smoke"), load_config("smoke", {"train": {"var_on": "p"}})
     assert pipeline.run_dir(a, "vanilla", 0) == pipeline.run_dir(b, "vanilla", 0)   # no variance term
     assert pipeline.run_dir(a, "pharl", 0) != pipeline.run_dir(b, "pharl", 0)

@@ -161,9 +161,10 @@ def variance_loss(x: torch.Tensor, gamma: float = 1.0, eps: float = 1e-4) -> tor
     pre-normalisation projections ``p`` the hinge is 0.74 in epoch 0, 0.15 in epoch 1 and 0.0002-0.004
     from epoch 2 on (``p`` grows its norm and the term switches off), while on ``sqrt(D) z`` of the same
     trained encoder it is 0.30 (per-dimension std of z 0.064 against 0.088 for an isotropic embedding),
-    i.e. it would still act. Apply it to the **pre-normalisation** projections ``p`` (``var_on="p"``). On unit-norm z the
-    per-dimension std is at most ~1/sqrt(D) << gamma = 1, so the hinge would never switch off
-    (docs/objectives.md §7 pitfall); on ``p`` it only acts when a dimension's spread falls below gamma.
+    i.e. it would still act. Chosen by the lever study (person crops, seed 0, selection world
+    ``figures/03_lever_study.csv``): with the hinge on ``sqrt(D) z`` (``var_on="z"``, the default) PHARL's
+    Spearman rho was 0.152 [0.042, 0.253] and the classes ordered, against -0.059 [-0.178, 0.056] with it
+    on ``p``; its last-epoch value was 0.064 instead of 0.001.
     """
     if x.shape[0] < 2:
         return x.sum() * 0.0
