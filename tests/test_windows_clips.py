@@ -92,7 +92,7 @@ def _reference(windows, index, root, cfg):
 
 
 def test_clip_cache_equals_reference_and_flags_bad(tmp_path):
-    cfg = load_config("smoke", {"windows": {"fps": 8.0}, "clips": {"width": 16, "height": 12}})
+    cfg = load_config("smoke", {"windows": {"fps": 8.0}, "clips": {"width": 16, "height": 12, "crop": "full"}})
     index = _videos(tmp_path)
     windows = make_windows(index, cfg.windows)
     out = build_clip_cache(windows, index, cfg, tmp_path / "cache", lambda r: tmp_path / r["video"])
@@ -119,7 +119,7 @@ def test_clip_cache_equals_reference_and_flags_bad(tmp_path):
 
 
 def test_clip_cache_resumes_after_interrupt(tmp_path, monkeypatch):
-    cfg = load_config("smoke", {"windows": {"fps": 8.0}, "clips": {"width": 16, "height": 12}})
+    cfg = load_config("smoke", {"windows": {"fps": 8.0}, "clips": {"width": 16, "height": 12, "crop": "full"}})
     index = _videos(tmp_path).iloc[:3]
     windows = make_windows(index, cfg.windows)
     monkeypatch.setattr(clips_mod, "CHECKPOINT_S", 0.0)              # checkpoint after every video
@@ -144,7 +144,7 @@ def test_clip_cache_resumes_after_interrupt(tmp_path, monkeypatch):
 
 
 def test_clip_cache_real_vfr_clip(shared_data, tmp_path):
-    cfg = load_config("smoke", {"windows": {"fps": 8.0}, "clips": {"width": 16, "height": 12}})
+    cfg = load_config("smoke", {"windows": {"fps": 8.0}, "clips": {"width": 16, "height": 12, "crop": "full"}})
     root = shared_data / "gmdcsa24"
     rel = "Subject 2/ADL/23.mp4"                                       # night clip, ~15 fps, VFR
     scan = scan_video(root / rel)

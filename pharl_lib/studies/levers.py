@@ -21,6 +21,7 @@ import pandas as pd
 
 from .. import pipeline
 from ..config import load_config
+from ..outcomes import CLASS_NAMES
 
 SELECTION_WORLD_SEED = 2000
 
@@ -66,7 +67,7 @@ def _row(variant: str, lever: str, method: str, m: dict) -> dict:
     best = m["best"]
     u, g = best["union"]["world"], best.get("gt_union", {}).get("world", {})
     cm = u["category_means"]
-    means = [cm.get(c, {}).get("mean", float("nan")) for c in ("Supported", "Trunk", "Head")]
+    means = [cm.get(c, {}).get("mean", float("nan")) for c in CLASS_NAMES]
     hist = m["train"].get("history", [])
     return {
         "lever": lever, "variant": variant, "method": method,
