@@ -45,3 +45,16 @@ def method_registry():
     """For tests that call ``register_method``: their methods are removed after the test."""
     with restored_methods() as methods:
         yield methods
+
+
+@pytest.fixture
+def restore_torch_globals():
+    """train_run calls seeding.seed_torch (threads, deterministic mode); undo it for the other tests."""
+    import torch
+
+    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    rng_state = torch.get_rng_state()
+    yield
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(det)
+    torch.set_rng_state(rng_state)

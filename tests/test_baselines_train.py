@@ -20,14 +20,7 @@ from pharl_lib.seeding import rng, torch_generator
 METHODS_UNDER_TEST = ["vanilla", "vanilla-out", "hnm", "bt", "simsiam", "cd", "mgc"]
 
 
-@pytest.fixture(autouse=True)
-def _restore_torch_globals():
-    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    rng_state = torch.get_rng_state()
-    yield
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(det)
-    torch.set_rng_state(rng_state)
+pytestmark = pytest.mark.usefixtures("restore_torch_globals")   # tests/conftest.py
 
 
 def _cfg(**train):

@@ -16,15 +16,7 @@ from pharl_lib.seeding import rng
 TIME_KEYS = {"time_s", "windows_per_s"}
 
 
-@pytest.fixture(autouse=True)
-def _restore_torch_globals():
-    """train_run calls seeding.seed_torch (threads, deterministic mode); undo it for the other tests."""
-    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    rng_state = torch.get_rng_state()
-    yield
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(det)
-    torch.set_rng_state(rng_state)
+pytestmark = pytest.mark.usefixtures("restore_torch_globals")   # tests/conftest.py
 
 
 def _cfg(**train):
