@@ -1,15 +1,24 @@
 """Command line: ``python -m pharl_lib STAGE --profile P`` (DESIGN §4).
 
 Stages: benchmark, windows, motion, contacts, labels, clips, train. A stage builds the stages it needs.
+``train`` also runs under ``torchrun --nproc-per-node N -m pharl_lib train ...`` (one process per GPU;
+pharl_lib/learning/distributed.py); ``--executor dask://HOST:PORT`` spreads generation and labelling
+over a Dask cluster (pharl_lib/executors.py).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+
+import torch.distributed
 
 from . import pipeline
 from .config import ConfigError, load_config
+from .executors import ExecutorError, check_executor
+from .learning.device import DeviceUnavailable, resolve_device
+from .learning.distributed import init_from_env, rank_device_spec
 
 STAGES = ("benchmark", "windows", "motion", "contacts", "labels", "clips", "train")
 
@@ -22,17 +31,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default="pharl", help="train: method name (pharl, pharl-binary, vanilla, ...)")
     ap.add_argument("--seed", type=int, default=0, help="train: seed")
     ap.add_argument("--label-mode", default=None, help="train: union | window | continuation | trajectory")
+    ap.add_argument("--device", default=None, help="train: cpu | cuda | cuda:N | auto (default: auto)")
+    ap.add_argument("--executor", default=None,
+                    help="SimFall generation and contacts: local (processes) | dask://HOST:PORT (a Dask scheduler)")
     args = ap.parse_args(argv)
     overrides: dict = {}
     if args.datasets:
         overrides["data"] = {"datasets": [d.strip() for d in args.datasets.split(",") if d.strip()]}
     if args.label_mode:
-        overrides["train"] = {"label_mode": args.label_mode}
+        overrides.setdefault("train", {})["label_mode"] = args.label_mode
+    if args.device:
+        overrides.setdefault("train", {})["device"] = args.device
+    if args.executor:
+        overrides["simfall"] = {"executor": args.executor}
+        overrides["physics"] = {"executor": args.executor}
     try:
         cfg = load_config(args.profile, overrides)
-    except ConfigError as exc:
+        check_executor(cfg.physics.executor)
+        if args.stage == "train" and "WORLD_SIZE" not in os.environ:
+            resolve_device(cfg.train.device)
+    except (ConfigError, ExecutorError, DeviceUnavailable) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    try:
+        return _run(args, cfg)
+    except (ExecutorError, DeviceUnavailable) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args, cfg) -> int:
     if args.stage == "benchmark":
         idx = pipeline.benchmark(cfg)
         print(idx.groupby(["dataset", "split"]).size().unstack(fill_value=0).to_string())
@@ -50,8 +78,20 @@ def main(argv: list[str] | None = None) -> int:
         arr = pipeline.clips(cfg)
         print(f"clips {arr.shape} {arr.dtype}")
     elif args.stage == "train":
-        m = pipeline.train(cfg, args.method, args.seed)
-        print(json.dumps({k: m["best"]["test"]["metrics"] for k in ["best"]}, indent=1, default=str))
+        ctx = init_from_env(cfg.train.device)   # torchrun: join the process group (None otherwise)
+        try:
+            if ctx is not None:
+                resolve_device(rank_device_spec(cfg.train.device, ctx))
+                if ctx.is_main:   # rank 0 builds labels and clips once; the others then read them
+                    index = pipeline.benchmark(cfg)
+                    pipeline.clips(cfg, index, pipeline.labels(cfg, index))
+                ctx.barrier()
+            m = pipeline.train(cfg, args.method, args.seed, progress=ctx is None or ctx.is_main)
+            if ctx is None or ctx.is_main:
+                print(json.dumps({k: m["best"]["test"]["metrics"] for k in ["best"]}, indent=1, default=str))
+        finally:
+            if ctx is not None:
+                torch.distributed.destroy_process_group()
     return 0
 
 

@@ -28,7 +28,7 @@ SIMFALL_DOMAINS = ("caucafall", "gmdcsa24", "le2i", "urfd")
 
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
-_NOT_HASHED = frozenset({"workers"})
+_NOT_HASHED = frozenset({"workers", "executor", "device", "amp", "channels_last"})
 
 
 class ConfigError(ValueError):
@@ -46,6 +46,7 @@ class SimFallConfig:
     duration_s: float = 6.0     # nominal trajectory length (s); scenarios vary around it
     sim_dt: float = 0.002       # MuJoCo timestep (s)
     workers: int = 2            # generator processes
+    executor: str = "local"     # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     max_retries: int = 3        # unstable simulations are retried with a new seed
     seed: int = 0
 
@@ -100,6 +101,7 @@ class PhysicsConfig:
     posture_floor: float = -0.10             # m, that weld's target puts the lowest geom this far below the floor
     posture_max_speed: float = 0.5           # m/s, the weld acts only while the reference root is slower
     workers: int = 2
+    executor: str = "local"                  # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     seed: int = 0
 
 
@@ -122,6 +124,9 @@ class TrainConfig:
     label_mode: str = "union"
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     num_threads: int = 2
+    device: str = "auto"         # cpu | cuda | cuda:N | auto (cuda when available); pharl_lib/learning/device.py
+    amp: bool = True             # bf16 autocast on CUDA where supported (never on CPU)
+    channels_last: bool = True   # channels-last convolutions on CUDA (never on CPU)
 
 
 @dataclass
@@ -226,6 +231,8 @@ def validate(cfg: Config) -> Config:
     _check(s.duration_s >= 2.0, "simfall.duration_s", "must be at least 2 s")
     _check(0 < s.sim_dt <= 0.01, "simfall.sim_dt", "must be in (0, 0.01] s")
     _check(s.workers >= 1, "simfall.workers", "must be >= 1")
+    for name, spec in (("simfall.executor", s.executor), ("physics.executor", cfg.physics.executor)):
+        _check(spec == "local" or spec.startswith("dask://"), name, f"{spec!r} is not 'local' or 'dask://HOST:PORT'")
     d = cfg.data
     _check(len(d.datasets) > 0 and set(d.datasets) <= set(DATASETS), "data.datasets",
            f"{d.datasets!r}: each must be one of {DATASETS}")
@@ -253,6 +260,8 @@ def validate(cfg: Config) -> Config:
     _check(t.label_mode in ("union", "window", "continuation", "trajectory"), "train.label_mode",
            f"{t.label_mode!r} is not a label mode")
     _check(len(t.seeds) >= 1, "train.seeds", "at least one seed")
+    _check(t.device in ("cpu", "cuda", "auto") or t.device.startswith("cuda:"), "train.device",
+           f"{t.device!r} is not cpu, cuda, cuda:N or auto")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
     return cfg
 

@@ -13,7 +13,6 @@ import copy
 import dataclasses
 import hashlib
 import json
-import multiprocessing as mp
 import os
 import time
 import traceback
@@ -139,14 +138,17 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
     """Per trajectory ``contacts/<id>.json``: tracking simulation + window-boundary continuations."""
     from tqdm.auto import tqdm
 
+    from .executors import run_jobs
+
     index = benchmark(cfg) if index is None else index
     win = windows(cfg, index) if win is None else win
     mdir = motion(cfg, index)
     out = contacts_dir(cfg, index)
     workers = max(1, int(cfg.physics.workers))
+    executor = getattr(cfg.physics, "executor", "local")
     # parallel over trajectories: each process simulates single-threaded (no oversubscription)
     job_cfg = copy.deepcopy(cfg)
-    if workers > 1:
+    if workers > 1 or executor != "local":
         job_cfg.physics.workers = 1
     jobs = []
     for tid, w in win.groupby("traj_id", sort=False):
@@ -157,19 +159,12 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
         jobs.append((tid, src, bounds, job_cfg, dst))
     report = []
     bar = tqdm(total=len(jobs), desc="contacts", disable=not progress or not jobs)
-    if workers > 1 and len(jobs) > 1:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            results = pool.imap_unordered(_contacts_job, jobs)
-            for tid, err in results:
-                bar.update()
-                if err:
-                    report.append({"traj_id": tid, "stage": "contacts", "reason": err, "action": "flagged"})
-    else:
-        for job in jobs:
-            tid, err = _contacts_job(job)
-            bar.update()
-            if err:
-                report.append({"traj_id": tid, "stage": "contacts", "reason": err, "action": "flagged"})
+    # local processes or a Dask cluster (pharl_lib.executors); a lost worker's job is redone
+    for i, res, exc in run_jobs(_contacts_job, jobs, executor, workers):
+        tid, err = res if exc is None else (jobs[i][0], f"worker: {type(exc).__name__}: {exc}")
+        bar.update()
+        if err:
+            report.append({"traj_id": tid, "stage": "contacts", "reason": err, "action": "flagged"})
     bar.close()
     if jobs or not (out / "report.csv").exists():   # nothing re-run: keep the report of the run that did
         _write_report(out, report)
@@ -280,6 +275,7 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
     Writes ``metrics.json`` into the run folder and returns it.
     """
     from .evaluation.metrics import evaluate, same_trajectory_nn_rate
+    from .learning.distributed import is_main_process
     from .learning.train import embed, load_encoder, train_run
 
     index = benchmark(cfg, progress)
@@ -291,10 +287,12 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
         return paths.read_json(dst)
     t0 = time.time()
     result = train_run(cfg, clip_arr, lab, method, seed, rdir, progress=progress)
+    if not is_main_process():   # torchrun: rank 0 embeds and evaluates
+        return {"method": method, "seed": seed, "train": result}
     metrics = {"method": method, "seed": seed, "label_mode": cfg.train.label_mode, "train": result,
                "provenance": provenance(cfg)}
     for ckpt in ("best", "final"):
-        model = load_encoder(rdir / f"{ckpt}.pt")
+        model = load_encoder(rdir / f"{ckpt}.pt", cfg.train.device)
         emb = embed(model, clip_arr)
         np.save(rdir / f"embeddings_{ckpt}.npy", emb)
         metrics[ckpt] = {

@@ -42,9 +42,9 @@ class Candidates:
     valid: torch.Tensor    # (K,) bool
 
     @staticmethod
-    def empty(dim: int) -> "Candidates":
-        e = torch.empty(0, dtype=torch.long)
-        return Candidates(torch.empty(0, dim), e, e, e, torch.empty(0, dtype=torch.bool))
+    def empty(dim: int, device=None) -> "Candidates":
+        e = torch.empty(0, dtype=torch.long, device=device)
+        return Candidates(torch.empty(0, dim, device=device), e, e, e, torch.empty(0, dtype=torch.bool, device=device))
 
 
 @dataclass
@@ -80,11 +80,11 @@ def build_relations(traj: torch.Tensor, label: torch.Tensor, window: torch.Tenso
     """
     m = traj.shape[0]
     if bank is None:
-        bank = Candidates.empty(1)
+        bank = Candidates.empty(1, traj.device)
     c_traj = torch.cat([traj, bank.traj])                                  # (N,)
     c_label = torch.cat([label, bank.label])                               # (N,)
-    c_valid = torch.cat([torch.ones(m, dtype=torch.bool), bank.valid])     # (N,)
-    not_self = torch.ones(m, m + bank.traj.shape[0], dtype=torch.bool)     # (M, N)
+    c_valid = torch.cat([torch.ones(m, dtype=torch.bool, device=traj.device), bank.valid])   # (N,)
+    not_self = torch.ones(m, m + bank.traj.shape[0], dtype=torch.bool, device=traj.device)   # (M, N)
     not_self[:, :m].fill_diagonal_(False)
     stale = torch.zeros_like(not_self)                                     # (M, N) bank copy of own window
     stale[:, m:] = window.view(m, 1) == bank.window.view(1, -1)
@@ -112,7 +112,7 @@ def multi_positive_nce(logits: torch.Tensor, pos: torch.Tensor, denom: torch.Ten
     Rows without positives are removed before the logsumexp (no -inf - -inf in the graph).
     """
     if eligible is None:
-        eligible = torch.ones(logits.shape[0], dtype=torch.bool)
+        eligible = torch.ones(logits.shape[0], dtype=torch.bool, device=logits.device)
     has_pos = pos.any(dim=1) & eligible                                    # (M,)
     n_used = int(has_pos.sum())
     n_skipped = int(eligible.sum()) - n_used

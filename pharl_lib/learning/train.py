@@ -51,6 +51,8 @@ from ..config import Config
 from ..paths import atomic_path, read_json, relpath, write_json
 from ..seeding import seed_torch, torch_generator
 from .bank import MemoryBank
+from .device import autocast, cpu_state, resolve_device
+from .distributed import Placement, is_main_process
 from .model import PHARLEncoder
 from .objectives import Candidates, lambda_phys_at, pharl_objective
 from .sampler import TrajectoryBatchSampler
@@ -163,7 +165,8 @@ def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFr
     """Hash of everything a run's numbers depend on (train/clips/windows config, method, seed, data)."""
     train = dataclasses.asdict(cfg.train)
     train.pop("seeds", None)
-    train.pop("num_threads", None)
+    for k in ("num_threads", "device", "amp", "channels_last"):   # where it runs, not what it learns
+        train.pop(k, None)
     w = windows.reset_index(drop=True)
     cols = [c for c in ("window_id", "traj_id", "split", cfg.train.label_mode) if c in w.columns]
     data_sig = hashlib.sha256(w[cols].astype(str).to_csv(index=False).encode()).hexdigest()[:16]
@@ -184,10 +187,11 @@ def make_views(clips, rows: np.ndarray, g: torch.Generator, view_cfg: ViewConfig
     return augment(torch.cat([x, x]), g, view_cfg)                         # (2B, F, 3, H, W): view 1 then view 2
 
 
-def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetch: bool = False):
+def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetch: bool = False, make=None):
     """Yield ``(rows, views)`` per batch; with ``prefetch`` one worker thread prepares the next batch's
     views while the current step runs. The worker consumes ``g`` strictly in batch order, so the views
-    are identical with and without prefetching."""
+    are identical with and without prefetching. ``make`` replaces :func:`make_views` (a rank's slice)."""
+    make_views = make or globals()["make_views"]
     if not prefetch:
         for rows in batches:
             yield rows, make_views(clips, rows, g, view_cfg)
@@ -202,12 +206,17 @@ def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetc
 
 
 def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, data: _Data, bank: Candidates | None,
-                  spec: MethodSpec, tcfg, lambda_phys: float, extra=None, epoch: int = 0):
-    """Encoder + objective on stacked views (2B, F, 3, H, W).
+                  spec: MethodSpec, tcfg, lambda_phys: float, extra=None, epoch: int = 0, place: Placement | None = None):
+    """Encoder + objective on stacked views (2B, F, 3, H, W) (with ``place``: this rank's (2b, ...) slice,
+    encoded on its device and gathered to the whole batch; ``learning/distributed.py``).
 
     Returns ``(total, terms, stats, z, (traj, label, window))``."""
-    h, p, z = model.project(views)                                         # (2B, C), (2B, D), (2B, D)
-    traj, label, window = (torch.cat([t, t]) for t in _meta(rows, data))   # (2B,) each
+    if place is None:
+        h, p, z = model.project(views)                                     # (2B, C), (2B, D), (2B, D)
+        traj, label, window = (torch.cat([t, t]) for t in _meta(rows, data))   # (2B,) each
+    else:
+        h, p, z = place.project(model, views, len(rows))                   # (2B, .) whole batch
+        traj, label, window = place.to_device(*(torch.cat([t, t]) for t in _meta(rows, data)))
     objective = spec.objective or _pharl
     total, terms, stats = objective(z=z, p=p, h=h, traj=traj, label=label, window=window, bank=bank, tcfg=tcfg,
                                     lambda_phys=lambda_phys, spec=spec, extra=extra, epoch=epoch)
@@ -216,10 +225,10 @@ def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, da
 
 def forward_loss(model: PHARLEncoder, clips, rows: np.ndarray, data: _Data, bank: Candidates | None,
                  g: torch.Generator, spec: MethodSpec, tcfg, lambda_phys: float, view_cfg: ViewConfig,
-                 extra=None, epoch: int = 0):
+                 extra=None, epoch: int = 0, place: Placement | None = None):
     """Sample -> two views -> encoder -> objective (no prefetching). Returns as :func:`loss_on_views`."""
-    return loss_on_views(model, make_views(clips, rows, g, view_cfg), rows, data, bank, spec, tcfg, lambda_phys,
-                         extra, epoch)
+    views = make_views(clips, rows, g, view_cfg) if place is None else place.make_views(clips, rows, g, view_cfg)
+    return loss_on_views(model, views, rows, data, bank, spec, tcfg, lambda_phys, extra, epoch, place)
 
 
 def _check_finite(total, terms, step: int, epoch: int, rows: np.ndarray, data: _Data, where: str = "training") -> None:
@@ -233,17 +242,22 @@ def _check_finite(total, terms, step: int, epoch: int, rows: np.ndarray, data: _
 
 # ----------------------------------------------------------------------------------------- training
 def _save(obj, path: Path) -> None:
+    """Rank 0 writes (atomically, every tensor on the CPU: checkpoints load on any device)."""
+    if not is_main_process():
+        return
     with atomic_path(path) as tmp:
-        torch.save(obj, tmp)
+        torch.save(cpu_state(obj), tmp)
 
 
 def _log(path: Path, record: dict) -> None:
+    if not is_main_process():
+        return
     with open(path, "a") as fh:
         fh.write(json.dumps(record, sort_keys=True, default=str) + "\n")
 
 
 def _validate(model, clips, batches, data, bank: MemoryBank, spec, cfg, seed, view_cfg, epoch: int,
-              extra=None) -> dict:
+              extra=None, place: Placement | None = None) -> dict:
     if not batches:
         return {}
     was_training = model.training
@@ -253,10 +267,10 @@ def _validate(model, clips, batches, data, bank: MemoryBank, spec, cfg, seed, vi
     g = torch_generator(seed, "val-views")   # the same views every epoch
     sums = defaultdict(float)
     with torch.no_grad(), bank.frozen():
-        cands = bank.candidates()
+        cands = bank.candidates() if place is None else place.candidates(bank.candidates())
         for rows in batches:
             total, terms, stats, _, _ = forward_loss(model, clips, rows, data, cands, g, spec, cfg.train,
-                                                     cfg.train.lambda_phys, view_cfg, extra, epoch)
+                                                     cfg.train.lambda_phys, view_cfg, extra, epoch, place)
             _check_finite(total, terms, -1, epoch, rows, data, where="validation")
             sums["val_loss"] += float(total)
             for k, v in terms.items():
@@ -284,20 +298,23 @@ def make_optimizer(model: PHARLEncoder, tcfg, extra=None) -> torch.optim.AdamW:
 
 def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int, run_dir: Path, *,
               stop_after_epoch: int | None = None, progress: bool = True,
-              view_cfg: ViewConfig = ViewConfig(), prefetch: bool = False) -> dict:
+              view_cfg: ViewConfig = ViewConfig(), prefetch: bool = False, device: str | None = None) -> dict:
     """Train (or resume, or return the finished result of) one run; see the module docstring.
 
     ``clips``: (N, F, H, W, 3) uint8 (e.g. ``np.load(..., mmap_mode="r")``); ``windows``: N rows with
     ``split``, ``traj_id`` and the ``cfg.train.label_mode`` column. ``stop_after_epoch`` ends the call
     after that many epochs, as a kill would (used by the resume test). ``prefetch`` prepares the next
     batch's views in a worker thread (same numbers either way; off by default: on a 2-core machine the
-    worker competes with the encoder's intra-op threads and slows steps down).
+    worker competes with the encoder's intra-op threads and slows steps down). ``device`` overrides
+    ``cfg.train.device`` (``learning/device.py``). Inside a ``torch.distributed`` process group (torchrun)
+    every rank calls this with the same arguments; ``learning/distributed.py`` says how a step is split.
     """
     spec = get_method(method)
     tcfg = cfg.train
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     data = _prepare(cfg, clips, windows, spec)
+    place = Placement.for_run(tcfg, device)
     chash = run_hash(cfg, spec, seed, clips, windows)
     info_path, ckpt_path, log_path = run_dir / "run.json", run_dir / "checkpoint.pt", run_dir / "log.jsonl"
     if info_path.exists():
@@ -307,7 +324,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
                 f"{run_dir}: run directory was made by config hash {stored.get('config_hash')} "
                 f"(method {stored.get('method')!r}, seed {stored.get('seed')}); this call has hash {chash} "
                 f"(method {method!r}, seed {seed}). Refusing to resume it: use another run_dir or delete it.")
-    else:
+    elif place.is_main:
         write_json(info_path, {"config_hash": chash, "method": method, "seed": int(seed), "spec": spec.describe(),
                                "config": cfg.to_dict(), "argv": list(sys.argv)})
     result_path = run_dir / "result.json"
@@ -315,8 +332,10 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
         return read_json(result_path)
 
     seed_torch(seed, tcfg.num_threads)
-    model = PHARLEncoder(tcfg.width_mult, tcfg.embed_dim)
+    model = place.prepare(PHARLEncoder(tcfg.width_mult, tcfg.embed_dim))
     extra = spec.build_extra(tcfg, model) if spec.build_extra is not None else None
+    if extra is not None:
+        extra = extra.to(place.device)
     opt = make_optimizer(model, tcfg, extra)
     bank = MemoryBank(tcfg.bank_size, tcfg.embed_dim)
     st = {"epoch": 0, "step": 0, "best_val": math.inf, "best_epoch": -1, "history": []}
@@ -331,10 +350,14 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
         bank.load_state_dict(ck["bank"])
         torch.set_rng_state(ck["torch_rng"])
         st = {k: ck[k] for k in st}
-        _log(log_path, {"event": "resume", "epoch": st["epoch"], "step": st["step"], "argv": list(sys.argv)})
+        _log(log_path, {"event": "resume", "epoch": st["epoch"], "step": st["step"], "argv": list(sys.argv),
+                        "placement": place.describe()})
     else:
         _log(log_path, {"event": "start", "config_hash": chash, "method": method, "seed": int(seed),
-                        "spec": spec.describe(), "config": cfg.to_dict(), "argv": list(sys.argv)})
+                        "spec": spec.describe(), "config": cfg.to_dict(), "argv": list(sys.argv),
+                        "placement": place.describe()})
+    place.wrap(model)
+    place.clear_failures(run_dir)
 
     labels = data.label
     train_s = TrajectoryBatchSampler(data.train_rows, data.traj[data.train_rows], labels[data.train_rows],
@@ -343,7 +366,8 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
                                           batch_size=tcfg.batch_size, seed=seed, stratified=spec.stratified,
                                           key="val").batches(0) if len(data.val_rows) else [])
     steps_per_epoch = len(train_s)
-    bar = tqdm(total=tcfg.epochs * steps_per_epoch, initial=st["step"], disable=not progress, leave=False,
+    bar = tqdm(total=tcfg.epochs * steps_per_epoch, initial=st["step"], disable=not (progress and place.is_main),
+               leave=False,
                mininterval=1.0, desc=f"{method} seed {seed}", unit="step")
     model.train()
     try:
@@ -352,17 +376,18 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
             g = torch_generator(seed, "views", epoch)
             sums, counts, n_win = defaultdict(float), defaultdict(int), 0
             lam = 0.0
-            for rows, views in iter_views(train_s.batches(epoch), clips, g, view_cfg, prefetch):
+            for rows, views in iter_views(train_s.batches(epoch), clips, g, view_cfg, prefetch, place.make_views):
                 step = st["step"]
                 lam = lambda_phys_at(step, steps_per_epoch, tcfg.lambda_phys, tcfg.warmup_epochs)
-                cands = bank.candidates()
+                cands = place.candidates(bank.candidates())
                 total, terms, stats, z, (traj, label, window) = loss_on_views(
-                    model, views, rows, data, cands, spec, tcfg, lam, extra, epoch)
+                    model, views, rows, data, cands, spec, tcfg, lam, extra, epoch, place)
                 _check_finite(total, terms, step, epoch, rows, data)
                 opt.zero_grad(set_to_none=True)
                 total.backward()
+                place.after_backward(extra)
                 opt.step()
-                bank.enqueue(z.detach(), traj, label, window)   # after the masks and the step
+                bank.enqueue(*(t.detach().cpu() for t in (z, traj, label, window)))   # after the masks and the step
                 st["step"] += 1
                 n_win += len(rows)
                 sums["loss"] += float(total.detach())
@@ -375,7 +400,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
             n_b = max(1, steps_per_epoch)
             rec = {"epoch": epoch, "step": st["step"], **{k: v / n_b for k, v in sums.items()}, **dict(counts),
                    "lr": opt.param_groups[0]["lr"], "lambda_phys": lam, "bank_fill": len(bank)}
-            val = _validate(model, clips, val_batches, data, bank, spec, cfg, seed, view_cfg, epoch, extra)
+            val = _validate(model, clips, val_batches, data, bank, spec, cfg, seed, view_cfg, epoch, extra, place)
             rec.update(val if val else {"val_loss": rec["loss"], "val_source": "train"})
             rec["time_s"] = time.perf_counter() - t0
             rec["windows_per_s"] = n_win / max(rec["time_s"], 1e-9)
@@ -394,6 +419,13 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
     except NonFiniteLoss as err:
         _log(log_path, {"event": "non_finite", "message": str(err)})
         raise
+    except Exception as err:
+        if place.ctx is None:
+            raise
+        new = place.failed(run_dir, err, f"epoch {st['epoch']} step {st['step']}", st["epoch"])
+        if new is err:
+            raise
+        raise new from err
     finally:
         bar.close()
 
@@ -404,28 +436,46 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
               "run_dir": relpath(run_dir), "epochs": tcfg.epochs, "best_epoch": st["best_epoch"],
               "best_val_loss": st["best_val"], "final_val_loss": float(last["val_loss"]), "history": st["history"],
               "best": "best.pt", "final": "final.pt"}   # checkpoint files inside run_dir
-    write_json(result_path, result)
+    if place.is_main:
+        write_json(result_path, result)
     return result
 
 
 # ---------------------------------------------------------------------------------------- inference
-def load_encoder(path: Path | str) -> PHARLEncoder:
-    """Rebuild the encoder stored in ``best.pt`` / ``final.pt`` (``weights_only=True``)."""
-    ck = torch.load(path, map_location="cpu", weights_only=True)
-    model = PHARLEncoder(ck["width_mult"], ck["embed_dim"])
+def load_encoder(path: Path | str, device: str = "cpu") -> PHARLEncoder:
+    """Rebuild the encoder stored in ``best.pt`` / ``final.pt`` (``weights_only=True``) on ``device``
+    (a checkpoint written on a GPU loads on a CPU machine: tensors are mapped to ``device``)."""
+    dev = resolve_device(device)
+    ck = torch.load(path, map_location=dev, weights_only=True)
+    model = PHARLEncoder(ck["width_mult"], ck["embed_dim"]).to(dev)
     model.load_state_dict(ck["model"])
     return model.eval()
 
 
 @torch.no_grad()
-def embed(model: PHARLEncoder, clips, batch_size: int = 64) -> np.ndarray:
-    """Embeddings (N, D) float32 of uint8 clips (N, F, H, W, 3): eval mode, no augmentation."""
+def embed(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True) -> np.ndarray:
+    """Embeddings (N, D) float32 of uint8 clips (N, F, H, W, 3): eval mode, no augmentation.
+
+    ``device`` (default: where ``model`` is): on CUDA the uint8 batch is pinned, copied and normalised
+    on the GPU, channels-last, under bf16 autocast when ``amp``; the unit norm is taken in float32."""
+    from .device import amp_dtype, to_device
+
+    dev = next(model.parameters()).device if device is None else resolve_device(device)
     was_training = model.training
     model.eval()
     out = []
-    for i in range(0, len(clips), batch_size):
-        x = to_model_input(np.asarray(clips[i:i + batch_size]))            # (b, F, 3, H, W)
-        out.append(model(x).numpy())                                       # (b, D)
+    if dev.type == "cpu":
+        for i in range(0, len(clips), batch_size):
+            x = to_model_input(np.asarray(clips[i:i + batch_size]))        # (b, F, 3, H, W)
+            out.append(model(x).numpy())                                   # (b, D)
+    else:
+        model.to(dev)
+        dtype = amp_dtype(dev, amp)
+        for i in range(0, len(clips), batch_size):
+            x = to_device(torch.from_numpy(np.ascontiguousarray(clips[i:i + batch_size])), dev)  # (b, F, H, W, 3)
+            with autocast(dev, dtype):
+                p = model.project(x.permute(0, 1, 4, 2, 3))[1]             # (b, D): NHWC frames, uint8 in
+            out.append(torch.nn.functional.normalize(p.float(), dim=1).cpu().numpy())
     model.train(was_training)
     if not out:
         return np.zeros((0, model.embed_dim), np.float32)

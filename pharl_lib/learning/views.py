@@ -60,12 +60,15 @@ def to_model_input(clips) -> torch.Tensor:
     return _normalise(x)
 
 
-def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig()) -> torch.Tensor:
-    """One augmented view per clip: uint8 (B, F, H, W, 3) -> float normalised (B, F, 3, H, W)."""
+def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig(), params: torch.Tensor | None = None) -> torch.Tensor:
+    """One augmented view per clip: uint8 (B, F, H, W, 3) -> float normalised (B, F, 3, H, W).
+
+    ``params`` (B, 11): the random numbers to use instead of drawing them from ``g`` (a rank of a
+    distributed run applies its rows of the whole batch's draw; ``learning/distributed.py``)."""
     x = _as_tensor(clips)
     b, f, h, w, _ = x.shape
     # every random number in one draw (deterministic per generator): column j of r is one parameter
-    r = torch.rand(b, 11, generator=g)                                                        # (B, 11)
+    r = torch.rand(b, 11, generator=g) if params is None else params                          # (B, 11)
     k = cfg.temporal_jitter
     shift = (r[:, 0] * (2 * k + 1)).floor().long().clamp_(max=2 * k) - k                      # (B,) in [-k, k]
     area = cfg.crop_scale[0] + (cfg.crop_scale[1] - cfg.crop_scale[0]) * r[:, 1]              # (B,)

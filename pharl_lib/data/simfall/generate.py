@@ -19,16 +19,16 @@ simulation (``SimulationUnstable``) is retried with ``attempt + 1`` up to ``cfg.
 times. The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
 Every file is written atomically and the contacts JSON last, so a trajectory whose three files exist is
 complete and a re-run skips it (resume). Work is spread over ``cfg.simfall.workers`` spawned processes,
+or the workers of a Dask cluster with ``cfg.simfall.executor = "dask://HOST:PORT"`` (pharl_lib/executors.py),
 each building its own models and renderers (EGL contexts are not shared across processes).
 """
 from __future__ import annotations
 
 import dataclasses
 import importlib
+from functools import partial
 import inspect
 import json
-import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor, as_completed
 import time
 import warnings
 from pathlib import Path
@@ -39,6 +39,7 @@ from tqdm.auto import tqdm
 
 import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
 from pharl_lib import paths, seeding
+from pharl_lib.executors import run_jobs
 from pharl_lib.data.simfall.scene import aim_camera, focus_point, sample_scene
 
 DATASET = "simfall"
@@ -302,26 +303,24 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
         else:
             results.append(c)
     workers = max(1, min(int(s.workers), len(todo)))
+    executor = getattr(s, "executor", "local")
     bar = tqdm(total=len(tasks), initial=len(results), desc="simfall", unit="traj", disable=not progress)
     try:
-        if workers == 1 or not isinstance(backend, str):
+        if not isinstance(backend, str) or (workers == 1 and executor == "local"):
             for t in todo:
                 results.append(make_trajectory(t, ctx))
                 bar.update(1)
         else:
-            # spawn: each worker starts clean and makes its own EGL context; a crashed worker breaks the pool
-            # (BrokenProcessPool) instead of hanging it, and its trajectories are recorded as failed.
-            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-                futs = {ex.submit(make_trajectory, t, ctx): t for t in todo}
-                for fut in as_completed(futs):
-                    try:
-                        res = fut.result()
-                    except Exception as exc:  # noqa: BLE001
-                        res = {"status": "failed", "row": None, "timing": None,
-                               "report": [{"traj_id": futs[fut]["traj_id"], "attempt": -1,
-                                           "reason": f"worker: {type(exc).__name__}: {exc}", "action": "failed"}]}
-                    results.append(res)
-                    bar.update(1)
+            # spawned local processes or Dask workers (pharl_lib/executors.py): each starts clean and makes
+            # its own EGL context; a lost worker's trajectories are redone, and one that still fails is
+            # recorded as failed.
+            for i, res, exc in run_jobs(partial(make_trajectory, ctx=ctx), todo, executor, workers):
+                if exc is not None:
+                    res = {"status": "failed", "row": None, "timing": None,
+                           "report": [{"traj_id": todo[i]["traj_id"], "attempt": -1,
+                                       "reason": f"worker: {type(exc).__name__}: {exc}", "action": "failed"}]}
+                results.append(res)
+                bar.update(1)
     finally:
         bar.close()
 
