@@ -30,7 +30,7 @@ from pharl_lib.motion import save_motion  # noqa: E402
 from pharl_lib.physics.simulate import synthetic_fall  # noqa: E402
 from pharl_lib.pipeline import _contacts_job  # noqa: E402
 
-DIRECTIONS = ("backward", "forward", "sideways", "backward")
+DIRECTIONS = ("backward", "forward", "left", "right")
 
 
 def make_jobs(cfg, n: int, duration_s: float, folder: Path, out: Path):

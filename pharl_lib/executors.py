@@ -12,8 +12,10 @@ An executor is named by a string (``--executor`` on the command line, ``cfg.simf
 Jobs write their own results atomically (``paths.atomic_path``: temporary file, then rename) into the
 stage folder, so a worker lost in the middle of a job leaves nothing half-written, every job finished
 before it stays, and :func:`run_jobs` submits the lost job again (Dask also reschedules it itself).
-Jobs must be pure functions of their arguments (same inputs, same bytes), so where a job runs never
-changes what it writes: ``tests/test_executors.py`` checks the Dask path byte for byte against the local one.
+Jobs must be pure functions of their arguments, so where a job runs never changes what it writes:
+``tests/test_executors.py`` checks that a Dask cluster writes the same contacts files (all but the job's
+own timing fields, ``cpu_s`` and ``sim_wall_s``, which differ between any two runs) and labels as local
+processes, byte for byte.
 """
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
 """Executors: a Dask LocalCluster labels byte for byte like local processes, a lost worker loses nothing
 and its job is redone, bad executor strings and unreachable schedulers are reported with their address."""
+import json
 import logging
 import os
 import sys
@@ -24,7 +25,7 @@ import cloudpickle  # noqa: E402
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])   # Dask workers run this file's job wrapper
 
-TRAJ = [("ext-000", "backward", True), ("ext-001", "forward", True), ("ext-002", "sideways", True),
+TRAJ = [("ext-000", "backward", True), ("ext-001", "forward", True), ("ext-002", "left", True),
         ("ext-003", "backward", False)]
 
 
@@ -58,8 +59,16 @@ def _contacts(cfg, index, monkeypatch, art: Path):
     return out, lab.to_csv(index=False).encode()
 
 
+TIMING = ("cpu_s", "sim_wall_s")   # how long the job took: differs between any two runs, local ones too
+
+
 def _files(folder: Path) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(folder.glob("*.json"))}
+    """Every contacts file as bytes, with the two timing fields of its meta blanked in place (a regex on
+    the raw text, so everything else, records included, is compared byte for byte)."""
+    import re
+
+    pat = re.compile(rb'"(%s)": [0-9.e+-]+' % b"|".join(k.encode() for k in TIMING))
+    return {p.name: pat.sub(rb'"\1": 0', p.read_bytes()) for p in sorted(folder.glob("*.json"))}
 
 
 def _dying_contacts_job(args):
@@ -89,6 +98,7 @@ def test_local_cluster_labels_byte_identical_and_lost_worker_redone(cluster, mot
     local = load_config("smoke", {"physics": {"workers": 2}})
     out_l, lab_l = _contacts(local, index, monkeypatch, tmp_path / "local")
     assert len(_files(out_l)) == len(TRAJ)
+    assert all(json.loads(v)["records"] for k, v in _files(out_l).items() if k != "ext-003.json")  # falls hit
 
     host_port = cluster.scheduler_address.replace("tcp://", "")
     dask_cfg = load_config("smoke", {"physics": {"workers": 2, "executor": f"dask://{host_port}"}})
