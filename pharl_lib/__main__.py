@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 
 import torch.distributed
@@ -48,8 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load_config(args.profile, overrides)
         check_executor(cfg.physics.executor)
-        if args.stage == "train" and "WORLD_SIZE" not in os.environ:
-            resolve_device(cfg.train.device)
+        if args.stage == "train":
+            resolve_device(cfg.train.device)   # --device cuda without a GPU: say so before anything runs
     except (ConfigError, ExecutorError, DeviceUnavailable) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -142,3 +142,23 @@ def test_unreachable_scheduler_is_named(capsys, monkeypatch):
     assert f"tcp://127.0.0.1:{port} is unreachable" in capsys.readouterr().err
     assert main(["contacts", "--profile", "smoke", "--executor", "dask:/oops"]) == 2
     assert "not 'local' or 'dask://HOST:PORT'" in capsys.readouterr().err
+
+
+def _die_once(marker):
+    """Kills its (local pool) worker the first time it runs for ``marker``; then succeeds."""
+    marker = Path(marker)
+    if marker.name == "b" and not marker.exists():
+        marker.write_text("x")
+        os._exit(1)
+    return marker.name
+
+
+def test_local_pool_redoes_the_jobs_of_a_dead_worker(tmp_path):
+    jobs = [str(tmp_path / n) for n in ("a", "b", "c")]
+    got = sorted((i, r, e) for i, r, e in E.run_jobs(_die_once, jobs, "local", workers=2))
+    assert got == [(0, "a", None), (1, "b", None), (2, "c", None)]
+    assert (tmp_path / "b").exists()                      # the worker did die once
+    # with no retries left the lost job is reported, not hidden
+    (tmp_path / "b").unlink()
+    got = {i: e for i, _, e in E.run_jobs(_die_once, jobs, "local", workers=2, retries=0)}
+    assert type(got[1]).__name__ == "BrokenProcessPool"
