@@ -5,7 +5,7 @@ simulation and window-boundary continuations, result written atomically), submit
 ``executors.run_jobs`` exactly as ``python -m pharl_lib contacts --executor dask://HOST:PORT`` does.
 Test motion: ``simulate.synthetic_fall`` (falls in four directions and non-falls), so no SimFall
 generation is needed. Throughput = seconds of video labelled per wall-clock second; every worker is
-single-threaded. The outputs of both runs are compared byte for byte.
+single-threaded. The outputs of both runs are compared byte for byte (the jobs' timing fields blanked).
 
     .venv/bin/python benchmarks/bench_dask_labels.py [--trajectories 8] [--duration 4] [--workers 1,2]
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import tempfile
 import time
@@ -31,6 +32,7 @@ from pharl_lib.physics.simulate import synthetic_fall  # noqa: E402
 from pharl_lib.pipeline import _contacts_job  # noqa: E402
 
 DIRECTIONS = ("backward", "forward", "left", "right")
+TIMING = re.compile(rb'"(cpu_s|sim_wall_s)": [0-9.e+-]+')   # a job's own timings differ between any two runs
 
 
 def make_jobs(cfg, n: int, duration_s: float, folder: Path, out: Path):
@@ -77,14 +79,14 @@ def main() -> int:
             errors = [e for _, _, e in run_jobs(_contacts_job, jobs, spec) if e is not None]
             wall = time.perf_counter() - t0
         rates[n_workers] = seconds / wall
-        outputs[n_workers] = {p.name: p.read_bytes() for p in sorted(out.glob("*.json"))}
+        outputs[n_workers] = {p.name: TIMING.sub(rb'"\1": 0', p.read_bytes()) for p in sorted(out.glob("*.json"))}
         print(f"{n_workers} worker(s): {len(jobs)} trajectories, {seconds:.1f} s of video in {wall:.1f} s wall "
               f"-> {rates[n_workers]:.2f} video-s/s{'' if not errors else f' ({len(errors)} errors)'}")
     ks = sorted(rates)
     if len(ks) >= 2:
         print(f"ratio {ks[-1]} / {ks[0]} workers: {rates[ks[-1]] / rates[ks[0]]:.2f}x")
         same = all(outputs[k] == outputs[ks[0]] for k in ks)
-        print(f"outputs byte-identical across worker counts: {same}")
+        print(f"outputs byte-identical across worker counts (timing fields aside): {same}")
     return 0
 
 
