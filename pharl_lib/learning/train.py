@@ -25,6 +25,11 @@ baseline with its own loss passes ``objective`` and, if it trains extra modules,
 - ``pharl-binary``: the same with Head and Trunk grouped as one class in L_physics.
 - ``vanilla``: L_motion alone (Eq. 1: no mask), no physics, no L_var; plain sampler.
 
+Where it runs (``cfg.train.device``: cpu / cuda / auto, bf16 autocast and channels-last on CUDA) and how a
+step is split over ``torchrun`` ranks (DDP, one process per GPU, rank 0 writing every file) live in
+``learning/device.py`` and ``learning/distributed.py``; on one CPU process the numbers are those of the
+plain float32 path.
+
 Per step: lambda_phys ramps linearly over ``warmup_epochs`` (the log's ``lambda_phys`` is the value at
 the epoch's last step); the bank's masks are built before the batch is enqueued (after the step).
 """
@@ -191,17 +196,17 @@ def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetc
     """Yield ``(rows, views)`` per batch; with ``prefetch`` one worker thread prepares the next batch's
     views while the current step runs. The worker consumes ``g`` strictly in batch order, so the views
     are identical with and without prefetching. ``make`` replaces :func:`make_views` (a rank's slice)."""
-    make_views = make or globals()["make_views"]
+    build = make or make_views
     if not prefetch:
         for rows in batches:
-            yield rows, make_views(clips, rows, g, view_cfg)
+            yield rows, build(clips, rows, g, view_cfg)
         return
     with ThreadPoolExecutor(max_workers=1) as pool:
-        fut = pool.submit(make_views, clips, batches[0], g, view_cfg) if len(batches) else None
+        fut = pool.submit(build, clips, batches[0], g, view_cfg) if len(batches) else None
         for i, rows in enumerate(batches):
             views = fut.result()
             if i + 1 < len(batches):
-                fut = pool.submit(make_views, clips, batches[i + 1], g, view_cfg)
+                fut = pool.submit(build, clips, batches[i + 1], g, view_cfg)
             yield rows, views
 
 
