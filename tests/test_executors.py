@@ -20,6 +20,8 @@ from pharl_lib.motion import save_motion
 from pharl_lib.physics.labels import window_labels
 from pharl_lib.physics.simulate import synthetic_fall
 
+from _pool_jobs import die_once
+
 distributed = pytest.importorskip("distributed")
 import cloudpickle  # noqa: E402
 
@@ -95,7 +97,7 @@ def test_parse_executor():
 def test_local_cluster_labels_byte_identical_and_lost_worker_redone(cluster, motion_root, tmp_path, monkeypatch):
     root, index = motion_root
     monkeypatch.setenv("PHARL_MOTION_LE2I", str(root))
-    local = load_config("smoke", {"physics": {"workers": 2}})
+    local = load_config("smoke", {"physics": {"workers": 1}})   # the local path, in this process
     out_l, lab_l = _contacts(local, index, monkeypatch, tmp_path / "local")
     assert len(_files(out_l)) == len(TRAJ)
     assert all(json.loads(v)["records"] for k, v in _files(out_l).items() if k != "ext-003.json")  # falls hit
@@ -144,21 +146,13 @@ def test_unreachable_scheduler_is_named(capsys, monkeypatch):
     assert "not 'local' or 'dask://HOST:PORT'" in capsys.readouterr().err
 
 
-def _die_once(marker):
-    """Kills its (local pool) worker the first time it runs for ``marker``; then succeeds."""
-    marker = Path(marker)
-    if marker.name == "b" and not marker.exists():
-        marker.write_text("x")
-        os._exit(1)
-    return marker.name
-
 
 def test_local_pool_redoes_the_jobs_of_a_dead_worker(tmp_path):
     jobs = [str(tmp_path / n) for n in ("a", "b", "c")]
-    got = sorted((i, r, e) for i, r, e in E.run_jobs(_die_once, jobs, "local", workers=2))
+    got = sorted((i, r, e) for i, r, e in E.run_jobs(die_once, jobs, "local", workers=2))
     assert got == [(0, "a", None), (1, "b", None), (2, "c", None)]
     assert (tmp_path / "b").exists()                      # the worker did die once
     # with no retries left the lost job is reported, not hidden
     (tmp_path / "b").unlink()
-    got = {i: e for i, _, e in E.run_jobs(_die_once, jobs, "local", workers=2, retries=0)}
+    got = {i: e for i, _, e in E.run_jobs(die_once, jobs, "local", workers=2, retries=0)}
     assert type(got[1]).__name__ == "BrokenProcessPool"
