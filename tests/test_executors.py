@@ -33,9 +33,13 @@ TRAJ = [("ext-000", "backward", True), ("ext-001", "forward", True), ("ext-002",
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=logging.ERROR) as c:
-        yield c
+    c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                 silence_logs=logging.ERROR)
+    yield c
+    try:   # on a starved machine the workers' shutdown can outlast Dask's default close timeout
+        c.close(timeout=120)
+    except TimeoutError:
+        pass
 
 
 @pytest.fixture(scope="module")
