@@ -36,7 +36,7 @@ TRAIN_LABEL_COLUMNS = LABEL_MODES + tuple(f"gt_{m}" for m in LABEL_MODES)
 CLIP_CROPS = ("full", "person")
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
-_NOT_HASHED = frozenset({"workers", "num_threads"})
+_NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last"})
 
 
 class ConfigError(ValueError):
@@ -54,6 +54,7 @@ class SimFallConfig:
     duration_s: float = 6.0     # nominal trajectory length (s); scenarios vary around it
     sim_dt: float = 0.002       # MuJoCo timestep (s)
     workers: int = 2            # generator processes
+    executor: str = "local"     # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     max_retries: int = 3        # unstable simulations are retried with a new seed
     seed: int = 0
 
@@ -111,6 +112,7 @@ class PhysicsConfig:
     posture_floor: float = -0.10             # m, that weld's target puts the lowest geom this far below the floor
     posture_max_speed: float = 0.5           # m/s, the weld acts only while the reference root is slower
     workers: int = 2
+    executor: str = "local"                  # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     seed: int = 0
 
 
@@ -135,6 +137,9 @@ class TrainConfig:
     augment: str = "default"     # view augmentation preset (learning.views.VIEW_PRESETS)
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     num_threads: int = 2
+    device: str = "auto"         # cpu | cuda | cuda:N | auto (cuda when available); pharl_lib/learning/device.py
+    amp: bool = True             # bf16 autocast on CUDA where supported (never on CPU)
+    channels_last: bool = True   # channels-last convolutions on CUDA (never on CPU)
 
 
 @dataclass
@@ -270,6 +275,8 @@ def validate(cfg: Config) -> Config:
     _check(s.duration_s >= 2.0, "simfall.duration_s", "must be at least 2 s")
     _check(0 < s.sim_dt <= 0.01, "simfall.sim_dt", "must be in (0, 0.01] s")
     _check(s.workers >= 1, "simfall.workers", "must be >= 1")
+    for name, spec in (("simfall.executor", s.executor), ("physics.executor", cfg.physics.executor)):
+        _check(spec == "local" or spec.startswith("dask://"), name, f"{spec!r} is not 'local' or 'dask://HOST:PORT'")
     d = cfg.data
     _check(len(d.datasets) > 0 and set(d.datasets) <= set(DATASETS), "data.datasets",
            f"{d.datasets!r}: each must be one of {DATASETS}")
@@ -306,6 +313,8 @@ def validate(cfg: Config) -> Config:
     _check(t.augment in ("default", "strong"), "train.augment", f"{t.augment!r} is not 'default' or 'strong'")
     _check(len(t.seeds) >= 1 and all(isinstance(x, int) and not isinstance(x, bool) for x in t.seeds),
            "train.seeds", f"expected a non-empty list of integers, got {t.seeds!r}")
+    _check(isinstance(t.device, str) and (t.device in ("cpu", "cuda", "auto") or t.device.startswith("cuda:")),
+           "train.device", f"{t.device!r} is not cpu, cuda, cuda:N or auto")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
     return cfg
 
