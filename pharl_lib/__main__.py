@@ -5,6 +5,9 @@ Stages: benchmark, windows, pose, motion, contacts, labels, clips, train. A stag
 (:mod:`pharl_lib.embed`).
 Any config field can be overridden with ``--set section.field=value`` (repeatable), e.g.
 ``python -m pharl_lib train --profile smoke --set train.epochs=3 --set simfall.seed=5``.
+``train`` also runs under ``torchrun --nproc-per-node N -m pharl_lib train ...`` (one process per GPU;
+pharl_lib/learning/distributed.py); ``--executor dask://HOST:PORT`` spreads generation and labelling
+over a Dask cluster (pharl_lib/executors.py).
 """
 from __future__ import annotations
 
@@ -12,8 +15,13 @@ import argparse
 import json
 import sys
 
+import torch.distributed
+
 from . import pipeline
 from .config import ConfigError, load_config
+from .executors import ExecutorError, check_executor
+from .learning.device import DeviceUnavailable, resolve_device
+from .learning.distributed import init_from_env, rank_device_spec
 
 STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "train")
 
@@ -53,15 +61,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label-mode", default=None, help="train: union | window | continuation | trajectory")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                     help="override one config field (repeatable), e.g. --set train.epochs=3")
+    ap.add_argument("--device", default=None, help="train: cpu | cuda | cuda:N | auto (default: auto)")
+    ap.add_argument("--executor", default=None,
+                    help="SimFall generation and contacts: local (processes) | dask://HOST:PORT (a Dask scheduler)")
     args = ap.parse_args(argv)
     overrides: dict = {}
     if args.datasets:
         overrides["data"] = {"datasets": [d.strip() for d in args.datasets.split(",") if d.strip()]}
     if args.label_mode:
-        overrides["train"] = {"label_mode": args.label_mode}
+        overrides.setdefault("train", {})["label_mode"] = args.label_mode
+    if args.device:
+        overrides.setdefault("train", {})["device"] = args.device
+    if args.executor:
+        overrides["simfall"] = {"executor": args.executor}
+        overrides["physics"] = {"executor": args.executor}
     try:
         cfg = load_config(args.profile, overrides, sets=args.sets)
-    except ConfigError as exc:
+        check_executor(cfg.physics.executor)
+        if cfg.simfall.executor != cfg.physics.executor:
+            check_executor(cfg.simfall.executor)
+        if args.stage == "train":
+            resolve_device(cfg.train.device)   # --device cuda without a GPU: say so before anything runs
+    except (ConfigError, ExecutorError, DeviceUnavailable) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.stage == "train":   # a bad method name fails before any data stage runs
@@ -71,6 +92,14 @@ def main(argv: list[str] | None = None) -> int:
         except KeyError as exc:
             print(f"error: {exc.args[0]}", file=sys.stderr)
             return 2
+    try:
+        return _run(args, cfg)
+    except (ExecutorError, DeviceUnavailable) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args, cfg) -> int:
     if args.stage == "benchmark":
         idx = pipeline.benchmark(cfg)
         print(idx.groupby(["dataset", "split"]).size().unstack(fill_value=0).to_string())
@@ -94,10 +123,22 @@ def main(argv: list[str] | None = None) -> int:
         arr = pipeline.clips(cfg)
         print(f"clips {arr.shape} {arr.dtype}")
     elif args.stage == "train":
-        m = pipeline.train(cfg, args.method, args.seed)
-        rows = {f"{t}/{sp}": m["best"][t][sp].get("metrics", m["best"][t][sp].get("error"))
-                for t in m["targets"] for sp in pipeline.EVAL_SPLITS}
-        print(json.dumps(rows, indent=1, default=str))
+        ctx = init_from_env(cfg.train.device)   # torchrun: join the process group (None otherwise)
+        try:
+            if ctx is not None:
+                resolve_device(rank_device_spec(cfg.train.device, ctx))
+                if ctx.is_main:   # rank 0 builds labels and clips once; the others then read them
+                    index = pipeline.benchmark(cfg)
+                    pipeline.clips(cfg, index, pipeline.labels(cfg, index))
+                ctx.barrier()
+            m = pipeline.train(cfg, args.method, args.seed, progress=ctx is None or ctx.is_main)
+            if ctx is None or ctx.is_main:
+                rows = {f"{t}/{sp}": m["best"][t][sp].get("metrics", m["best"][t][sp].get("error"))
+                        for t in m["targets"] for sp in pipeline.EVAL_SPLITS}
+                print(json.dumps(rows, indent=1, default=str))
+        finally:
+            if ctx is not None:
+                torch.distributed.destroy_process_group()
     return 0
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
-import multiprocessing as mp
 import os
 import time
 import traceback
@@ -61,8 +60,11 @@ def benchmark_key(cfg: Config, index: pd.DataFrame) -> str:
 def video_key(cfg: Config) -> dict:
     """What the video files depend on beyond the index: SimFall's generator settings (its render width
     changes every frame but no index column) and the real datasets' roots."""
+    from .config import _NOT_HASHED
+
     d = cfg.to_dict()
-    sim = {k: v for k, v in d["simfall"].items() if k != "workers"} if "simfall" in cfg.data.datasets else None
+    sim = ({k: v for k, v in d["simfall"].items() if k not in _NOT_HASHED}
+           if "simfall" in cfg.data.datasets else None)
     return {"simfall": sim, "roots": {k: v for k, v in sorted(cfg.data.roots.items()) if k in cfg.data.datasets}}
 
 
@@ -188,14 +190,17 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
     """Per trajectory ``contacts/<id>.json``: tracking simulation + window-boundary continuations."""
     from tqdm.auto import tqdm
 
+    from .executors import run_jobs
+
     index = benchmark(cfg) if index is None else index
     win = windows(cfg, index) if win is None else win
     mdir = motion(cfg, index)
     out = contacts_dir(cfg, index)
     workers = max(1, int(cfg.physics.workers))
+    executor = getattr(cfg.physics, "executor", "local")
     # parallel over trajectories: each process simulates single-threaded (no oversubscription)
     job_cfg = copy.deepcopy(cfg)
-    if workers > 1:
+    if workers > 1 or executor != "local":
         job_cfg.physics.workers = 1
     jobs = []
     for tid, w in win.groupby("traj_id", sort=False):
@@ -206,20 +211,14 @@ def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame |
         jobs.append((tid, src, bounds, job_cfg, dst))
     report = []
     bar = tqdm(total=len(jobs), desc="contacts", disable=not progress or not jobs)
-    if workers > 1 and len(jobs) > 1:
+    if executor == "local" and workers > 1 and len(jobs) > 1:   # spawned processes re-import the script
         check_main_guard("the contacts stage", "physics.workers")
-        with mp.get_context("spawn").Pool(workers) as pool:
-            results = pool.imap_unordered(_contacts_job, jobs)
-            for tid, err in results:
-                bar.update()
-                if err:
-                    report.append({"traj_id": tid, "stage": "contacts", "reason": err, "action": "flagged"})
-    else:
-        for job in jobs:
-            tid, err = _contacts_job(job)
-            bar.update()
-            if err:
-                report.append({"traj_id": tid, "stage": "contacts", "reason": err, "action": "flagged"})
+    # local processes or a Dask cluster (pharl_lib.executors); a lost worker's job is redone
+    for i, res, exc in run_jobs(_contacts_job, jobs, executor, workers):
+        tid, err = res if exc is None else (jobs[i][0], f"worker: {type(exc).__name__}: {exc}")
+        bar.update()
+        if err:
+            report.append({"traj_id": tid, "stage": "contacts", "reason": err, "action": "flagged"})
     bar.close()
     if jobs or not (out / "report.csv").exists():   # nothing re-run: keep the report of the run that did
         _write_report(out, report)
@@ -452,7 +451,7 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     out = {"targets": targets, "world": world_key(cfg), "eval_key": eval_key(cfg, lab)}
     point = dataclasses.replace(cfg.evaluation, bootstrap=0)
     for ckpt in ("best", "final"):
-        model = load_encoder(rdir / f"{ckpt}.pt")
+        model = load_encoder(rdir / f"{ckpt}.pt", cfg.train.device)
         emb = embed(model, clip_arr)                                          # (N, D)
         wemb = embed(model, wclips)                                           # (N_world, D)
         np.save(out_dir / f"embeddings_{ckpt}.npy", emb)
@@ -521,6 +520,7 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
     Writes ``metrics.json`` into the run folder and returns it: per checkpoint, per target, per split.
     ``evaluate=False`` only trains and returns the trainer's result.
     """
+    from .learning.distributed import is_main_process
     from .learning.train import get_method, train_run
 
     spec = get_method(method)
@@ -544,6 +544,8 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
     result = train_run(cfg, clip_arr, lab, method, seed, rdir, progress=progress,
                        view_cfg=VIEW_PRESETS[cfg.train.augment])
     t_train = time.time() - t0
+    if not is_main_process():   # torchrun: rank 0 embeds and evaluates
+        return {"method": method, "seed": seed, "train": result}
     if not evaluate:
         return result
     _, wlab, wclips = world(cfg, progress)

@@ -42,8 +42,10 @@ def test_a_change_reruns_exactly_the_stages_that_read_it(section, field, value, 
     assert {k for k in ALL if base[k] != changed[k]} == expected
 
 
-def test_worker_counts_change_no_key():
-    assert _keys() == _keys({"simfall": {"workers": 1}, "physics": {"workers": 1}, "train": {"num_threads": 1}})
+def test_worker_counts_executors_and_devices_change_no_key():
+    assert _keys() == _keys({"simfall": {"workers": 1, "executor": "dask://h:1"},
+                             "physics": {"workers": 1, "executor": "dask://h:1"},
+                             "train": {"num_threads": 1, "device": "cpu", "amp": False, "channels_last": False}})
 
 
 def test_another_index_changes_every_stage_built_on_it():
