@@ -56,8 +56,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("stage", choices=STAGES)
     ap.add_argument("--profile", default=None, help="smoke | cpu | paper (PHARL_PROFILE overrides)")
     ap.add_argument("--datasets", default=None, help="comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24")
-    ap.add_argument("--method", default="pharl", help="train: method name (pharl, pharl-binary, vanilla, hnm, bt, simsiam, cd, mgc, ...)")
-    ap.add_argument("--seed", type=int, default=0, help="train: seed")
+    ap.add_argument("--method", default="pharl",
+                    help="train: method name(s), comma-separated (pharl, pharl-binary, vanilla, hnm, bt, simsiam, "
+                         "cd, mgc, random, supervised, pharl-gt, ...)")
+    ap.add_argument("--seed", default="0", help="train: seed(s), comma-separated")
+    ap.add_argument("--part", default="0/1", metavar="K/N",
+                    help="train: run only every N-th (method, seed) job from the K-th, so N processes share a batch")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="train: torch threads per process (train.num_threads; keys nothing)")
     ap.add_argument("--label-mode", default=None, help="train: union | window | continuation | trajectory")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                     help="override one config field (repeatable), e.g. --set train.epochs=3")
@@ -72,6 +78,13 @@ def main(argv: list[str] | None = None) -> int:
         overrides.setdefault("train", {})["label_mode"] = args.label_mode
     if args.device:
         overrides.setdefault("train", {})["device"] = args.device
+    if args.threads:
+        overrides.setdefault("train", {})["num_threads"] = args.threads
+    try:
+        args.jobs = train_jobs(args.method, args.seed, args.part)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.executor:
         overrides["simfall"] = {"executor": args.executor}
         overrides["physics"] = {"executor": args.executor}
@@ -88,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.stage == "train":   # a bad method name fails before any data stage runs
         from .learning.train import get_method
         try:
-            get_method(args.method)
+            for method, _ in args.jobs:
+                get_method(method)
         except KeyError as exc:
             print(f"error: {exc.args[0]}", file=sys.stderr)
             return 2
@@ -97,6 +111,31 @@ def main(argv: list[str] | None = None) -> int:
     except (ExecutorError, DeviceUnavailable) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def train_jobs(methods: str, seeds: str, part: str = "0/1") -> list[tuple[str, int]]:
+    """The (method, seed) jobs of ``--method a,b --seed 0,1,2 --part K/N`` in seed-major order (all
+    methods of the first seed first); part K of N keeps every N-th job from the K-th."""
+    ms = [m.strip() for m in str(methods).split(",") if m.strip()]
+    try:
+        ss = [int(x) for x in str(seeds).split(",") if x.strip()]
+        k, n = (int(x) for x in str(part).split("/"))
+    except ValueError:
+        raise ValueError(f"--seed {seeds!r} / --part {part!r}: expected integers like 0,1,2 and K/N like 0/2")
+    if not ms or not ss or not 0 <= k < n:
+        raise ValueError(f"nothing to train: --method {methods!r} --seed {seeds!r} --part {part!r}")
+    jobs = [(m, s) for s in ss for m in ms]
+    return jobs[k::n]
+
+
+def _summary_line(method: str, seed: int, m: dict) -> str:
+    w = m["best"]["union"].get("world", {}).get("metrics", {})
+    t = m["best"]["union"].get("test", {}).get("metrics", {})
+    sec = m.get("seconds", {})
+    return (f"{method:>12s} seed {seed}: world rho {w.get('spearman_rho', float('nan')):+.3f} "
+            f"POA {w.get('poa_macro', float('nan')):.3f} | test rho {t.get('spearman_rho', float('nan')):+.3f} "
+            f"POA {t.get('poa_macro', float('nan')):.3f} | train {sec.get('train', 0):.0f} s, "
+            f"evaluate {sec.get('evaluate', 0):.0f} s")
 
 
 def _run(args, cfg) -> int:
@@ -123,6 +162,8 @@ def _run(args, cfg) -> int:
         arr = pipeline.clips(cfg)
         print(f"clips {arr.shape} {arr.dtype}")
     elif args.stage == "train":
+        if args.threads:   # embedding and probes of cached runs too, not only training
+            torch.set_num_threads(args.threads)
         ctx = init_from_env(cfg.train.device)   # torchrun: join the process group (None otherwise)
         try:
             if ctx is not None:
@@ -131,11 +172,16 @@ def _run(args, cfg) -> int:
                     index = pipeline.benchmark(cfg)
                     pipeline.clips(cfg, index, pipeline.labels(cfg, index))
                 ctx.barrier()
-            m = pipeline.train(cfg, args.method, args.seed, progress=ctx is None or ctx.is_main)
-            if ctx is None or ctx.is_main:
-                rows = {f"{t}/{sp}": m["best"][t][sp].get("metrics", m["best"][t][sp].get("error"))
-                        for t in m["targets"] for sp in pipeline.EVAL_SPLITS}
-                print(json.dumps(rows, indent=1, default=str))
+            for method, seed in args.jobs:
+                m = pipeline.train(cfg, method, seed, progress=ctx is None or ctx.is_main)
+                if ctx is not None and not ctx.is_main:
+                    continue
+                if len(args.jobs) == 1:
+                    rows = {f"{t}/{sp}": m["best"][t][sp].get("metrics", m["best"][t][sp].get("error"))
+                            for t in m["targets"] for sp in pipeline.EVAL_SPLITS}
+                    print(json.dumps(rows, indent=1, default=str))
+                else:
+                    print(_summary_line(method, seed, m), flush=True)
         finally:
             if ctx is not None:
                 torch.distributed.destroy_process_group()

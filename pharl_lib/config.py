@@ -164,6 +164,9 @@ class EvalConfig:
     poa_pairs: int = 100000      # the paper's sampled POA estimate; the exact value is also reported
     knn_k: int = 10
     seed: int = 0
+    # checkpoints embedded and scored; "best" (lowest validation loss) is the one every table reports.
+    # Add "final" to score the last epoch's weights too (it doubles the evaluation's cost).
+    checkpoints: list = field(default_factory=lambda: ["best"])
 
 
 @dataclass
@@ -316,6 +319,9 @@ def validate(cfg: Config) -> Config:
     _check(isinstance(t.device, str) and (t.device in ("cpu", "cuda", "auto") or t.device.startswith("cuda:")),
            "train.device", f"{t.device!r} is not cpu, cuda, cuda:N or auto")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
+    ck = cfg.evaluation.checkpoints
+    _check(isinstance(ck, list) and "best" in ck and set(ck) <= {"best", "final"}, "evaluation.checkpoints",
+           f"{ck!r}: a list with 'best' and optionally 'final'")
     return cfg
 
 

@@ -431,12 +431,12 @@ def stage_keys(cfg: Config, index: pd.DataFrame) -> dict:
 
 def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.DataFrame, wclips,
                  seed: int, out_dir: Path | None = None) -> dict:
-    """Embed the training world and the evaluation world with the best and final checkpoints and score
+    """Embed the training world and the evaluation world with the chosen checkpoints and score
     them against every target in :data:`EVAL_TARGETS` on the test, val and world splits.
 
-    The severity axis and the probes are fitted on the training world's train split. The best
-    checkpoint gets bootstrap intervals on test and world; val and the final checkpoint are point
-    values. Embeddings and per-window scores (``scores_<ckpt>.npz``, for paired comparisons) go to
+    The severity axis and the probes are fitted on the training world's train split. The checkpoints
+    are ``evaluation.checkpoints`` (default the best one). The best checkpoint gets bootstrap intervals on
+    test and world; val and the final checkpoint are point values. Embeddings and per-window scores (``scores_<ckpt>.npz``, for paired comparisons) go to
     ``out_dir`` (default: the run folder).
     """
     from .evaluation.metrics import MetricError, evaluate, same_trajectory_nn_rate
@@ -450,7 +450,7 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     both = pd.concat([lab, wlab], ignore_index=True)
     out = {"targets": targets, "world": world_key(cfg), "eval_key": eval_key(cfg, lab)}
     point = dataclasses.replace(cfg.evaluation, bootstrap=0)
-    for ckpt in ("best", "final"):
+    for ckpt in cfg.evaluation.checkpoints:
         model = load_encoder(rdir / f"{ckpt}.pt", cfg.train.device)
         emb = embed(model, clip_arr)                                          # (N, D)
         wemb = embed(model, wclips)                                           # (N_world, D)

@@ -89,3 +89,37 @@ def test_command_line_rejects_a_bad_set_before_running(monkeypatch, capsys):
     rc = cli.main(["benchmark", "--profile", "smoke", "--set", "train.epoch=3"])
     err = capsys.readouterr().err
     assert rc == 2 and "train.epoch" in err and "epochs" in err and len(err.strip().splitlines()) == 1
+
+
+def test_train_batches_split_into_parts_that_cover_every_job_once():
+    parts = [cli.train_jobs("pharl,vanilla,bt", "0,1,2", f"{k}/2") for k in range(2)]
+    assert sorted(parts[0] + parts[1]) == sorted((m, s) for m in ("pharl", "vanilla", "bt") for s in (0, 1, 2))
+    assert not set(parts[0]) & set(parts[1])
+    assert cli.train_jobs("pharl", "0") == [("pharl", 0)]
+    for bad in (("pharl", "x", "0/1"), ("pharl", "0", "2/2"), ("", "0", "0/1")):
+        with pytest.raises(ValueError):
+            cli.train_jobs(*bad)
+
+
+def test_command_line_trains_every_job_of_its_part(monkeypatch, capsys):
+    seen = []
+    metrics = {"best": {"union": {"world": {"metrics": {"spearman_rho": 0.1, "poa_macro": 0.6}}}},
+               "targets": ["union"], "seconds": {"train": 1.0, "evaluate": 2.0}}
+
+    def fake_train(cfg, method, seed, progress=True):
+        seen.append((method, seed, cfg.train.num_threads))
+        return metrics
+
+    monkeypatch.setattr(cli.pipeline, "train", fake_train)
+    rc = cli.main(["train", "--profile", "smoke", "--method", "pharl,random", "--seed", "0,1", "--part", "1/2",
+                   "--threads", "1", "--device", "cpu"])
+    out = capsys.readouterr().out
+    assert rc == 0 and seen == [("random", 0, 1), ("random", 1, 1)]
+    assert out.count("world rho +0.100") == 2
+
+
+def test_command_line_names_an_unknown_method_in_a_batch(monkeypatch, capsys):
+    monkeypatch.setattr(cli.pipeline, "train", lambda *a, **k: pytest.fail("trained"))
+    rc = cli.main(["train", "--profile", "smoke", "--method", "pharl,nope", "--device", "cpu"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "'nope'" in err and "pharl" in err

@@ -326,3 +326,26 @@ def test_same_trajectory_nn_rate_against_brute_force():
     # two tight clusters, one per trajectory: every neighbour is a sibling
     pts = np.r_[np.tile([1.0, 0.0], (5, 1)), np.tile([0.0, 1.0], (5, 1))] + g.normal(scale=1e-3, size=(10, 2))
     assert same_trajectory_nn_rate(pts, [0] * 5 + [1] * 5) == 1.0
+
+
+def test_probe_C_path_matches_independent_fits_per_C():
+    """The warm-started regularisation path ranks C as cold, tightly converged fits per (fold, C) do."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.model_selection import GroupKFold
+
+    g = rng(3)
+    groups = np.repeat(np.arange(30), 12)
+    x = g.normal(size=(groups.size, 16)) + g.normal(size=(30, 16))[groups] * 0.8    # trajectory identity
+    t = (x[:, 0] + 0.7 * g.normal(size=groups.size) > 0).astype(int)
+    C, scores = M.select_probe_C(x, t, groups)
+    ref = {}
+    for c in M.PROBE_CS:
+        aucs = []
+        for a, b in GroupKFold(n_splits=M.PROBE_FOLDS).split(x, t, groups):
+            mu, sd = x[a].mean(0), x[a].std(0)
+            m = LogisticRegression(**{**M.PROBE_SETTINGS, "C": c}).fit((x[a] - mu) / sd, t[a])
+            aucs.append(roc_auc_score(t[b], m.decision_function((x[b] - mu) / sd)))
+        ref[c] = np.mean(aucs)
+    assert set(scores) == set(ref)
+    assert all(abs(scores[c] - ref[c]) < 2e-3 for c in ref)
+    assert ref[C] >= max(ref.values()) - 2e-3     # the chosen C is (within the fits' tolerance) the best

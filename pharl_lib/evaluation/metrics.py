@@ -222,6 +222,9 @@ def select_probe_C(x, t, groups, Cs=PROBE_CS, folds: int = PROBE_FOLDS) -> tuple
     Folds whose held-out part has a single class are skipped; with fewer than 2 usable folds the
     default C = 1 is returned with an empty score table.
     """
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.linear_model import LogisticRegression
     from sklearn.metrics import roc_auc_score
     from sklearn.model_selection import GroupKFold
@@ -234,15 +237,20 @@ def select_probe_C(x, t, groups, Cs=PROBE_CS, folds: int = PROBE_FOLDS) -> tuple
               if np.unique(t[b]).size == 2 and np.unique(t[a]).size == 2]
     if len(splits) < 2:
         return float(PROBE_SETTINGS["C"]), {}
-    scores = {}
-    for C in Cs:
-        aucs = []
-        for a, b in splits:
-            mean, scale = x[a].mean(0), x[a].std(0)
-            scale[scale < 1e-12] = 1.0
-            m = LogisticRegression(**{**PROBE_SETTINGS, **PROBE_CV_FIT, "C": C}).fit((x[a] - mean) / scale, t[a])
-            aucs.append(roc_auc_score(t[b], m.decision_function((x[b] - mean) / scale)))
-        scores[float(C)] = float(np.mean(aucs))
+    aucs: dict = {float(C): [] for C in Cs}
+    for a, b in splits:
+        mean, scale = x[a].mean(0), x[a].std(0)
+        scale[scale < 1e-12] = 1.0
+        xa, xb = (x[a] - mean) / scale, (x[b] - mean) / scale
+        # one regularisation path per fold, C ascending, each fit warm-started from the previous solution
+        m = LogisticRegression(**{**PROBE_SETTINGS, **PROBE_CV_FIT}, warm_start=True)
+        for C in sorted(aucs):
+            m.set_params(C=C)
+            with warnings.catch_warnings():   # large C on separable folds stops at max_iter: enough to rank C
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                m.fit(xa, t[a])
+            aucs[C].append(roc_auc_score(t[b], m.decision_function(xb)))
+    scores = {C: float(np.mean(v)) for C, v in aucs.items()}
     best = max(scores.values())
     return min(C for C, v in scores.items() if v >= best - 1e-12), scores
 
