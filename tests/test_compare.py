@@ -62,3 +62,35 @@ def test_other_windows_or_labels_or_worlds_are_refused():
     other_world.world = "w1"
     with pytest.raises(ComparisonError, match="different evaluation worlds"):
         paired_difference([a], [other_world], n_boot=5)
+
+
+@pytest.mark.parametrize("rounding", [None, 1, 0])
+def test_weighted_resample_metrics_equal_the_materialised_resample(rounding):
+    """ResampleMetrics(w) on trajectory multiplicities == fast_metrics on the copied windows, PCR included."""
+    r = _run("a", 1.0, 0)
+    rd = (lambda v: v) if rounding is None else (lambda v: np.round(v, rounding))   # ties across windows
+    s, contact, fall = rd(r.s), rd(r.contact), rd(r.fall)
+    codes, traj = np.unique(r.traj, return_inverse=True)
+    blocks = M._block_distance_sums(r.emb, r.y, r.traj)
+    S, count, bclass, bgroup = blocks
+    fastw = M.ResampleMetrics(s, r.y, contact, r.fall_t, fall, blocks)
+    members = [np.flatnonzero(traj == t) for t in range(codes.size)]
+    g = rng(5, "pick")
+    for _ in range(6):
+        pick = g.integers(0, codes.size, codes.size)
+        idx = np.concatenate([members[t] for t in pick])
+        mult = np.bincount(pick, minlength=codes.size).astype(float)
+        ref = fast_metrics(s[idx], r.y[idx], contact[idx], r.fall_t[idx], fall[idx],
+                           lambda: M._pcr_from_blocks(S, count, bclass, mult[bgroup]))
+        got = fastw(mult[traj], mult[bgroup])
+        for k in M.METRICS:
+            assert got[k] == pytest.approx(ref[k], abs=1e-9), k
+        means = [s[idx][r.y[idx] == c].mean() for c in range(3)]
+        assert np.allclose(fastw.class_means(mult[traj]), means)
+
+
+def test_weighted_metrics_are_undefined_where_a_resample_has_one_class():
+    r = _run("a", 1.0, 0, y=np.zeros(240, int))
+    fastw = M.ResampleMetrics(r.s, r.y, r.contact, r.fall_t, r.fall, M._block_distance_sums(r.emb, r.y, r.traj))
+    out = fastw(np.ones(240), np.ones(30))
+    assert np.isnan(out["spearman_rho"]) and np.isnan(out["contact_auc"]) and np.isfinite(out["fall_auc"])

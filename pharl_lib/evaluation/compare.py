@@ -21,7 +21,8 @@ import pandas as pd
 
 from ..paths import read_json
 from ..seeding import rng
-from .metrics import METRICS, _block_distance_sums, _pcr_from_blocks, fast_metrics, percentile_ci
+from .metrics import (METRICS, ResampleMetrics, _block_distance_sums, _pcr_from_blocks, fast_metrics,
+                      percentile_ci)
 
 
 class ComparisonError(ValueError):
@@ -85,18 +86,22 @@ def _check_same(runs: list[RunScores]) -> None:
 
 
 class _Scorer:
-    """All seven metrics of one run on a resample (PCR from precomputed block distance sums)."""
+    """All seven metrics of one run, on the whole split or on a resample given as per-trajectory
+    multiplicities (:class:`~pharl_lib.evaluation.metrics.ResampleMetrics`)."""
 
     def __init__(self, r: RunScores):
         self.r = r
-        self.S, self.count, self.bclass, self.bgroup = _block_distance_sums(r.emb, r.y, r.traj)
+        blocks = _block_distance_sums(r.emb, r.y, r.traj)
+        self.S, self.count, self.bclass, self.bgroup = blocks
+        _, self.traj_of = np.unique(r.traj, return_inverse=True)
+        self.fast = ResampleMetrics(r.s, r.y, r.contact, r.fall_t, r.fall, blocks)
 
-    def __call__(self, idx=None, mult=None) -> dict:
+    def __call__(self, mult=None) -> dict:
         r = self.r
-        sel = (lambda a: a) if idx is None else (lambda a: None if a is None else a[idx])
-        w = None if mult is None else mult[self.bgroup]
-        return fast_metrics(sel(r.s), sel(r.y), sel(r.contact), sel(r.fall_t), sel(r.fall),
-                            lambda: _pcr_from_blocks(self.S, self.count, self.bclass, w))
+        if mult is None:
+            return fast_metrics(r.s, r.y, r.contact, r.fall_t, r.fall,
+                                lambda: _pcr_from_blocks(self.S, self.count, self.bclass))
+        return self.fast(mult[self.traj_of], mult[self.bgroup])
 
 
 def paired_difference(runs_a: list[RunScores], runs_b: list[RunScores], n_boot: int = 1000, seed: int = 0,
@@ -114,17 +119,14 @@ def paired_difference(runs_a: list[RunScores], runs_b: list[RunScores], n_boot: 
     pa = pd.DataFrame([s() for s in sa])
     pb = pd.DataFrame([s() for s in sb])
     cols = list(metrics)
-    traj = runs_a[0].traj
-    codes, inv = np.unique(traj, return_inverse=True)
-    members = [np.flatnonzero(inv == t) for t in range(codes.size)]
+    codes = np.unique(runs_a[0].traj)
     gen = rng(seed, "paired-bootstrap")
     boot = np.full((n_boot, len(metrics)), np.nan)
     for b in range(n_boot):
         pick = gen.integers(0, codes.size, codes.size)
-        idx = np.concatenate([members[t] for t in pick])
-        mult = np.bincount(pick, minlength=codes.size).astype(np.float64)
-        va = np.array([[d[m] for m in cols] for d in (s(idx, mult) for s in sa)])   # (n_a, n_metrics)
-        vb = np.array([[d[m] for m in cols] for d in (s(idx, mult) for s in sb)])
+        mult = np.bincount(pick, minlength=codes.size).astype(np.float64)     # draws per trajectory
+        va = np.array([[d[m] for m in cols] for d in (s(mult) for s in sa)])   # (n_a, n_metrics)
+        vb = np.array([[d[m] for m in cols] for d in (s(mult) for s in sb)])
         boot[b] = va.mean(0) - vb.mean(0)
     rows = []
     for j, m in enumerate(metrics):

@@ -17,7 +17,7 @@ from ..outcomes import CLASS_NAMES
 from ..seeding import rng
 from .metrics import (METRIC_LABELS, METRICS, PROBE_CS, PROBE_FOLDS, PROBE_SETTINGS, MetricError, _as_bool,
                       _as_labels, _block_distance_sums, _need_two_classes, _pcr_from_blocks, _test_metrics,
-                      category_means, fast_metrics, fit_linear_probe, knn_consistency, percentile_ci,
+                      ResampleMetrics, category_means, fit_linear_probe, knn_consistency, percentile_ci,
                       poa_macro_sampled, poa_pairwise, roc_auc, severity_axis, severity_scores)
 
 
@@ -128,25 +128,19 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
 
     # Bootstrap over test trajectories: indices of each trajectory's windows; the axis/probes stay fixed.
     traj_codes, traj_of = np.unique(groups, return_inverse=True)
-    members = [np.flatnonzero(traj_of == t) for t in range(traj_codes.size)]
     block_traj = bgroup  # both index np.unique(groups)
     gen = rng(seed, "bootstrap")
     boot = {name: np.full(n_boot, np.nan) for name in METRICS}
     boot_means = np.full((n_boot, 3), np.nan)
+    # resamples as window multiplicities (ResampleMetrics: the same values as on the copied windows)
+    fastw = ResampleMetrics(s, y, contact_scores, fall_t, fall_scores, (S, count, bclass, bgroup))
     for r in range(n_boot):
         pick = gen.integers(0, traj_codes.size, traj_codes.size)
-        idx = np.concatenate([members[t] for t in pick])
         mult = np.bincount(pick, minlength=traj_codes.size).astype(np.float64)
-        w_blocks = mult[block_traj]
-        vals = fast_metrics(s[idx], y[idx], None if contact_scores is None else contact_scores[idx],
-                            fall_t[idx], None if fall_scores is None else fall_scores[idx],
-                            lambda: _pcr_from_blocks(S, count, bclass, w_blocks))
+        vals = fastw(mult[traj_of], mult[block_traj])
         for name in METRICS:
             boot[name][r] = vals[name]                       # NaN where undefined on this resample
-        for c in range(3):
-            m = y[idx] == c
-            if m.any():
-                boot_means[r, c] = s[idx][m].mean()
+        boot_means[r] = fastw.class_means(mult[traj_of])
     ci = {name: percentile_ci(boot[name]) for name in METRICS}
 
     cm = category_means(s, y)
