@@ -567,3 +567,27 @@ def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", targe
     for s in seeds:
         train(cfg, method, s, progress=False)
     return [load_run_scores(eval_dir(cfg, method, s), split, target, ckpt) for s in seeds]
+
+
+def paired_table(cfg: Config, method: str, others, seeds=None, splits=("world", "test"), targets=EVAL_TARGETS,
+                 n_boot: int | None = None) -> pd.DataFrame:
+    """``method`` − each of ``others`` on every split and target: the paired trajectory bootstrap of
+    :func:`pharl_lib.evaluation.compare.paired_difference` over ``seeds`` (default the profile's), one row
+    per (split, target, other, metric). Targets a benchmark lacks (``gt_union`` off SimFall) are skipped."""
+    from .evaluation.compare import ComparisonError, paired_difference
+
+    seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
+    n_boot = cfg.evaluation.bootstrap if n_boot is None else n_boot
+    out = []
+    for split in splits:
+        for target in targets:
+            try:
+                a = run_scores(cfg, method, seeds, split, target)
+            except ComparisonError:     # this benchmark has no such target
+                continue
+            for other in others:
+                d = paired_difference(a, run_scores(cfg, other, seeds, split, target), n_boot=n_boot,
+                                      seed=cfg.evaluation.seed)
+                out.append(d.assign(split=split, target=target, other=other))
+    cols = ["split", "target", "other", "metric", "a_mean", "a_sd", "b_mean", "b_sd", "delta", "lo", "hi", "p_le_0"]
+    return pd.concat(out, ignore_index=True)[cols] if out else pd.DataFrame(columns=cols)

@@ -94,3 +94,24 @@ def test_weighted_metrics_are_undefined_where_a_resample_has_one_class():
     fastw = M.ResampleMetrics(r.s, r.y, r.contact, r.fall_t, r.fall, M._block_distance_sums(r.emb, r.y, r.traj))
     out = fastw(np.ones(240), np.ones(30))
     assert np.isnan(out["spearman_rho"]) and np.isnan(out["contact_auc"]) and np.isfinite(out["fall_auc"])
+
+
+def test_paired_table_compares_one_method_with_each_other_on_every_split(monkeypatch):
+    from pharl_lib import pipeline
+    from pharl_lib.config import load_config
+
+    signal = {"pharl": 1.5, "vanilla": 0.0, "bt": 1.5}
+
+    def fake_scores(cfg, method, seeds, split, target):
+        if target == "gt_union":
+            raise ComparisonError("no such target")
+        return [_run(method, signal[method], s) for s in seeds]
+
+    monkeypatch.setattr(pipeline, "run_scores", fake_scores)
+    cfg = load_config("smoke", {"evaluation": {"bootstrap": 100}})
+    t = pipeline.paired_table(cfg, "pharl", ["vanilla", "bt"], seeds=[0, 1])
+    assert set(t.split) == {"world", "test"} and set(t.target) == {"union"} and set(t.other) == {"vanilla", "bt"}
+    assert len(t) == 2 * 2 * len(M.METRICS)
+    rho = t[t.metric == "spearman_rho"].set_index(["split", "other"])
+    assert (rho.xs("vanilla", level="other").lo > 0).all()          # a real effect is decisive
+    assert (rho.xs("bt", level="other").lo < 0).all() and (rho.xs("bt", level="other").hi > 0).all()

@@ -155,3 +155,36 @@ def test_loss_log_errors_name_the_line(tmp_path):
     bad.write_text('{"epoch": 0, "loss": 1}\nnot json\n')
     with pytest.raises(ValueError, match="log.jsonl:2"):
         plots.plot_loss_curves(bad)
+
+
+def _metrics_json(rho):
+    return {"best": {"union": {"world": {"metrics": {m: rho for m in METRICS}}}}}
+
+
+def test_seed_table_means_over_seeds_and_never_ranks_the_seed_count():
+    results = {"pharl": {0: _metrics_json(0.2), 1: _metrics_json(0.4)}, "vanilla": {0: _metrics_json(0.1)}}
+    t = tables.seed_table(results, "world")
+    assert list(t.method) == ["pharl", "vanilla"] and list(t.seeds) == [2, 1]
+    assert t.spearman_rho.tolist() == pytest.approx([0.3, 0.1])
+    assert t.spearman_rho_std.iloc[0] == pytest.approx(np.std([0.2, 0.4], ddof=1))
+    assert (tables.rank_marks(t)["seeds"] == "").all()
+    assert tables.seed_table(results, "test").empty            # a split no run has: no rows, not an error
+
+
+def test_paired_deltas_plot(artifacts, tmp_path):
+    rows = [{"split": sp, "target": "union", "other": o, "metric": m, "delta": d, "lo": d - 0.1, "hi": d + 0.1}
+            for sp in ("world", "test") for o, d in (("vanilla", 0.2), ("bt", -0.05))
+            for m in ("spearman_rho", "poa_macro")]
+    plots.plot_paired_deltas(pd.DataFrame(rows), name="deltas")
+    assert (tmp_path / "figures" / "deltas.png").stat().st_size > 0 and (tmp_path / "figures" / "deltas.pdf").exists()
+
+
+def test_paper_tables_are_the_published_rows():
+    from pharl_lib.evaluation.paper_tables import paper_table2, paper_table3
+
+    t2, t3 = paper_table2().set_index("method"), paper_table3().set_index("variant")
+    assert list(t2.index) == ["vanilla", "hnm", "bt", "simsiam", "cd", "mgc", "pharl"]
+    assert list(t2.columns) == list(METRICS) and list(t3.columns) == list(METRICS)
+    for row in PAPER_ROWS:                                  # the rows typed independently above
+        assert t2.loc[row[0].lower()].tolist() == pytest.approx(list(row[1:]))
+    assert t3.loc["full PHARL"].tolist() == t2.loc["pharl"].tolist()

@@ -57,6 +57,9 @@ def tidy(ipynb: Path) -> bool:
 
 def sync(ipynb: Path) -> None:
     text = ipynb.with_suffix(".py")
+    if not ipynb.exists():
+        jupytext_cli(["--sync", "--quiet", str(text)])
+        return
     if not text.exists() or ipynb.stat().st_mtime >= text.stat().st_mtime:
         tidy(ipynb)
     jupytext_cli(["--sync", "--quiet", str(ipynb)])
@@ -67,7 +70,9 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="only report pairs that differ")
     ap.add_argument("notebooks", nargs="*", type=Path)
     args = ap.parse_args(argv)
-    nbs = args.notebooks or sorted(NB_DIR.glob("[0-9][0-9]_*.ipynb"))
+    # every pair, and a new NN_name.py that has no .ipynb yet (jupytext --sync creates it)
+    nbs = [nb.with_suffix(".ipynb") for nb in args.notebooks] or sorted(
+        {p.with_suffix(".ipynb") for p in [*NB_DIR.glob("[0-9][0-9]_*.ipynb"), *NB_DIR.glob("[0-9][0-9]_*.py")]})
     bad = 0
     for nb in nbs:
         if args.check:

@@ -100,6 +100,28 @@ def aggregate_seeds(df: pd.DataFrame, by: str = "method", metrics: Iterable[str]
     return out
 
 
+def seed_rows(results: Mapping[str, Mapping], split: str, target: str = "union", ckpt: str = "best",
+              metrics: Iterable[str] = METRICS) -> pd.DataFrame:
+    """One row per (method, seed) of stored run metrics ``{method: {seed: metrics.json}}`` on ``split``
+    against ``target``; runs without that split or target are left out."""
+    rows = []
+    for method, runs in results.items():
+        for seed, m in runs.items():
+            r = m.get(ckpt, {}).get(target, {}).get(split, {})
+            if "metrics" in r:
+                rows.append({"method": method, "seed": seed, **{k: r["metrics"][k] for k in metrics}})
+    return pd.DataFrame(rows, columns=["method", "seed", *metrics])
+
+
+def seed_table(results: Mapping[str, Mapping], split: str, target: str = "union", ckpt: str = "best",
+               metrics: Iterable[str] = METRICS) -> pd.DataFrame:
+    """Mean ± sd over seeds per method (:func:`aggregate_seeds` of :func:`seed_rows`), with ``seeds``."""
+    rows = seed_rows(results, split, target, ckpt, metrics)
+    out = aggregate_seeds(rows, metrics=metrics)
+    out.insert(1, "seeds", rows.groupby("method", sort=False).size().reindex(out.method).to_numpy())
+    return out
+
+
 # --------------------------------------------------------------------------------------------- ranking
 
 def _value(x) -> float:
@@ -113,6 +135,9 @@ def _value(x) -> float:
     return float("nan")
 
 
+_UNRANKED = frozenset({"seed", "seeds"})    # counts, not results: never marked best
+
+
 def _directions(df: pd.DataFrame, best, shown: Sequence[str]) -> dict:
     if isinstance(best, Mapping):
         return {c: best.get(c) for c in shown}
@@ -121,7 +146,7 @@ def _directions(df: pd.DataFrame, best, shown: Sequence[str]) -> dict:
     for c in shown:
         vals = [_value(v) for v in df[c]]
         numeric = any(not math.isnan(v) for v in vals)
-        out[c] = best if (c != first and numeric) else None
+        out[c] = best if (c != first and numeric and c not in _UNRANKED) else None
     return out
 
 

@@ -1,5 +1,6 @@
 """Figures of the evaluation results: severity-axis densities (Figure 4), category means (Figure 5),
-cross-video k-NN consistency (Figure 6) and the label-fidelity confusion matrix."""
+cross-video k-NN consistency (Figure 6), paired differences with their intervals and the label-fidelity
+confusion matrix."""
 from __future__ import annotations
 
 from typing import Mapping, Sequence
@@ -107,6 +108,37 @@ def plot_knn_consistency(knn: Mapping, ax=None, name: str | None = None, title: 
             ax.set_title(title)
         if n > 1 or next(iter(table)):
             ax.legend()
+    return finish(fig, name)
+
+
+# ------------------------------------------------------------------------------------- paired differences
+
+def plot_paired_deltas(table, metrics: Sequence[str] = ("spearman_rho", "poa_macro"), target: str = "union",
+                       name: str | None = None, title: str | None = None):
+    """Δ = method − other with its 95 % paired-bootstrap interval, one row per compared method, one panel
+    per metric, one marker per split; ``table`` is :func:`pharl_lib.pipeline.paired_table`'s frame."""
+    from .style import plt
+
+    t = table[table.target == target]
+    others = list(dict.fromkeys(t.other))
+    splits = list(dict.fromkeys(t.split))
+    with paper_style():
+        fig, axes = plt.subplots(1, len(metrics), figsize=(2.6 * len(metrics), 0.35 * len(others) + 1.0),
+                                 sharey=True, squeeze=False)
+        for ax, metric in zip(axes[0], metrics):
+            for j, split in enumerate(splits):
+                d = t[(t.metric == metric) & (t.split == split)].set_index("other").reindex(others)
+                yy = np.arange(len(others)) + (j - (len(splits) - 1) / 2) * 0.22
+                err = np.vstack([d.delta - d.lo, d.hi - d.delta]).clip(min=0)
+                ax.errorbar(d.delta, yy, xerr=err, fmt="o", markersize=3.5, capsize=2, label=split)
+            ax.axvline(0, color="0.5", linewidth=0.8)
+            ax.set_yticks(range(len(others)), others)
+            ax.set_xlabel(f"Δ {metric}")
+        axes[0][0].invert_yaxis()
+        axes[0][-1].legend(title="test set", loc="best")
+        if title:
+            fig.suptitle(title)
+        fig.tight_layout()
     return finish(fig, name)
 
 

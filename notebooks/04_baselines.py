@@ -1,0 +1,165 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 04 · PHARL against six self-supervised baselines (paper Table 2)
+#
+# The paper's claim is relative: physics-aligned geometry beats motion-only self-supervision (§4.3). Every
+# method here shares PHARL's encoder, clips, splits, views, trajectory positives and (where it uses one)
+# memory bank; only the objective differs (`pharl_lib/learning/baselines/`):
+#
+# | method | objective |
+# |---|---|
+# | `vanilla` | multi-positive InfoNCE, sum inside the log |
+# | `hnm` | MoCHi-style hard negatives mixed from the bank, same-trajectory entries masked first |
+# | `bt` | Barlow Twins on the pre-normalisation projection, λ scaled to the embedding size |
+# | `simsiam` | predictor and stop-gradient; third view from the anchor's temporal-phase bucket; no bank |
+# | `cd` | instance- plus feature-level contrast with the normalised entropy term |
+# | `mgc` | window-local embeddings aligned with a trajectory-global representation |
+# | `pharl` | trajectory InfoNCE + physics positives + variance term (Eq. 3-7) |
+#
+# All are scored post hoc, against the pipeline's `union` labels (and SimFall's ground truth `gt_union`),
+# on the evaluation world and on the in-split test set, like notebook 03. Runs are cached under
+# `artifacts/runs/`: `python -m pharl_lib train --method hnm,bt --seed 0,1,2 --part 0/2 --threads 1` (and
+# `--part 1/2` beside it) fills the cache on two cores before this notebook runs.
+
+# %% tags=["parameters"]
+profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
+datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
+methods = "vanilla,hnm,bt,simsiam,cd,mgc,pharl"   # the paper's Table 2 rows, PHARL last
+references = "random,supervised,pharl-gt"        # bounds, kept in their own block
+seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
+
+# %%
+import time
+
+import numpy as np
+import pandas as pd
+from IPython.display import Markdown, display
+
+from pharl_lib import load_config, pipeline
+from pharl_lib.evaluation import plots, tables
+from pharl_lib.evaluation.metrics import METRICS
+from pharl_lib.evaluation.paper_tables import paper_table2
+from pharl_lib.provenance import run_note
+
+t_start = time.time()
+cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
+run_note(cfg);
+method_list = [m for m in methods.split(",") if m]
+ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
+seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
+baselines = [m for m in method_list if m != "pharl"]
+
+# %% [markdown]
+# ## Train and evaluate every method, every seed
+#
+# Cached: only what is missing is trained. The cost per run, median over seeds (single-thread processes
+# when filled by the command above):
+
+# %%
+results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in method_list + ref_list}
+cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
+                      "train s": r["seconds"]["train"], "evaluate s": r["seconds"]["evaluate"]}
+                     for m, rs in results.items() for s, r in rs.items()])
+cost.groupby("method", sort=False)[["best epoch", "train s", "evaluate s"]].median().round(0)
+
+# %% [markdown]
+# ## Collapse monitor
+#
+# The mean per-dimension standard deviation of the normalised embedding at the selected checkpoint
+# (`learning/monitor.py`); an isotropic embedding has 1/√D. A value near 0 is a collapsed encoder,
+# whatever its loss says. Validation windows, mean over seeds.
+
+# %%
+def r_has_collapse(rs):
+    return all((r["train"].get("collapse") or {}).get("best") for r in rs.values())
+
+
+collapse = pd.DataFrame([{"method": m, "seed": s, "z_std (val)": r["train"]["collapse"]["best"]["val_z_std"],
+                          "ratio to 1/sqrt(D)": r["train"]["collapse"]["best"]["ratio"]}
+                         for m, rs in results.items() if r_has_collapse(rs) for s, r in rs.items()])
+collapse = collapse.groupby("method", sort=False)[["z_std (val)", "ratio to 1/sqrt(D)"]].mean().reset_index()
+tables.write_table(collapse, "04_collapse_monitor", best={},
+                   caption="Collapse monitor at the selected checkpoint (validation windows, mean over seeds).")
+collapse.round(4)
+
+# %% [markdown]
+# ## Table 2 on the evaluation world and on the in-split test set
+#
+# Mean ± sd over seeds, best checkpoint, `union` labels. Bold is the best method and underlined the
+# second, as in the paper; the reference rows below the rule are bounds, not ranked competitors.
+
+# %%
+table2 = {}
+for split, title in (("world", "evaluation world"), ("test", "in-split test set")):
+    t = tables.seed_table({m: results[m] for m in method_list}, split)
+    refs = tables.seed_table({m: results[m] for m in ref_list}, split)
+    tables.write_table(t, f"04_table2_{split}",
+                       caption=f"Table 2 on the {title} (union labels; mean ± sd over {len(seeds)} seeds).")
+    tables.write_table(refs, f"04_references_{split}", best={},
+                       caption=f"Reference rows on the {title} (union labels; mean ± sd over seeds).")
+    table2[split] = t
+    display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t) + "\n\n*references*\n\n"
+                     + tables.render_markdown(refs, best={})))
+
+# %% [markdown]
+# Against SimFall's ground-truth labels on the evaluation world: what each encoder learned about the
+# true contacts, free of the labeller's errors.
+
+# %%
+if "gt_union" in results["pharl"][seeds[0]]["best"]:
+    t = tables.seed_table({m: results[m] for m in method_list + ref_list}, "world", "gt_union")
+    tables.write_table(t, "04_table2_world_gt", midrule_before=[len(method_list)],
+                       caption="Table 2 on the evaluation world against SimFall's ground truth (mean ± sd over seeds).")
+    display(Markdown(tables.render_markdown(t)))
+
+# %% [markdown]
+# ## PHARL against each baseline: the paired difference
+#
+# Δ = PHARL − baseline (seed means), with the 95 % interval of a bootstrap over the test set's
+# trajectories, one draw shared by every run of both methods (`pipeline.paired_table`). An interval that
+# excludes 0 is a decisive difference at this scale.
+
+# %%
+paired = pipeline.paired_table(cfg, "pharl", baselines, seeds)
+tables.write_table(paired.rename(columns={"a_mean": "pharl", "b_mean": "baseline"}), "04_paired_pharl_vs_baselines",
+                   best={}, caption="PHARL - baseline, paired trajectory bootstrap (95% interval).")
+plots.plot_paired_deltas(paired, ("spearman_rho", "poa_macro", "contact_auc", "fall_auc"),
+                         name="04_paired_deltas", title="PHARL − baseline (union labels)");
+
+# %%
+key = paired[(paired.target == "union") & paired.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])]
+verdict = key.assign(decisive=np.where(key.lo > 0, "PHARL ahead", np.where(key.hi < 0, "baseline ahead", "—")))
+verdict.pivot_table(index=["split", "other"], columns="metric", values="decisive", aggfunc="first")
+
+# %% [markdown]
+# ## The paper's Table 2, beside ours
+#
+# The paper's numbers come from the four real datasets with GVHMR motion and 100 epochs at full width;
+# ours from the profile named above. They are shown for direction, not for equality: which methods lead,
+# and by how much.
+
+# %%
+ours = table2["world"].set_index("method")[list(METRICS)]
+theirs = paper_table2().set_index("method")[list(METRICS)]
+side = pd.concat({"this artifact (evaluation world)": ours, "paper (Table 2)": theirs}, axis=1)
+tables.write_table(paper_table2(), "04_paper_table2", caption="The paper's Table 2 (its published numbers).")
+side.xs("spearman_rho", axis=1, level=1).join(side.xs("poa_macro", axis=1, level=1), lsuffix=" ρ", rsuffix=" POA").round(3)
+
+# %% [markdown]
+# ## Checks
+#
+# The notebook fails here if a table came out empty or with missing values.
+
+# %%
+for split, t in table2.items():
+    assert list(t.method) == method_list, (split, list(t.method))
+    assert np.isfinite(t[["spearman_rho", "poa_macro", "kendall_tau"]].to_numpy()).all(), split
+assert set(paired.other) == set(baselines) and np.isfinite(paired.delta).all()
+print(f"notebook wall time {time.time() - t_start:.0f} s")
