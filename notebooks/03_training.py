@@ -38,14 +38,12 @@ from pharl_lib.provenance import run_note
 cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
 run_note(cfg);
 from pharl_lib.evaluation import plots, tables
-from pharl_lib.evaluation.compare import paired_difference
-from pharl_lib.evaluation.metrics import METRICS, probe_sensitivity
+from pharl_lib.evaluation.metrics import probe_sensitivity
 from pharl_lib.outcomes import CLASS_NAMES
 
 method_list = [m for m in methods.split(",") if m]
 ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
 seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
-n_boot = cfg.evaluation.bootstrap
 
 # %% [markdown]
 # ## Two test sets
@@ -131,14 +129,8 @@ plots.plot_loss_curves(pipeline.run_dir(cfg, method_list[0], seeds[0]) / "log.js
 # reference rows (a separate block: they are bounds, not competitors).
 
 # %%
-def seed_table(split, target="union"):
-    rows = [{"method": m, **{k: r["best"][target][split]["metrics"][k] for k in METRICS}}
-            for m, rs in results.items() for r in rs.values() if split in r["best"][target]]
-    return tables.aggregate_seeds(pd.DataFrame(rows))
-
-
 for split, title in (("world", "evaluation world"), ("test", "in-split test set")):
-    t = seed_table(split)
+    t = tables.seed_table(results, split)
     tables.write_table(t, f"03_comparison_{split}", midrule_before=[len(method_list)],
                        caption=f"PHARL, motion-only and the references on the {title} (union labels; mean ± sd over seeds).")
     display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t)))
@@ -149,7 +141,7 @@ for split, title in (("world", "evaluation world"), ("test", "in-split test set"
 
 # %%
 if "gt_union" in results[method_list[0]][seeds[0]]["best"]:
-    t = seed_table("world", "gt_union")
+    t = tables.seed_table(results, "world", "gt_union")
     tables.write_table(t, "03_comparison_world_gt", midrule_before=[len(method_list)],
                        caption="On the evaluation world against SimFall's ground-truth labels (mean ± sd over seeds).")
     display(Markdown(tables.render_markdown(t)))
@@ -162,18 +154,10 @@ if "gt_union" in results[method_list[0]][seeds[0]]["best"]:
 # `p_le_0` is the share of resamples in which PHARL is not ahead.
 
 # %%
-paired = []
-for split in ("world", "test"):
-    for target in ("union", "gt_union"):
-        if target not in results[method_list[0]][seeds[0]]["best"]:
-            continue
-        d = paired_difference(pipeline.run_scores(cfg, "pharl", seeds, split, target),
-                              pipeline.run_scores(cfg, "vanilla", seeds, split, target), n_boot=n_boot, seed=0)
-        paired.append(d.assign(split=split, target=target))
-paired = pd.concat(paired)[["split", "target", "metric", "a_mean", "a_sd", "b_mean", "b_sd", "delta", "lo", "hi", "p_le_0"]]
+paired = pipeline.paired_table(cfg, "pharl", ["vanilla"], seeds)
 tables.write_table(paired.rename(columns={"a_mean": "pharl", "b_mean": "vanilla"}), "03_paired_pharl_vs_vanilla", best={},
                    caption="PHARL - vanilla, paired trajectory bootstrap (95% interval).")
-paired[paired.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])].round(3)
+paired[paired.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])].drop(columns="other").round(3)
 
 # %% [markdown]
 # ## Category means along the severity axis, per seed

@@ -176,11 +176,15 @@ def test_two_ranks_equal_one_process_with_a_phase_view(tmp_path):
     assert [o["status"] for o in outs] == ["done", "done"], outs
     clips, windows = _load(tmp_path)
     one = train_run(_cfg(1), clips, windows, "simsiam", 0, tmp_path / "one", progress=False)["history"]
+    # SimSiam's stop-gradient leaves parameters with near-zero gradients, which AdamW turns into +-lr steps
+    # whatever their float noise: after 3 steps at lr 1e-3 they could differ by up to 2 * 3 * lr. Measured:
+    # losses within 6e-4 relative, weights within 7.4e-4 (the PHARL test above holds 2e-5).
     for o in outs:
         for h1, h2 in zip(one, o["history"]):
             for k in ("loss", "val_loss"):
-                assert h2[k] == pytest.approx(h1[k], rel=1e-5, abs=1e-6), k
-    assert _close(_weights(tmp_path / "one" / "final.pt"), _weights(tmp_path / "two" / "final.pt")) < 2e-5
+                assert h2[k] == pytest.approx(h1[k], rel=1e-3, abs=1e-6), k
+    assert _close(_weights(tmp_path / "one" / "final.pt"), _weights(tmp_path / "two" / "final.pt"),
+                  atol=2e-3) < 2e-3
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from pharl_lib.config import load_config
 from pharl_lib.data.windows import make_windows
 from pharl_lib.motion import save_motion
 from pharl_lib.physics.labels import window_labels
-from pharl_lib.physics.simulate import synthetic_fall
+from synthetic_fall import synthetic_fall
 
 from _pool_jobs import die_once
 
