@@ -81,3 +81,21 @@ def test_box_iou_known_values():
     assert box_iou([0, 0, 2, 2], [0, 0, 2, 2]) == pytest.approx(1.0)
     assert box_iou([0, 0, 2, 2], [1, 0, 3, 2]) == pytest.approx(2 / 6)
     assert box_iou([0, 0, 1, 1], [2, 2, 3, 3]) == 0.0
+
+
+def test_window_box_features_see_a_person_lie_down():
+    from pharl_lib.data.person_box import BOX_FEATURES, window_box_features
+
+    T, H = 40, 100.0
+    boxes = np.zeros((T, 4))
+    boxes[:20] = [40, 20, 60, 90]                    # standing: 20 wide, 70 tall
+    frac = np.linspace(0, 1, 10)
+    boxes[20:30] = np.c_[40 - 30 * frac, 20 + 55 * frac, 60 + 10 * frac, np.full(10, 90)]   # falling
+    boxes[30:] = [10, 75, 70, 90]                    # lying: 60 wide, 15 tall
+    f = window_box_features(boxes, [0, 20, 30], [20, 30, 40], H)
+    col = {n: f[:, i] for i, n in enumerate(BOX_FEATURES)}
+    assert f.shape == (3, len(BOX_FEATURES))
+    assert col["height"][0] == pytest.approx(0.7) and col["height"][2] == pytest.approx(0.15)
+    assert col["aspect"][2] > 3 > col["aspect"][0]
+    assert col["height_change"][1] < 0 and col["height_change"][0] == 0
+    assert col["max_drop"][1] == pytest.approx(55 / 9 / H)   # the top falls 55 px over 9 frame steps

@@ -138,6 +138,33 @@ def crop_resize(frame: np.ndarray, box: np.ndarray, size: tuple[int, int]) -> np
     return cv2.warpAffine(src, M, (out_w, out_h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
+BOX_FEATURES = ("height", "width", "aspect", "centre_y", "min_height", "max_aspect", "height_change",
+                "centre_y_change", "max_drop")
+
+
+def window_box_features(boxes: np.ndarray, t0, t1, frame_height: float) -> np.ndarray:
+    """The geometry of the person track in each window, (W, len(BOX_FEATURES)), lengths in frame heights.
+
+    Per window ``[t0, t1)`` of one video's per-frame boxes (T, 4): mean height, width, aspect (w/h) and
+    centre height, the smallest height, the widest aspect, the change of height and of centre from the
+    first to the last frame, and the largest frame-to-frame fall of the box top. A reference for what the
+    person crop alone gives away: a lying person has a wide, low box.
+    """
+    b = np.asarray(boxes, dtype=np.float64) / float(frame_height)           # (T, 4)
+    h = np.maximum(b[:, 3] - b[:, 1], 1e-6)
+    w = b[:, 2] - b[:, 0]
+    cy = (b[:, 1] + b[:, 3]) / 2
+    out = np.zeros((len(t0), len(BOX_FEATURES)))
+    for i, (a, e) in enumerate(zip(np.asarray(t0, int), np.asarray(t1, int))):
+        e = min(max(e, a + 1), len(b))
+        a = min(a, e - 1)
+        hh, ww, cc, top = h[a:e], w[a:e], cy[a:e], b[a:e, 1]
+        drop = np.diff(top).max() if e - a > 1 else 0.0
+        out[i] = (hh.mean(), ww.mean(), (ww / hh).mean(), cc.mean(), hh.min(), (ww / hh).max(),
+                  hh[-1] - hh[0], cc[-1] - cc[0], drop)
+    return out
+
+
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Intersection over union of boxes (..., 4) x0, y0, x1, y1 (broadcast)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
