@@ -10,7 +10,7 @@ DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-.PHONY: help env pose-env test unit nbval smoke paper levers lab sync lock pose-lock clean
+.PHONY: help env pose-env test unit nbval smoke paper runs levers lab sync lock pose-lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
@@ -54,7 +54,23 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 	    $(PY) -m papermill --no-progress-bar $$nb artifacts/smoke-notebooks/$$(basename $$nb) -p datasets $(DATASETS) || exit 1; \
 	done
 
-paper: sync  ## rebuild every table and figure: notebooks run in order, in place, in PROFILE
+# every training run the notebooks read, in two single-thread processes side by side (one per core); the
+# notebooks then find them cached. Seed-major, so the first seeds of every method finish first.
+RUN_METHODS ?= pharl,vanilla,supervised,pharl-gt,random,hnm,bt,simsiam,cd,mgc
+RUN_SEEDS ?= 0,1,2
+RUN_PARTS ?= 2
+
+runs: env  ## train and evaluate every method the notebooks compare (RUN_PARTS processes, one thread each)
+	@mkdir -p artifacts/logs
+	@echo "== training runs ($(PROFILE)): $(RUN_METHODS) x seeds $(RUN_SEEDS); progress in artifacts/logs/runs_*.log"
+	@pids=""; for k in $$(seq 0 $$(($(RUN_PARTS) - 1))); do \
+	  PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib train --profile $(PROFILE) --datasets $(DATASETS) \
+	    --method $(RUN_METHODS) --seed $(RUN_SEEDS) --part $$k/$(RUN_PARTS) --threads 1 \
+	    > artifacts/logs/runs_$$k.log 2>&1 & pids="$$pids $$!"; \
+	done; fail=0; for p in $$pids; do wait $$p || fail=1; done; \
+	cat artifacts/logs/runs_*.log | tr '\r' '\n' | grep -E "world rho|error" ; exit $$fail
+
+paper: sync runs  ## rebuild every table and figure: training runs first (make runs), then notebooks in order, in place, in PROFILE
 	@for nb in $(NOTEBOOKS); do \
 	  echo "== $$nb ($(PROFILE))"; \
 	  PHARL_PROFILE=$(PROFILE) $(PY) -m papermill $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \

@@ -136,6 +136,24 @@ for split, title in (("world", "evaluation world"), ("test", "in-split test set"
     display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t)))
 
 # %% [markdown]
+# ## What the person crop already gives away: a box-geometry reference
+#
+# The person track that places each crop has a shape: a lying person has a wide, low box, a falling one a
+# box whose top drops. Nine numbers per window (`data/person_box.window_box_features`: mean height, width,
+# aspect and centre, smallest height, widest aspect, height and centre change, largest drop of the top),
+# standardised on the train split and scored by the same protocol with no encoder at all. Where this
+# row beats the encoders, the clips carry more ordinal signal than the encoders learn to keep.
+
+# %%
+if cfg.clips.crop == "person":
+    box = pipeline.box_reference(cfg)
+    box_rows = pd.DataFrame([{"test set": sp, "target": t, **r["metrics"]}
+                             for t, by in box.items() for sp, r in by.items() if "metrics" in r])
+    tables.write_table(box_rows, "03_box_geometry_reference", best={},
+                       caption="Box-geometry reference: the person track's geometry alone, same protocol, no encoder.")
+    display(box_rows.round(3))
+
+# %% [markdown]
 # The same on the evaluation world against the generator's ground truth (`gt_union`): what the encoders
 # learned about the true contacts, free of the labeller's errors.
 
@@ -205,3 +223,16 @@ mem = pd.DataFrame([{"method": m, "same-trajectory NN (world)": r["best"]["same_
 mem = mem.groupby("method", sort=False).mean().reset_index()
 tables.write_table(mem, "03_memorisation", best={}, caption="Memorisation diagnostics (best checkpoint, mean over seeds).")
 mem.round(3)
+
+# %% [markdown]
+# ## Checks
+#
+# The notebook fails here if a table came out empty or with missing values.
+
+# %%
+for split in ("world", "test"):
+    t = tables.seed_table(results, split)
+    assert list(t.method) == all_methods, (split, list(t.method))
+    assert np.isfinite(t[["spearman_rho", "poa_macro", "kendall_tau"]].to_numpy()).all(), split
+assert len(paired) and np.isfinite(paired.delta).all()
+assert len(order) == len(all_methods) * len(seeds)

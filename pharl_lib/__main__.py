@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides.setdefault("train", {})["num_threads"] = args.threads
     try:
         args.jobs = train_jobs(args.method, args.seed, args.part)
+        args.single = len(train_jobs(args.method, args.seed)) == 1   # one run asked for: its full metrics
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -176,7 +177,7 @@ def _run(args, cfg) -> int:
                 m = pipeline.train(cfg, method, seed, progress=ctx is None or ctx.is_main)
                 if ctx is not None and not ctx.is_main:
                     continue
-                if len(args.jobs) == 1:
+                if args.single:
                     rows = {f"{t}/{sp}": m["best"][t][sp].get("metrics", m["best"][t][sp].get("error"))
                             for t in m["targets"] for sp in pipeline.EVAL_SPLITS}
                     print(json.dumps(rows, indent=1, default=str))
