@@ -103,13 +103,15 @@ if lever_csv.exists():
 # ## Train every method and reference, three seeds
 #
 # AdamW at 1e-4 for the profile's epochs; the checkpoint with the lowest validation loss is the one
-# scored (the final one is kept too). `random` is not trained.
+# scored. `random` is not trained. Training seconds are the sum of the epochs' times, so a run resumed
+# after a kill counts each epoch once; `make runs` fills this cache with two single-thread processes.
 
 # %%
 all_methods = method_list + ref_list
 results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in all_methods}
 cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
-                      "train s": round(r["seconds"]["train"]), "evaluate s": round(r["seconds"]["evaluate"])}
+                      "train s": round(sum(h.get("time_s", 0.0) for h in r["train"].get("history", []))),
+                      "evaluate s": round(r["seconds"]["evaluate"])}
                      for m, rs in results.items() for s, r in rs.items()])
 cost.groupby("method", sort=False)[["train s", "evaluate s"]].median()
 
@@ -134,6 +136,13 @@ for split, title in (("world", "evaluation world"), ("test", "in-split test set"
     tables.write_table(t, f"03_comparison_{split}", midrule_before=[len(method_list)],
                        caption=f"PHARL, motion-only and the references on the {title} (union labels; mean ± sd over seeds).")
     display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t)))
+
+# %% [markdown]
+# **Reading the tables (`cpu`, 3 seeds, as committed).** On the evaluation world no trained encoder beats
+# the untrained one: `random` has the highest ρ and POA, `supervised` comes next, and PHARL and `vanilla`
+# are level (the paired Δρ below has an interval across 0). PHARL's edge is on the contact probe and, against
+# the generator's ground truth, on ρ: there its interval excludes 0. The in-split test set (14
+# trajectories) ranks the methods differently, which is why the evaluation world exists.
 
 # %% [markdown]
 # ## What the person crop already gives away: a box-geometry reference

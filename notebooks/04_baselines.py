@@ -65,7 +65,8 @@ baselines = [m for m in method_list if m != "pharl"]
 # %%
 results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in method_list + ref_list}
 cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
-                      "train s": r["seconds"]["train"], "evaluate s": r["seconds"]["evaluate"]}
+                      "train s": sum(h.get("time_s", 0.0) for h in r["train"].get("history", [])),
+                      "evaluate s": r["seconds"]["evaluate"]}
                      for m, rs in results.items() for s, r in rs.items()])
 cost.groupby("method", sort=False)[["best epoch", "train s", "evaluate s"]].median().round(0)
 
@@ -146,11 +147,12 @@ verdict.pivot_table(index=["split", "other"], columns="metric", values="decisive
 # and by how much.
 
 # %%
-ours = table2["world"].set_index("method")[list(METRICS)]
-theirs = paper_table2().set_index("method")[list(METRICS)]
-side = pd.concat({"this artifact (evaluation world)": ours, "paper (Table 2)": theirs}, axis=1)
+ours = table2["world"].set_index("method")
+theirs = paper_table2().set_index("method")
 tables.write_table(paper_table2(), "04_paper_table2", caption="The paper's Table 2 (its published numbers).")
-side.xs("spearman_rho", axis=1, level=1).join(side.xs("poa_macro", axis=1, level=1), lsuffix=" ρ", rsuffix=" POA").round(3)
+side = pd.DataFrame({"ρ (ours, world)": ours.spearman_rho, "ρ (paper)": theirs.spearman_rho,
+                     "POA (ours, world)": ours.poa_macro, "POA (paper)": theirs.poa_macro}).reindex(method_list)
+side.round(3)
 
 # %% [markdown]
 # ## Checks
