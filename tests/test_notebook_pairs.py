@@ -19,7 +19,11 @@ def _cells(path: Path) -> list[tuple]:
 
 
 def test_every_notebook_has_a_pair_and_the_pairing_is_configured():
-    assert [p.stem for p in NOTEBOOKS] == ["01_datasets", "02_simulation_labels", "03_training"]
+    stems = [p.stem for p in NOTEBOOKS]
+    assert [s[:2] for s in stems] == [f"{i:02d}" for i in range(1, len(stems) + 1)]     # 01, 02, ... in order
+    assert stems[:4] == ["01_datasets", "02_simulation_labels", "03_training", "04_baselines"]
+    texts = sorted(p.stem for p in (ROOT / "notebooks").glob("[0-9][0-9]_*.py"))
+    assert texts == stems, "a notebook .py without its .ipynb (or the reverse): run `make sync`"
     for nb in NOTEBOOKS:
         assert load_jupytext_config(str(nb)).formats in ("ipynb,py:percent", ["ipynb,py:percent"])  # lab pairs it
         text = nb.with_suffix(".py")
