@@ -435,8 +435,9 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     them against every target in :data:`EVAL_TARGETS` on the test, val and world splits.
 
     The severity axis and the probes are fitted on the training world's train split. The checkpoints
-    are ``evaluation.checkpoints`` (default the best one). The best checkpoint gets bootstrap intervals on
-    test and world; val and the final checkpoint are point values. Embeddings and per-window scores (``scores_<ckpt>.npz``, for paired comparisons) go to
+    are ``evaluation.checkpoints`` (default the best one). The best checkpoint gets bootstrap intervals
+    on test and world; val and the final checkpoint are point values. Embeddings and per-window scores
+    (``scores_<ckpt>.npz``, for paired comparisons) go to
     ``out_dir`` (default: the run folder).
     """
     from .evaluation.metrics import MetricError, evaluate, same_trajectory_nn_rate

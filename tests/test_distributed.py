@@ -23,14 +23,7 @@ from pharl_lib.seeding import rng
 WORLD = 2
 
 
-@pytest.fixture(autouse=True)
-def _restore_torch_globals():
-    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    state = torch.get_rng_state()
-    yield
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(det)
-    torch.set_rng_state(state)
+pytestmark = pytest.mark.usefixtures("restore_torch_globals")   # tests/conftest.py
 
 
 def _cfg(epochs: int):

@@ -21,8 +21,7 @@ import pandas as pd
 
 from ..paths import read_json
 from ..seeding import rng
-from .metrics import (METRICS, ResampleMetrics, _block_distance_sums, _pcr_from_blocks, fast_metrics,
-                      percentile_ci)
+from .metrics import METRICS, ResampleMetrics, _block_distance_sums, percentile_ci
 
 
 class ComparisonError(ValueError):
@@ -87,20 +86,17 @@ def _check_same(runs: list[RunScores]) -> None:
 
 class _Scorer:
     """All seven metrics of one run, on the whole split or on a resample given as per-trajectory
-    multiplicities (:class:`~pharl_lib.evaluation.metrics.ResampleMetrics`)."""
+    multiplicities (:class:`~pharl_lib.evaluation.metrics.ResampleMetrics`; the whole split is all ones)."""
 
     def __init__(self, r: RunScores):
-        self.r = r
         blocks = _block_distance_sums(r.emb, r.y, r.traj)
-        self.S, self.count, self.bclass, self.bgroup = blocks
-        _, self.traj_of = np.unique(r.traj, return_inverse=True)
+        codes, self.traj_of = np.unique(r.traj, return_inverse=True)
+        self.bgroup = blocks[3]
+        self.n_traj = codes.size
         self.fast = ResampleMetrics(r.s, r.y, r.contact, r.fall_t, r.fall, blocks)
 
     def __call__(self, mult=None) -> dict:
-        r = self.r
-        if mult is None:
-            return fast_metrics(r.s, r.y, r.contact, r.fall_t, r.fall,
-                                lambda: _pcr_from_blocks(self.S, self.count, self.bclass))
+        mult = np.ones(self.n_traj) if mult is None else mult
         return self.fast(mult[self.traj_of], mult[self.bgroup])
 
 
