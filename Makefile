@@ -56,9 +56,11 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 
 # every training run the notebooks read, in two single-thread processes side by side (one per core); the
 # notebooks then find them cached. Seed-major, so the first seeds of every method finish first.
-RUN_METHODS ?= pharl,vanilla,supervised,pharl-gt,random,hnm,bt,simsiam,cd,mgc
+RUN_METHODS ?= pharl,vanilla,supervised,pharl-gt,random,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
 RUN_SEEDS ?= 0,1,2
 RUN_PARTS ?= 2
+# seconds per notebook cell in make paper (a cell that trains a missing run can be long)
+CELL_TIMEOUT ?= 7200
 
 runs: env  ## train and evaluate every method the notebooks compare (RUN_PARTS processes, one thread each)
 	@mkdir -p artifacts/logs
@@ -73,7 +75,8 @@ runs: env  ## train and evaluate every method the notebooks compare (RUN_PARTS p
 paper: sync runs  ## rebuild every table and figure: training runs first (make runs), then notebooks in order, in place, in PROFILE
 	@for nb in $(NOTEBOOKS); do \
 	  echo "== $$nb ($(PROFILE))"; \
-	  PHARL_PROFILE=$(PROFILE) $(PY) -m papermill $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
+	  PHARL_PROFILE=$(PROFILE) $(PY) -m papermill --log-output --execution-timeout $(CELL_TIMEOUT) \
+	    $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
 	$(PY) tools/sync_notebooks.py
 

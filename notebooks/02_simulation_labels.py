@@ -33,14 +33,9 @@ cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",")
 run_note(cfg);
 import json
 import numpy as np
-from pharl_lib.simfall.generate import simfall_root
-from pharl_lib.video import sample_frames
 from pharl_lib.evaluation import plots, tables
-from pharl_lib.motion import load_motion, mpjpe
 from pharl_lib.outcomes import CLASS_NAMES, LABEL_MODES
 from pharl_lib.physics import fidelity, labels as L
-from pharl_lib.physics.retarget import retarget
-from pharl_lib.physics.view import render_retargeted
 from pharl_lib.seeding import rng
 
 NAMES = dict(enumerate(CLASS_NAMES))
@@ -60,28 +55,9 @@ lab["domain"] = lab.traj_id.map(domain)
 # (continuation contacts hatched) with its `union` window labels; and the generator's ground truth.
 
 # %%
-falls = lab[(lab.split == "test") & lab.fall & lab.traj_id.isin(sim.traj_id)]
-pick = falls.sort_values("gt_union", ascending=False).traj_id.iloc[0] if len(falls) else lab.traj_id.iloc[0]
-row = index.set_index("traj_id").loc[pick]
-mot = load_motion(pipeline.motion_dir(cfg, index) / f"{pick}.npz")
-gt_joints = np.load(simfall_root(cfg) / "joints" / f"{pick}.npz")["joints"]
-rt = retarget(mot.joints, mot.conf, mot.fps, name=pick)
-print(f"{pick}: estimator noise MPJPE {100 * mpjpe(mot.joints, gt_joints):.1f} cm, "
-      f"IK fit error to the noisy joints {100 * rt.mean_error:.1f} cm, stature estimate {rt.stature:.2f} m")
-video, times = sample_frames(pipeline.video_path_fn(cfg)(index[index.traj_id == pick].iloc[0]), k=6)
-hum = render_retargeted(rt, json.loads(row.meta)["camera"], int(row.width), int(row.height))
-hum = hum[np.clip(np.round(times * mot.fps).astype(int), 0, len(hum) - 1)]
-pred = pipeline.paths.read_json(cdir / f"{pick}.json")["records"]
-truth = pipeline.paths.read_json(simfall_root(cfg) / "contacts" / f"{pick}.json")["records"]
-w = lab[lab.traj_id == pick]
-dur = row.n_frames / row.fps
-with plots.paper_style():
-    fig, ax = plots.plt.subplots(4, 1, figsize=(7.0, 6.4), gridspec_kw={"height_ratios": [1, 1, 1.1, 1.1]})
-plots.plot_frame_strip(video, times, ax=ax[0], title="video")
-plots.plot_frame_strip(hum, times, ax=ax[1], title="retargeted humanoid, same camera")
-plots.plot_contact_timeline(pred, w, label_col="union", duration_s=dur, ax=ax[2], title="labeller: simulated contacts, union labels")
-plots.plot_contact_timeline(truth, w, label_col="gt_union", duration_s=dur, ax=ax[3], title="ground truth")
-fig.tight_layout(); plots.save_figure(fig, "02_end_to_end");
+fig, info = plots.pipeline_figure(cfg, name="02_end_to_end")
+print(f"{info['traj_id']}: estimator noise MPJPE {info.get('noise_mpjpe_cm', float('nan')):.1f} cm, "
+      f"IK fit error to the noisy joints {info['fit_cm']:.1f} cm, stature estimate {info['stature_m']:.2f} m")
 
 # %% [markdown]
 # ## Label distribution per split

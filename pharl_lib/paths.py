@@ -43,6 +43,15 @@ def relpath(path: Path | str) -> str:
         return p.name
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()
+
+
 @contextmanager
 def atomic_path(path: Path | str):
     """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
@@ -52,6 +61,7 @@ def atomic_path(path: Path | str):
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)   # mkstemp makes 0600; give the file the mode a plain open() would
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

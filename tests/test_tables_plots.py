@@ -65,8 +65,9 @@ def test_directions_ties_and_ci_cells():
     assert r"\textbf{1.0200 [1.0100, 1.0300]}" in tex and r"\underline{1.0100 [1.0000, 1.0200]}" in tex
     assert "pcr\\_lo" not in tex and r"\begin{table}" not in tex
     agg = tables.aggregate_seeds(pd.DataFrame({"method": ["p", "p", "v"], "pcr": [1.0, 1.2, 0.9]}))
-    assert agg["pcr"].tolist() == pytest.approx([1.1, 0.9]) and agg["pcr_std"].iloc[1] == 0.0
-    assert "1.1000 ± 0.1414" in tables.render_markdown(agg)
+    assert agg["pcr"].tolist() == pytest.approx([1.1, 0.9]) and np.isnan(agg["pcr_std"].iloc[1])
+    md = tables.render_markdown(agg)
+    assert "1.1000 ± 0.1414" in md and "<u>0.9000</u> |" in md   # one seed: no spread is claimed
 
 
 def test_write_table_csv_is_canonical(artifacts, tmp_path):
@@ -188,3 +189,41 @@ def test_paper_tables_are_the_published_rows():
     for row in PAPER_ROWS:                                  # the rows typed independently above
         assert t2.loc[row[0].lower()].tolist() == pytest.approx(list(row[1:]))
     assert t3.loc["full PHARL"].tolist() == t2.loc["pharl"].tolist()
+
+
+def test_direction_check_reads_the_interval_against_the_papers_sign():
+    from pharl_lib.evaluation.paper_tables import TABLE3_METHODS, direction_check, paper_deltas, paper_table3
+
+    p = paper_deltas(paper_table3(), "variant", "full PHARL")
+    assert set(p.variant) == set(TABLE3_METHODS) - {"full PHARL"} and len(p) == 4 * len(METRICS)
+    rho = p[(p.variant == "window only") & (p.metric == "spearman_rho")].paper_delta.item()
+    assert rho == pytest.approx(0.3756 - 0.4800)          # the paper: window-only loses rho ...
+    auc = p[(p.variant == "window only") & (p.metric == "contact_auc")].paper_delta.item()
+    assert auc == pytest.approx(0.8339 - 0.8223)          # ... and gains contact AUC
+    ours = pd.DataFrame({"variant": ["window only"] * 3, "metric": ["spearman_rho", "contact_auc", "poa_macro"],
+                         "delta": [-0.05, -0.02, 0.01], "lo": [-0.08, -0.03, -0.01], "hi": [-0.01, -0.01, 0.03]})
+    v = direction_check(ours, p, "variant").set_index("metric").verdict
+    assert v.to_dict() == {"spearman_rho": "holds", "contact_auc": "reversed", "poa_macro": "undecided"}
+
+
+def test_pick_trajectory_prefers_the_most_severe_simfall_test_fall():
+    from pharl_lib.evaluation.plots import pick_trajectory
+
+    index = pd.DataFrame({"traj_id": ["r1", "s1", "s2", "s3"], "dataset": ["le2i", "simfall", "simfall", "simfall"]})
+    lab = pd.DataFrame({"traj_id": ["r1", "s1", "s2", "s2", "s3"], "split": ["test", "test", "test", "test", "train"],
+                        "fall": [True, True, True, False, True], "union": [2, 1, 0, 0, 2], "gt_union": [2, 1, 2, 0, 2]})
+    assert pick_trajectory(index, lab) == "s2"               # real r1 and train-split s3 are not picked
+    assert pick_trajectory(index, lab.assign(fall=False)) == "r1"   # no fall anywhere: the first trajectory
+
+
+def test_saved_files_get_the_mode_of_a_plain_open(tmp_path):
+    import os
+
+    from pharl_lib import paths
+
+    with paths.atomic_path(tmp_path / "t.csv") as tmp:
+        tmp.write_text("a\n")
+    with open(tmp_path / "plain.csv", "w") as fh:
+        fh.write("a\n")
+    assert (tmp_path / "t.csv").stat().st_mode & 0o777 == (tmp_path / "plain.csv").stat().st_mode & 0o777
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]

@@ -51,6 +51,13 @@ def test_methods_registry():
     assert get_method("pharl-binary").binary and get_method("pharl-binary").stratified
     v = get_method("vanilla")
     assert not (v.mask or v.physics or v.stratified or v.var)
+    # Table 3's label-source ablations: full PHARL on one other label column each
+    tcfg = _cfg().train
+    full = {k: v for k, v in get_method("pharl").describe().items() if k not in ("name", "labels")}
+    for mode in ("window", "continuation", "trajectory"):
+        spec = get_method(f"pharl-{mode}")
+        assert spec.label_column(tcfg) == mode and get_method("pharl").label_column(tcfg) == tcfg.label_mode
+        assert {k: v for k, v in spec.describe().items() if k not in ("name", "labels")} == full
     with pytest.raises(KeyError, match="registered"):
         get_method("nope")
 

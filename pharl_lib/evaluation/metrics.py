@@ -361,7 +361,7 @@ def pcr(emb, y) -> float:
 # ------------------------------------------------------------------------------------ k-NN neighbourhood
 
 def knn_consistency(emb, y, groups, k: int = 10, seed: int = 0, chunk: int = 2048) -> dict:
-    """Cross-video k-NN neighbourhood consistency (§4.6, Figure 6).
+    """Cross-video k-NN neighbourhood consistency (§4.6, paper Figure 4).
 
     Database: every class present subsampled (without replacement) to the smallest class size. Queries: all
     windows. Cosine similarity; database items from the query's own video (``groups``, e.g. ``traj_id``)

@@ -2,6 +2,7 @@
 paper's (they are its published numbers on the four real datasets, not results of this code)."""
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from .metrics import METRICS
@@ -40,3 +41,26 @@ def paper_table2() -> pd.DataFrame:
 def paper_table3() -> pd.DataFrame:
     """The paper's Table 3: the four ablations and full PHARL."""
     return _frame(_TABLE3, "variant")
+
+
+# the method each Table 3 row trains (pharl_lib/learning/train.py registers them)
+TABLE3_METHODS = {"no denoising": "pharl-trajectory", "binary grouping": "pharl-binary",
+                  "continuation only": "pharl-continuation", "window only": "pharl-window", "full PHARL": "pharl"}
+
+
+def paper_deltas(table: pd.DataFrame, key: str, reference: str) -> pd.DataFrame:
+    """The paper's row − ``reference`` row per metric, long: (``key``, metric, paper_delta)."""
+    t = table.set_index(key)
+    d = t.drop(index=reference) - t.loc[reference]
+    return d.reset_index().melt(id_vars=key, var_name="metric", value_name="paper_delta")
+
+
+def direction_check(ours: pd.DataFrame, paper: pd.DataFrame, key: str) -> pd.DataFrame:
+    """Does the paper's direction hold here? ``ours`` has (``key``, metric, delta, lo, hi) with a 95 %
+    interval, ``paper`` is :func:`paper_deltas`. ``verdict``: "holds" (our interval excludes 0 on the
+    paper's side), "reversed" (it excludes 0 on the other side), or "undecided" (it covers 0)."""
+    m = ours.merge(paper, on=[key, "metric"], how="inner")
+    sign = np.sign(m.paper_delta)
+    m["verdict"] = np.select([(sign * m.lo > 0) & (sign * m.hi > 0), (sign * m.lo < 0) & (sign * m.hi < 0)],
+                             ["holds", "reversed"], "undecided")
+    return m

@@ -85,14 +85,15 @@ def format_with_std(mean, std, digits: int = 4) -> str:
 
 
 def aggregate_seeds(df: pd.DataFrame, by: str = "method", metrics: Iterable[str] = METRICS) -> pd.DataFrame:
-    """Mean and sample standard deviation (``<metric>_std``, ddof=1; 0 for one seed) per ``by`` value.
+    """Mean and sample standard deviation (``<metric>_std``, ddof=1; NaN for one seed, shown as the mean
+    alone) per ``by`` value.
 
     Row order follows the first appearance of each ``by`` value.
     """
     metrics = [m for m in metrics if m in df.columns]
     order = list(dict.fromkeys(df[by].tolist()))
     g = df.groupby(by, sort=False)[metrics]
-    mean, std = g.mean(), g.std(ddof=1).fillna(0.0)
+    mean, std = g.mean(), g.std(ddof=1)
     out = pd.DataFrame({by: order})
     for m in metrics:
         out[m] = mean.loc[order, m].to_numpy()

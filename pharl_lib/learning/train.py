@@ -25,6 +25,8 @@ baseline with its own loss passes ``objective`` and, if it trains extra modules,
 - ``pharl``: L_motion with the Eq. (4) mask + lambda_phys L_physics (exact class, Eq. 6-7) +
   lambda_var L_var (VICReg hinge on the pre-normalisation projections); stratified sampler.
 - ``pharl-binary``: the same with Head and Trunk grouped as one class in L_physics.
+- ``pharl-window`` / ``pharl-continuation`` / ``pharl-trajectory``: full PHARL trained on one label mode
+  (window-only, continuation-only, trajectory-level "no denoising"): the paper's Table 3 ablations.
 - ``vanilla``: L_motion alone (Eq. 1: no mask), no physics, no L_var; plain sampler.
 - the other §4.3 baselines (``hnm``, ``bt``, ``simsiam``, ``cd``, ``mgc``, ``vanilla-out``) are
   registered by ``learning/baselines`` (imported at the end of this module). ``bank=False`` methods
@@ -158,6 +160,10 @@ def get_method(name: str) -> MethodSpec:
 
 register_method(MethodSpec("pharl", mask=True, physics=True, binary=False, stratified=True, var=True))
 register_method(MethodSpec("pharl-binary", mask=True, physics=True, binary=True, stratified=True, var=True))
+# Table 3 ablations (paper §4.5): full PHARL trained on one other label source each (pharl-binary above is
+# the fourth); every run is still scored against the fixed targets of pipeline.EVAL_TARGETS
+for _mode in ("window", "continuation", "trajectory"):
+    register_method(MethodSpec(f"pharl-{_mode}", mask=True, physics=True, stratified=True, var=True, labels=_mode))
 register_method(MethodSpec("vanilla"))
 # reference rows that bound the scale (docs/design.md §9): pharl-gt here, random and supervised in .references
 register_method(MethodSpec("pharl-gt", mask=True, physics=True, stratified=True, var=True, labels="gt_union",

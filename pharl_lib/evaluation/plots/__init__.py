@@ -5,26 +5,29 @@ also saves ``<name>.pdf`` and ``<name>.png`` via :func:`save_figure`. Matplotlib
 style is one small consistent rc set (:data:`STYLE`, applied by :func:`paper_style`). PDFs carry no
 creation date, so the same inputs give the same file.
 
-* :func:`plot_severity_kde`: density of projection scores per class along the severity axis (Figure 4).
-* :func:`plot_category_means`: mean projection score per class, with CIs, per method (Figure 5).
-* :func:`plot_knn_consistency`: cross-video k-NN diagonal consistency per class, per method (Figure 6).
+* :func:`plot_severity_kde`: density of projection scores per class along the severity axis (paper Figure 2).
+* :func:`plot_category_means`: mean projection score per class, with CIs, per method (paper Figure 3).
+* :func:`plot_knn_consistency`: cross-video k-NN diagonal consistency per class, per method (paper Figure 4).
 * :func:`plot_paired_deltas`: paired differences with their bootstrap intervals, per compared method.
 * :func:`plot_loss_curves`: loss terms and validation loss per epoch from a JSONL training log.
 * :func:`plot_confusion`: confusion-matrix heatmap (label fidelity).
 * :func:`plot_contact_timeline`: contact intervals per body group over time (docs/design.md §7) with a strip of
   window labels; :func:`plot_frame_strip`, :func:`plot_trajectory`: video frames above it.
+* :func:`pipeline_figure`: the paper's Figure 1 from one trajectory's stored stage outputs.
 
 Modules: :mod:`.style` (figure infrastructure), :mod:`.results` (metric figures), :mod:`.training`
-(training curves), :mod:`.timelines` (contact timelines and frame strips).
+(training curves), :mod:`.timelines` (contact timelines and frame strips), :mod:`.pipeline_figure`
+(Figure 1).
 """
 from .results import (plot_category_means, plot_confusion, plot_knn_consistency, plot_paired_deltas,
                       plot_severity_kde)
 from .style import (CLASS_COLORS, GROUP_COLORS, GROUP_ORDER, STYLE, SavedFiles, paper_style, plt,
                     save_figure)
+from .pipeline_figure import pick_trajectory, pipeline_figure
 from .timelines import plot_contact_timeline, plot_frame_strip, plot_trajectory
 from .training import loss_keys, plot_loss_curves, read_jsonl
 
-__all__ = ["CLASS_COLORS", "GROUP_COLORS", "GROUP_ORDER", "STYLE", "SavedFiles", "loss_keys", "paper_style",
+__all__ = ["CLASS_COLORS", "GROUP_COLORS", "GROUP_ORDER", "STYLE", "SavedFiles", "loss_keys", "paper_style", "pick_trajectory", "pipeline_figure",
            "plot_category_means", "plot_confusion", "plot_contact_timeline", "plot_frame_strip",
            "plot_knn_consistency", "plot_loss_curves", "plot_paired_deltas", "plot_severity_kde", "plot_trajectory", "plt",
            "read_jsonl", "save_figure"]

@@ -1,5 +1,5 @@
-"""Figures of the evaluation results: severity-axis densities (Figure 4), category means (Figure 5),
-cross-video k-NN consistency (Figure 6), paired differences with their intervals and the label-fidelity
+"""Figures of the evaluation results: severity-axis densities (paper Figure 2), category means (Figure 3),
+cross-video k-NN consistency (Figure 4), paired differences with their intervals and the label-fidelity
 confusion matrix."""
 from __future__ import annotations
 
