@@ -10,7 +10,7 @@ DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-.PHONY: help env pose-env test unit nbval smoke paper runs levers lab sync lock pose-lock clean
+.PHONY: help env pose-env test unit nbval smoke paper runs identical levers lab sync lock pose-lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
@@ -79,6 +79,15 @@ paper: sync runs  ## rebuild every table and figure: training runs first (make r
 	    $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
 	$(PY) tools/sync_notebooks.py
+
+identical: env  ## re-run every notebook into a scratch folder and compare its CSV tables with figures/ byte for byte
+	@rm -rf artifacts/identical && mkdir -p artifacts/identical/notebooks artifacts/identical/figures
+	@for nb in $(NOTEBOOKS); do \
+	  echo "== $$nb ($(PROFILE), second run)"; \
+	  PHARL_PROFILE=$(PROFILE) PHARL_FIGURES=$(CURDIR)/artifacts/identical/figures $(PY) -m papermill --no-progress-bar \
+	    $$nb artifacts/identical/notebooks/$$(basename $$nb) -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
+	done
+	$(PY) tools/compare_tables.py figures artifacts/identical/figures
 
 levers: env  ## re-run the lever study that set the cpu profile (figures/03_lever_study.*; about ten training runs)
 	$(PY) -m pharl_lib.studies.levers

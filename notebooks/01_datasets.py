@@ -82,9 +82,10 @@ for dom, rows in (sim.assign(domain=[json.loads(m)["domain"] for m in sim.meta])
     recs = pipeline.paths.read_json(simfall_root(cfg) / "contacts" / f"{pick}.json")["records"]
     fi = (row.fall_start / row.fps, row.fall_end / row.fps) if pd.notna(row.fall_start) else None
     m = json.loads(row.meta)
-    plots.plot_trajectory(frames, times, recs, gtwin[gtwin.traj_id == pick], label_col="gt_union",
-                          duration_s=row.n_frames / row.fps, fall_interval=fi, name=f"01_simfall_{dom}",
-                          title=f"{dom}-like · {m['initiation']} {m['direction']} · response {m['response']} · {o.loc[pick, 'outcome']}")
+    plots.show(plots.plot_trajectory(
+        frames, times, recs, gtwin[gtwin.traj_id == pick], label_col="gt_union", duration_s=row.n_frames / row.fps,
+        fall_interval=fi, name=f"01_simfall_{dom}",
+        title=f"{dom}-like · {m['initiation']} {m['direction']} · response {m['response']} · {o.loc[pick, 'outcome']}"))
 
 # %% [markdown]
 # ## Ground-truth outcomes over the falls
@@ -107,7 +108,7 @@ if outcomes is not None:
                 label=["head", "pelvis"], color=[plots.GROUP_COLORS["head"], plots.GROUP_COLORS["trunk"]])
         ax.axvspan(1, 5, color="0.9", zorder=0)
         ax.set_xlabel("impact (approach) speed at contact onset, m/s"); ax.set_ylabel("falls"); ax.legend()
-    plots.save_figure(fig, "01_impact_speeds")
+    plots.save_figure(fig, "01_impact_speeds"); plots.show(fig)
 
 # %% [markdown]
 # ## Daily activities: controlled ground contacts
@@ -141,7 +142,7 @@ else:
         plots.plot_frame_strip(fr[k], k / pair["fps"], ax=axes[0, col], title=f"response: {resp} → {out}")
         plots.plot_contact_timeline(recs, duration_s=len(fr) / pair["fps"], ax=axes[1, col])
     fig.suptitle(f"{sc['initiation']} {sc['direction']} fall, stature {sc['stature']:.2f} m, mass {sc['mass']:.0f} kg", fontsize=8)
-    fig.tight_layout(); plots.save_figure(fig, "01_response_pair")
+    fig.tight_layout(); plots.save_figure(fig, "01_response_pair"); plots.show(fig)
 
 # %% [markdown]
 # ## Ground-truth window class balance
@@ -167,4 +168,15 @@ for ds in [d for d in cfg.data.datasets if d != "simfall"]:
     rows = index[index.dataset == ds]
     for _, row in rows.groupby("fall").head(1).iterrows():
         frames, times = sample_frames(video_path(row), k=5)
-        plots.plot_frame_strip(frames, times, title=f"{ds} · {row.traj_id} · {'fall' if row.fall else 'no fall'}")
+        plots.show(plots.plot_frame_strip(frames, times, title=f"{ds} · {row.traj_id} · {'fall' if row.fall else 'no fall'}"))
+
+# %% [markdown]
+# ## Checks
+#
+# The notebook fails here if a table came out empty or with missing values.
+
+# %%
+assert len(t1) > 0 and t1.select_dtypes("number").notna().all().all()
+assert set(win.split) <= {"train", "val", "test"} and len(win) > 0
+if gtwin is not None:
+    assert list(bal.index[:3]) == ["train", "val", "test"] and np.isfinite(bal.to_numpy()).all()

@@ -55,7 +55,9 @@ lab["domain"] = lab.traj_id.map(domain)
 # (continuation contacts hatched) with its `union` window labels; and the generator's ground truth.
 
 # %%
-fig, info = plots.pipeline_figure(cfg, name="02_end_to_end")
+panels = pipeline.trajectory_panels(cfg)
+plots.show(plots.pipeline_figure(panels, name="02_end_to_end"))
+info = panels["info"]
 print(f"{info['traj_id']}: estimator noise MPJPE {info.get('noise_mpjpe_cm', float('nan')):.1f} cm, "
       f"IK fit error to the noisy joints {info['fit_cm']:.1f} cm, stature estimate {info['stature_m']:.2f} m")
 
@@ -89,7 +91,7 @@ display(fid_dom[["group", "n", "accuracy", "macro_f1", "kappa"]].round(3))
 
 # %%
 cm = fid[fid["mode"] == "union"][[f"cm_{t}{p}" for t in range(3) for p in range(3)]].to_numpy().reshape(3, 3)
-plots.plot_confusion(cm, name="02_confusion_union", title="union labels vs ground truth");
+plots.show(plots.plot_confusion(cm, name="02_confusion_union", title="union labels vs ground truth"))
 
 # %% [markdown]
 # ### The paper's threshold and a calibrated one
@@ -123,13 +125,14 @@ n = min(n_subset, 6) if cfg.profile == "smoke" else n_subset   # smoke: a quick 
 sub_ids = list(rng(cfg.physics.seed, "subset").choice(ids, size=min(n, len(ids)), replace=False))
 gt_sub = pipeline.simfall_ground_truth(cfg, index, sub_ids)
 wsub = lab[lab.traj_id.isin(sub_ids)]
-noise = fidelity.noise_sweep(gt_sub, wsub, cfg, levels=(0.0, 0.5, 1.0, 2.0))
+sweep_cache = pipeline.paths.stage_dir("fidelity", "contacts")   # each (trajectory, setting) simulated once
+noise = fidelity.noise_sweep(gt_sub, wsub, cfg, levels=(0.0, 0.5, 1.0, 2.0), cache=sweep_cache)
 with plots.paper_style():
     fig, ax = plots.plt.subplots(figsize=(3.4, 2.2))
     for m, g in noise[noise.group == "all"].groupby("mode"):
         ax.plot(g.noise_level, g.macro_f1, marker="o", label=m)
     ax.set_xlabel("estimator-noise level (1 = default)"); ax.set_ylabel("macro-F1 vs ground truth"); ax.legend()
-plots.save_figure(fig, "02_fidelity_vs_noise")
+plots.save_figure(fig, "02_fidelity_vs_noise"); plots.show(fig)
 noise[noise.group == "all"].pivot(index="noise_level", columns="mode", values="macro_f1").round(3)
 
 # %% [markdown]
@@ -143,7 +146,8 @@ noise[noise.group == "all"].pivot(index="noise_level", columns="mode", values="m
 grid = {"friction": [0.5, 1.0, 1.5], "solref_timeconst": [0.01, 0.02, 0.04],
         "impulse_threshold": [0.0, 5.0, 20.0, 60.0], "horizon_s": [0.25, 0.5, 1.0],
         "boundary_velocity": ["zero", "finite-difference"]}
-sens = pd.concat([fidelity.sensitivity(gt_sub, wsub, cfg, p, v, modes=["union"]) for p, v in grid.items()])
+sens = pd.concat([fidelity.sensitivity(gt_sub, wsub, cfg, p, v, modes=["union"], cache=sweep_cache)
+                  for p, v in grid.items()])
 sens = sens[sens.group == "all"]
 with plots.paper_style():
     fig, axes = plots.plt.subplots(1, len(grid), figsize=(9.0, 2.0), sharey=True)
@@ -151,7 +155,7 @@ with plots.paper_style():
         ax.plot([str(v) for v in g.value], g.macro_f1, marker="o", color="k")
         ax.set_title(p); ax.tick_params(axis="x", rotation=30)
     axes[0].set_ylabel("union macro-F1")
-fig.tight_layout(); plots.save_figure(fig, "02_sensitivity")
+fig.tight_layout(); plots.save_figure(fig, "02_sensitivity"); plots.show(fig)
 sens[["parameter", "value", "n", "accuracy", "macro_f1", "kappa"]].round(3)
 
 # %% [markdown]
@@ -212,5 +216,17 @@ if HAVE_REAL:
     recs = paths.read_json(rcdir / f"{pick}.json")["records"]
     fig = R.plot_real_fall(video_path(row, rcfg), load_pose(pdir / f"{pick}.npz"), motion, diag, recs,
                            rlab[rlab.traj_id == pick], float(table.set_index("traj_id").loc[pick, "onset_s"]))
-    plots.save_figure(fig, "02_real_end_to_end")
+    plots.save_figure(fig, "02_real_end_to_end"); plots.show(fig)
     print({k: v for k, v in diag.items() if not hasattr(v, "shape")})
+
+# %% [markdown]
+# ## Checks
+#
+# The notebook fails here if a table came out empty or with missing values.
+
+# %%
+assert list(dist.index[:3]) == ["train", "val", "test"] and np.isfinite(dist.to_numpy()).all()
+if len(simlab):
+    assert set(fid["mode"]) == set(LABEL_MODES) and np.isfinite(fid[["accuracy", "macro_f1", "kappa"]].to_numpy()).all()
+    assert sorted(noise.noise_level.unique()) == [0.0, 0.5, 1.0, 2.0] and np.isfinite(noise.macro_f1).all()
+    assert set(sens.parameter) == set(grid) and np.isfinite(sens.macro_f1).all()

@@ -122,7 +122,7 @@ cost.groupby("method", sort=False)[["train s", "evaluate s"]].median()
 # selects the checkpoint.
 
 # %%
-plots.plot_loss_curves(pipeline.run_dir(cfg, method_list[0], seeds[0]) / "log.jsonl", name="03_loss_curves");
+plots.show(plots.plot_loss_curves(pipeline.run_dir(cfg, method_list[0], seeds[0]) / "log.jsonl", name="03_loss_curves"))
 
 # %% [markdown]
 # ## The seven metrics on both test sets
@@ -200,8 +200,8 @@ for m, rs in results.items():
         mu = [cm.get(c, {}).get("mean", float("nan")) for c in CLASS_NAMES]
         rows.append({"method": m, "seed": s, **dict(zip(CLASS_NAMES, mu)), "Head > Trunk > Supported": mu[2] > mu[1] > mu[0]})
 order = pd.DataFrame(rows)
-plots.plot_category_means({m: results[m][seeds[0]]["best"]["union"]["world"]["category_means"] for m in all_methods},
-                          name="03_category_means")
+plots.show(plots.plot_category_means({m: results[m][seeds[0]]["best"]["union"]["world"]["category_means"]
+                                      for m in all_methods}, name="03_category_means"))
 order.round(3)
 
 # %% [markdown]

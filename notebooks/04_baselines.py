@@ -131,8 +131,8 @@ if "gt_union" in results["pharl"][seeds[0]]["best"]:
 paired = pipeline.paired_table(cfg, "pharl", baselines, seeds)
 tables.write_table(paired.rename(columns={"a_mean": "pharl", "b_mean": "baseline"}), "04_paired_pharl_vs_baselines",
                    best={}, caption="PHARL - baseline, paired trajectory bootstrap (95% interval).")
-plots.plot_paired_deltas(paired, ("spearman_rho", "poa_macro", "contact_auc", "fall_auc"),
-                         name="04_paired_deltas", title="PHARL − baseline (union labels)");
+plots.show(plots.plot_paired_deltas(paired, ("spearman_rho", "poa_macro", "contact_auc", "fall_auc"),
+                                    name="04_paired_deltas", title="PHARL − baseline (union labels)"))
 
 # %%
 key = paired[(paired.target == "union") & paired.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])]

@@ -107,9 +107,9 @@ paired = pd.concat([pipeline.paired_table(cfg, TABLE3_METHODS[v], ["pharl"], see
 paired = paired.drop(columns="other")[["variant"] + [c for c in paired.columns if c not in ("variant", "other")]]
 tables.write_table(paired.rename(columns={"a_mean": "variant_mean", "b_mean": "full_mean"}), "05_paired_vs_full",
                    best={}, caption="Ablation - full PHARL, paired trajectory bootstrap (95% interval).")
-plots.plot_paired_deltas(paired.rename(columns={"variant": "other"}),
-                         ("spearman_rho", "poa_macro", "contact_auc", "contact_ap"),
-                         name="05_paired_deltas", title="ablation − full PHARL (union labels)");
+plots.show(plots.plot_paired_deltas(paired.rename(columns={"variant": "other"}),
+                                    ("spearman_rho", "poa_macro", "contact_auc", "contact_ap"),
+                                    name="05_paired_deltas", title="ablation − full PHARL (union labels)"))
 
 # %% [markdown]
 # ## Does the paper's direction hold here?

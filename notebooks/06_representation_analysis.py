@@ -68,7 +68,7 @@ with plots.paper_style():
     fig, axes = plots.plt.subplots(1, len(shown), figsize=(3.0 * len(shown), 2.3), squeeze=False)
 for ax, m in zip(axes[0], shown):
     plots.plot_severity_kde(scores[m].s, scores[m].y, ax=ax, title=f"{m} (seed {s0})")
-fig.tight_layout(); plots.save_figure(fig, "06_fig2_severity_kde");
+fig.tight_layout(); plots.save_figure(fig, "06_fig2_severity_kde"); plots.show(fig)
 
 # %% [markdown]
 # ## Figure 3: category means along the axis
@@ -78,8 +78,8 @@ fig.tight_layout(); plots.save_figure(fig, "06_fig2_severity_kde");
 # Supported margin.
 
 # %%
-plots.plot_category_means({m: results[m][s0]["best"]["union"]["world"]["category_means"] for m in shown},
-                          name="06_fig3_category_means", title=f"category means, evaluation world (seed {s0})")
+plots.show(plots.plot_category_means({m: results[m][s0]["best"]["union"]["world"]["category_means"] for m in shown},
+                                     name="06_fig3_category_means", title=f"category means, evaluation world (seed {s0})"))
 rows = []
 for m in method_list:
     for s in seeds:
@@ -113,7 +113,7 @@ with plots.paper_style():
 for ax, split in zip(axes, ("world", "test")):
     plots.plot_knn_consistency({m: knn_mean(m, split) for m in method_list}, ax=ax, title=split)
 axes[1].get_legend().remove()
-fig.tight_layout(); plots.save_figure(fig, "06_fig4_knn_consistency");
+fig.tight_layout(); plots.save_figure(fig, "06_fig4_knn_consistency"); plots.show(fig)
 knn = pd.DataFrame([{"method": m, "split": split, **{f"{c}@{c}": knn_mean(m, split)["diagonal"][c] for c in CLASS_NAMES},
                      "mean diagonal": float(np.mean([results[m][s]["best"]["union"][split]["knn"]["mean_diagonal"]
                                                      for s in seeds]))}
@@ -146,7 +146,7 @@ for ax, m in zip(axes[0], pair):
         ax.set_xticks([]); ax.set_yticks([])
         ax.set_title(f"{m} (seed {s0}), illustrative")
 axes[0][0].legend(markerscale=3)
-fig.tight_layout(); plots.save_figure(fig, "06_tsne_illustrative");
+fig.tight_layout(); plots.save_figure(fig, "06_tsne_illustrative"); plots.show(fig)
 
 # %% [markdown]
 # ## Figure 1: the pipeline, from stored artifacts
@@ -157,9 +157,11 @@ fig.tight_layout(); plots.save_figure(fig, "06_tsne_illustrative");
 
 # %%
 test_scores = pipeline.run_scores(cfg, "pharl", [s0], "test", "union")[0]
-fig, info = plots.pipeline_figure(cfg, scores=dict(zip(test_scores.window_id, test_scores.s)),
-                                  score_title=f"4 · PHARL encoder (seed {s0}): each window's score on the severity axis",
-                                  name="06_fig1_pipeline")
+panels = pipeline.trajectory_panels(cfg)
+info = panels["info"]
+plots.show(plots.pipeline_figure(panels, scores=dict(zip(test_scores.window_id, test_scores.s)),
+                                 score_title=f"4 · PHARL encoder (seed {s0}): each window's score on the severity axis",
+                                 name="06_fig1_pipeline"))
 print({k: (round(v, 2) if isinstance(v, float) else v) for k, v in info.items()})
 
 # %% [markdown]

@@ -594,6 +594,56 @@ def paired_table(cfg: Config, method: str, others, seeds=None, splits=("world", 
     return pd.concat(out, ignore_index=True)[cols] if out else pd.DataFrame(columns=cols)
 
 
+# ------------------------------------------------------------------ one trajectory, every stage (Figure 1)
+
+def pick_trajectory(index: pd.DataFrame, lab: pd.DataFrame, split: str = "test") -> str:
+    """A fall of ``split`` to show: the SimFall one with the most severe true outcome (then the most
+    severe pipeline label), else any fall, else the first trajectory."""
+    sim = set(index.traj_id[index.dataset == "simfall"])
+    falls = lab[(lab.split == split) & lab.fall.astype(bool)]
+    if len(falls):
+        sort = [c for c in ("gt_union", "union") if c in falls]
+        cand = falls[falls.traj_id.isin(sim)] if falls.traj_id.isin(sim).any() else falls
+        return str(cand.sort_values(sort, ascending=False, kind="stable").traj_id.iloc[0])
+    return str(lab.traj_id.iloc[0])
+
+
+def trajectory_panels(cfg: Config, traj_id: str | None = None, k: int = 6) -> dict:
+    """One trajectory's stage outputs for the paper's Figure 1 (``evaluation.plots.pipeline_figure``):
+    ``k`` video frames and their times, the humanoid retargeted to the motion the labeller saw and
+    rendered from the video's camera at those times (None without a calibrated camera), the labeller's
+    contact records, SimFall's ground-truth records (None off SimFall), the labelled windows, and
+    ``info`` (fit error and stature; on SimFall the estimator noise, cm). Default: :func:`pick_trajectory`."""
+    from .motion import load_motion, mpjpe
+    from .physics.retarget import retarget
+    from .physics.view import render_retargeted
+    from .simfall.generate import simfall_root
+    from .video import sample_frames
+
+    index = benchmark(cfg, progress=False)
+    lab = labels(cfg, index, progress=False)
+    traj_id = traj_id or pick_trajectory(index, lab)
+    row = index.set_index("traj_id").loc[traj_id]
+    mot = load_motion(motion_dir(cfg, index) / f"{traj_id}.npz")
+    rt = retarget(mot.joints, mot.conf, mot.fps, name=traj_id)
+    info = {"traj_id": traj_id, "fit_cm": 100 * rt.mean_error, "stature_m": rt.stature}
+    video, times = sample_frames(video_path_fn(cfg)(index[index.traj_id == traj_id].iloc[0]), k=k)
+    meta = json.loads(row.meta) if isinstance(row.meta, str) and row.meta else {}
+    hum = None
+    if "camera" in meta:
+        hum = render_retargeted(rt, meta["camera"], int(row.width), int(row.height))
+        hum = hum[np.clip(np.round(times * mot.fps).astype(int), 0, len(hum) - 1)]
+    truth = None
+    if row.dataset == "simfall":
+        root = simfall_root(cfg)
+        truth = paths.read_json(root / "contacts" / f"{traj_id}.json")["records"]
+        info["noise_mpjpe_cm"] = 100 * mpjpe(mot.joints, np.load(root / "joints" / f"{traj_id}.npz")["joints"])
+    return {"traj_id": traj_id, "video": video, "times": times, "humanoid": hum,
+            "records": paths.read_json(contacts_dir(cfg, index) / f"{traj_id}.json")["records"],
+            "truth": truth, "windows": lab[lab.traj_id == traj_id], "duration_s": float(row.n_frames / row.fps),
+            "info": info}
+
+
 def box_features(cfg: Config, lab: pd.DataFrame, index: pd.DataFrame | None = None) -> np.ndarray:
     """The person track's geometry per window (:func:`pharl_lib.data.person_box.window_box_features`),
     read from the clip stage's ``boxes/``: a reference without any encoder. Needs ``clips.crop="person"``."""

@@ -211,3 +211,26 @@ def test_weak_weld_leaves_descent_to_physics(fall):
     gate = run._weak_frames(len(run.ref), 1.0 / 30.0)
     fast = np.linalg.norm(run.vel[:, :3], axis=1) >= R.WEAK_MAX_SPEED
     assert fast.any() and not gate[fast].any() and gate[~fast].all()
+
+
+def test_fidelity_cache_gives_the_same_table_without_simulating(fall, cfg, tmp_path, monkeypatch):
+    from pharl_lib.physics import fidelity as F
+    from pharl_lib.physics import simulate as S
+
+    gt = {"f": {"joints": fall["joints"], "fps": 30.0, "camera_pos": fall["camera_pos"], "records": fall["records"],
+                "fall": True}}
+    wdf = pd.DataFrame([{"window_id": i, "traj_id": "f", "t0": a, "t1": b, "start_s": a / 30, "end_s": b / 30,
+                         "fall": True, "split": "train"} for i, (a, b) in enumerate(_windows(len(fall["joints"])))])
+    plain = F.sensitivity(gt, wdf, cfg, "friction", [1.0], noise_level=0.0)
+    first = F.sensitivity(gt, wdf, cfg, "friction", [1.0], noise_level=0.0, cache=tmp_path)
+    assert len(list(tmp_path.glob("f-*.json"))) == 1
+
+    def no_sim(*a, **k):
+        raise AssertionError("simulated although cached")
+
+    monkeypatch.setattr(S, "label_trajectory_contacts", no_sim)
+    again = F.sensitivity(gt, wdf, cfg, "friction", [1.0], noise_level=0.0, cache=tmp_path)
+    pd.testing.assert_frame_equal(first, again)
+    pd.testing.assert_frame_equal(plain, first)
+    with pytest.raises(AssertionError, match="simulated"):   # another setting is another key
+        F.sensitivity(gt, wdf, cfg, "friction", [0.5], noise_level=0.0, cache=tmp_path)

@@ -207,7 +207,7 @@ def test_direction_check_reads_the_interval_against_the_papers_sign():
 
 
 def test_pick_trajectory_prefers_the_most_severe_simfall_test_fall():
-    from pharl_lib.evaluation.plots import pick_trajectory
+    from pharl_lib.pipeline import pick_trajectory
 
     index = pd.DataFrame({"traj_id": ["r1", "s1", "s2", "s3"], "dataset": ["le2i", "simfall", "simfall", "simfall"]})
     lab = pd.DataFrame({"traj_id": ["r1", "s1", "s2", "s2", "s3"], "split": ["test", "test", "test", "test", "train"],

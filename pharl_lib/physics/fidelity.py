@@ -19,12 +19,15 @@ the test motion of ``tests/synthetic_fall.py``.
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 from typing import Iterable, Mapping
 
 import numpy as np
 import pandas as pd
 
 from .. import motion as motion_mod
+from ..keys import stage_key
+from ..paths import read_json, write_json
 from ..outcomes import CLASSES
 from . import labels as L
 
@@ -90,9 +93,14 @@ def _with(cfg, section: str, **values):
 
 
 def simulate_subset(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_level: float | None = None,
-                    **physics_overrides):
+                    cache: Path | str | None = None, **physics_overrides):
     """Estimator noise -> retarget -> simulate for the trajectories of ``windows_df`` in ``gt_by_traj``.
-    Returns ``(windows, contacts_by_traj, gt_records_by_traj, fall_by_traj)``."""
+    Returns ``(windows, contacts_by_traj, gt_records_by_traj, fall_by_traj)``.
+
+    With ``cache`` (a folder), each trajectory's contacts are stored there as JSON under a key of
+    everything they depend on (SimFall, motion and physics settings, the noise level, the windows), and a
+    later call reads them instead of simulating; fresh contacts pass through the same JSON round trip, so a
+    cached sweep gives the same numbers as the first one."""
     from .simulate import label_trajectory_contacts
 
     c = _with(cfg, "physics", **physics_overrides) if physics_overrides else cfg
@@ -101,9 +109,20 @@ def simulate_subset(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_le
     contacts, gt, fall = {}, {}, {}
     for tid, tw in w.groupby("traj_id", sort=True):
         g = gt_by_traj[tid]
-        j, conf = motion_mod.add_estimator_noise(g["joints"], g["fps"], g["camera_pos"], lv, cfg.motion.seed, (tid,))
-        mot = motion_mod.validate_motion(j, conf, g["fps"], "simfall-gt+noise", name=str(tid))
-        contacts[tid] = label_trajectory_contacts(mot, list(zip(tw["t0"], tw["t1"])), c, traj_id=str(tid))
+        spans = list(zip(tw["t0"].astype(float), tw["t1"].astype(float)))
+        f = None
+        if cache is not None:
+            key = stage_key("fidelity", c.section_hash("simfall", "motion", "physics"), lv, str(tid), spans)
+            f = Path(cache) / f"{tid}-{key}.json"
+        if f is not None and f.exists():
+            contacts[tid] = read_json(f)
+        else:
+            j, conf = motion_mod.add_estimator_noise(g["joints"], g["fps"], g["camera_pos"], lv, cfg.motion.seed, (tid,))
+            mot = motion_mod.validate_motion(j, conf, g["fps"], "simfall-gt+noise", name=str(tid))
+            contacts[tid] = label_trajectory_contacts(mot, spans, c, traj_id=str(tid))
+            if f is not None:
+                write_json(f, contacts[tid])
+                contacts[tid] = read_json(f)
         gt[tid] = g["records"]
         fall[tid] = bool(g.get("fall", tw["fall"].iloc[0] if "fall" in tw else True))
     return w, contacts, gt, fall
@@ -132,12 +151,14 @@ def _label(w, contacts, gt, fall, threshold, impulse_key, fps, horizon_s):
 
 
 def relabel(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_level: float | None = None,
-            threshold=None, impulse_key: str = "impulse", **physics_overrides) -> pd.DataFrame:
+            threshold=None, impulse_key: str = "impulse", cache: Path | str | None = None,
+            **physics_overrides) -> pd.DataFrame:
     """Run the labeller on the trajectories of ``windows_df`` found in ``gt_by_traj`` and return the windows
     with pipeline labels (``union`` ... ``trajectory``, ``label_flag``) and ground-truth labels (``gt_*``,
     kept when ``windows_df`` already has them, else from the ground-truth records at threshold 0).
-    ``physics_overrides`` replace ``cfg.physics`` fields (e.g. ``friction=0.5``, ``horizon_s=0.3``)."""
-    w, contacts, gt, fall = simulate_subset(gt_by_traj, windows_df, cfg, noise_level, **physics_overrides)
+    ``physics_overrides`` replace ``cfg.physics`` fields (e.g. ``friction=0.5``, ``horizon_s=0.3``);
+    ``cache``: see :func:`simulate_subset`."""
+    w, contacts, gt, fall = simulate_subset(gt_by_traj, windows_df, cfg, noise_level, cache, **physics_overrides)
     th = (physics_overrides.get("impulse_threshold", cfg.physics.impulse_threshold)
           if threshold is None else threshold)
     hz = physics_overrides.get("horizon_s", cfg.physics.horizon_s)
@@ -146,11 +167,12 @@ def relabel(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_level: flo
 
 
 def noise_sweep(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, levels=(0.0, 0.5, 1.0, 2.0),
-                modes=L.MODES, by: str | None = None) -> pd.DataFrame:
-    """Fidelity per mode against the estimator-noise level: tidy rows with a ``noise_level`` column."""
+                modes=L.MODES, by: str | None = None, cache: Path | str | None = None) -> pd.DataFrame:
+    """Fidelity per mode against the estimator-noise level: tidy rows with a ``noise_level`` column
+    (``cache``: see :func:`simulate_subset`)."""
     rows = []
     for lv in levels:
-        lab = relabel(gt_by_traj, windows_df, cfg, noise_level=lv)
+        lab = relabel(gt_by_traj, windows_df, cfg, noise_level=lv, cache=cache)
         t = fidelity_table(lab, modes, by=by)
         t.insert(0, "noise_level", float(lv))
         rows.append(t)
@@ -158,19 +180,22 @@ def noise_sweep(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, levels=(0.0,
 
 
 def sensitivity(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, parameter: str, values,
-                modes=L.MODES, noise_level: float | None = None, by: str | None = None) -> pd.DataFrame:
+                modes=L.MODES, noise_level: float | None = None, by: str | None = None,
+                cache: Path | str | None = None) -> pd.DataFrame:
     """Fidelity with one labeller setting changed at a time: tidy rows ``parameter, value, mode, ...``.
 
-    ``impulse_threshold`` only relabels (the simulation is shared); the other parameters re-simulate."""
+    ``impulse_threshold`` only relabels (the simulation is shared); the other parameters re-simulate
+    (``cache``: see :func:`simulate_subset`)."""
     if parameter not in SENSITIVITY_PARAMETERS:
         raise ValueError(f"parameter must be one of {SENSITIVITY_PARAMETERS}, got {parameter!r}")
     rows = []
     if parameter == "impulse_threshold":
-        w, contacts, gt, fall = simulate_subset(gt_by_traj, windows_df, cfg, noise_level)
+        w, contacts, gt, fall = simulate_subset(gt_by_traj, windows_df, cfg, noise_level, cache)
         fps = {t: float(g["fps"]) for t, g in gt_by_traj.items()}
         labs = [(v, _label(w, contacts, gt, fall, v, "impulse", fps, cfg.physics.horizon_s)) for v in values]
     else:
-        labs = [(v, relabel(gt_by_traj, windows_df, cfg, noise_level=noise_level, **{parameter: v})) for v in values]
+        labs = [(v, relabel(gt_by_traj, windows_df, cfg, noise_level=noise_level, cache=cache, **{parameter: v}))
+                for v in values]
     for v, lab in labs:
         t = fidelity_table(lab, modes, by=by)
         t.insert(0, "value", v)

@@ -1,7 +1,8 @@
 """Paper-style figures, saved as PDF and PNG under ``paths.figures_dir()``: ``from pharl_lib.evaluation import plots``.
 
 Every function draws on a new figure (or on ``ax`` when given) and returns the figure; with ``name`` it
-also saves ``<name>.pdf`` and ``<name>.png`` via :func:`save_figure`. Matplotlib runs headless (Agg); the
+also saves ``<name>.pdf`` and ``<name>.png`` via :func:`save_figure`. Notebooks put a figure in their
+output with :func:`show` (display once, then close). Matplotlib runs headless (Agg); the
 style is one small consistent rc set (:data:`STYLE`, applied by :func:`paper_style`). PDFs carry no
 creation date, so the same inputs give the same file.
 
@@ -13,7 +14,8 @@ creation date, so the same inputs give the same file.
 * :func:`plot_confusion`: confusion-matrix heatmap (label fidelity).
 * :func:`plot_contact_timeline`: contact intervals per body group over time (docs/design.md §7) with a strip of
   window labels; :func:`plot_frame_strip`, :func:`plot_trajectory`: video frames above it.
-* :func:`pipeline_figure`: the paper's Figure 1 from one trajectory's stored stage outputs.
+* :func:`pipeline_figure`: the paper's Figure 1 from one trajectory's stage outputs
+  (``pipeline.trajectory_panels``).
 
 Modules: :mod:`.style` (figure infrastructure), :mod:`.results` (metric figures), :mod:`.training`
 (training curves), :mod:`.timelines` (contact timelines and frame strips), :mod:`.pipeline_figure`
@@ -22,12 +24,12 @@ Modules: :mod:`.style` (figure infrastructure), :mod:`.results` (metric figures)
 from .results import (plot_category_means, plot_confusion, plot_knn_consistency, plot_paired_deltas,
                       plot_severity_kde)
 from .style import (CLASS_COLORS, GROUP_COLORS, GROUP_ORDER, STYLE, SavedFiles, paper_style, plt,
-                    save_figure)
-from .pipeline_figure import pick_trajectory, pipeline_figure
+                    save_figure, show)
+from .pipeline_figure import pipeline_figure
 from .timelines import plot_contact_timeline, plot_frame_strip, plot_trajectory
 from .training import loss_keys, plot_loss_curves, read_jsonl
 
-__all__ = ["CLASS_COLORS", "GROUP_COLORS", "GROUP_ORDER", "STYLE", "SavedFiles", "loss_keys", "paper_style", "pick_trajectory", "pipeline_figure",
+__all__ = ["CLASS_COLORS", "GROUP_COLORS", "GROUP_ORDER", "STYLE", "SavedFiles", "loss_keys", "paper_style", "pipeline_figure",
            "plot_category_means", "plot_confusion", "plot_contact_timeline", "plot_frame_strip",
            "plot_knn_consistency", "plot_loss_curves", "plot_paired_deltas", "plot_severity_kde", "plot_trajectory", "plt",
-           "read_jsonl", "save_figure"]
+           "read_jsonl", "save_figure", "show"]

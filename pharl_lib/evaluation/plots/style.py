@@ -86,3 +86,12 @@ def finish(fig, name, close=False):
     if name:
         save_figure(fig, name, close=close)
     return fig
+
+
+def show(fig) -> None:
+    """Display ``fig`` in a notebook once, then close it (so the inline backend does not draw it again):
+    the one way notebooks put a figure in their output, wherever it sits in the cell."""
+    from IPython.display import display
+
+    display(fig)
+    plt.close(fig)
