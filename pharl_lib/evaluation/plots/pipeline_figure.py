@@ -20,20 +20,20 @@ from .timelines import plot_contact_timeline, plot_frame_strip
 
 
 def _score_panel(ax, windows: pd.DataFrame, scores: Mapping, label_col: str, duration_s: float, title: str):
-    """Each window's score as a horizontal bar over its [t0, t1], coloured by its label."""
+    """Each window's score as a horizontal bar over its [start_s, end_s], coloured by its label."""
     with paper_style():
         for w in windows.itertuples():
             s = scores.get(w.window_id)
             if s is None:
                 continue
             c = CLASS_NAMES[int(getattr(w, label_col))]
-            ax.plot([w.t0, w.t1], [s, s], color=CLASS_COLORS[c], linewidth=2.2, solid_capstyle="butt")
+            ax.plot([w.start_s, w.end_s], [s, s], color=CLASS_COLORS[c], linewidth=2.2, solid_capstyle="butt")
         ax.set_xlim(0, duration_s)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("score $s$")
         ax.set_title(title, loc="left")
         handles = [plt.Line2D([], [], color=CLASS_COLORS[c], linewidth=2.2, label=c) for c in CLASS_NAMES]
-        ax.legend(handles=handles, ncol=3, loc="upper left", fontsize="small")
+        ax.legend(handles=handles, ncol=3, loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False, fontsize="small")
 
 
 def pipeline_figure(panels: Mapping, scores: Mapping | None = None, score_title: str = "", name: str | None = None):
