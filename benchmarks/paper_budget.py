@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import argparse
 import re
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 
@@ -29,18 +27,17 @@ def run_methods() -> list[str]:
 
 
 def ledger(cfg) -> pd.DataFrame:
+    """One row per (method, seed) of `make runs`: its recorded training and evaluation seconds (NaN when
+    it has not run under ``cfg``'s evaluation settings)."""
+    eval_dirs = {(m, s): pipeline.eval_dir(cfg, m, s) for m in run_methods() for s in cfg.train.seeds}
     rows = []
     for method in run_methods():
         for seed in cfg.train.seeds:
-            rdir = pipeline.run_dir(cfg, method, seed)
-            f = next(iter(sorted((rdir / "eval").glob("*/metrics.json"))), None) if (rdir / "eval").is_dir() else None
-            if f is None:
-                rows.append({"method": method, "seed": seed, "train_s": np.nan, "evaluate_s": np.nan})
-                continue
-            m = read_json(f)
+            f = eval_dirs[method, seed] / "metrics.json"
+            m = read_json(f) if f.exists() else None
             rows.append({"method": method, "seed": seed,
-                         "train_s": sum(h.get("time_s", 0.0) for h in m["train"].get("history", [])),
-                         "evaluate_s": m["seconds"]["evaluate"]})
+                         "train_s": pipeline.train_seconds(m) if m else np.nan,
+                         "evaluate_s": m["seconds"]["evaluate"] if m else np.nan})
     return pd.DataFrame(rows)
 
 

@@ -110,7 +110,7 @@ if lever_csv.exists():
 all_methods = method_list + ref_list
 results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in all_methods}
 cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
-                      "train s": round(sum(h.get("time_s", 0.0) for h in r["train"].get("history", []))),
+                      "train s": round(pipeline.train_seconds(r)),
                       "evaluate s": round(r["seconds"]["evaluate"])}
                      for m, rs in results.items() for s, r in rs.items()])
 cost.groupby("method", sort=False)[["train s", "evaluate s"]].median()

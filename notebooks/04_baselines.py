@@ -65,7 +65,7 @@ baselines = [m for m in method_list if m != "pharl"]
 # %%
 results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in method_list + ref_list}
 cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
-                      "train s": sum(h.get("time_s", 0.0) for h in r["train"].get("history", [])),
+                      "train s": pipeline.train_seconds(r),
                       "evaluate s": r["seconds"]["evaluate"]}
                      for m, rs in results.items() for s, r in rs.items()])
 cost.groupby("method", sort=False)[["best epoch", "train s", "evaluate s"]].median().round(0)

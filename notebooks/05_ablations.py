@@ -39,6 +39,7 @@ from IPython.display import Markdown, display
 from pharl_lib import load_config, pipeline
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.evaluation.paper_tables import TABLE3_METHODS, direction_check, paper_deltas, paper_table3
+from pharl_lib.learning.train import get_method
 from pharl_lib.provenance import run_note
 
 t_start = time.time()
@@ -58,13 +59,11 @@ ablations = [v for v in variants if v != "full PHARL"]
 results = {v: {s: pipeline.train(cfg, TABLE3_METHODS[v], s, progress=False) for s in seeds} for v in variants}
 lab = pipeline.labels(cfg, progress=False)
 train_split = lab[lab.split == "train"]
-label_cols = {"no denoising": "trajectory", "binary grouping": "union", "continuation only": "continuation",
-              "window only": "window", "full PHARL": "union"}
+label_cols = {v: get_method(m).label_column(cfg.train) for v, m in TABLE3_METHODS.items()}
 sources = pd.DataFrame([{"variant": v, "trains on": c,
                          "agrees with union": float((train_split[c] == train_split.union).mean()),
                          "contact windows": float((train_split[c] > 0).mean()),
-                         "train s (median)": float(np.median([sum(h.get("time_s", 0.0) for h in r["train"]["history"])
-                                                              for r in results[v].values()]))}
+                         "train s (median)": float(np.median([pipeline.train_seconds(r) for r in results[v].values()]))}
                         for v, c in label_cols.items()])
 sources.round(3)
 

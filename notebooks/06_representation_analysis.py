@@ -108,13 +108,16 @@ def knn_mean(m, split):
     return {"k": ks[0]["k"], "diagonal": {c: float(np.mean(v)) if v else float("nan") for c, v in diag.items()}}
 
 
+knn_seed_mean = {(m, split): knn_mean(m, split) for m in method_list for split in ("world", "test")}
+
+
 with plots.paper_style():
     fig, axes = plots.plt.subplots(1, 2, figsize=(7.6, 2.6), sharey=True)
 for ax, split in zip(axes, ("world", "test")):
-    plots.plot_knn_consistency({m: knn_mean(m, split) for m in method_list}, ax=ax, title=split)
+    plots.plot_knn_consistency({m: knn_seed_mean[m, split] for m in method_list}, ax=ax, title=split)
 axes[1].get_legend().remove()
 fig.tight_layout(); plots.save_figure(fig, "06_fig4_knn_consistency"); plots.show(fig)
-knn = pd.DataFrame([{"method": m, "split": split, **{f"{c}@{c}": knn_mean(m, split)["diagonal"][c] for c in CLASS_NAMES},
+knn = pd.DataFrame([{"method": m, "split": split, **{f"{c}@{c}": knn_seed_mean[m, split]["diagonal"][c] for c in CLASS_NAMES},
                      "mean diagonal": float(np.mean([results[m][s]["best"]["union"][split]["knn"]["mean_diagonal"]
                                                      for s in seeds]))}
                     for split in ("world", "test") for m in method_list])

@@ -510,6 +510,12 @@ def is_evaluated(cfg: Config, method: str, seed: int) -> bool:
     return (edir / "metrics.json").exists() or _adopt_root_evaluation(edir.parent.parent, edir, edir.name)
 
 
+def train_seconds(metrics: dict) -> float:
+    """A run's training seconds from its ``metrics.json``: the sum of its epochs' times, so a run resumed
+    after a kill counts each epoch once."""
+    return float(sum(h.get("time_s", 0.0) for h in metrics["train"].get("history", [])))
+
+
 def eval_dir(cfg: Config, method: str, seed: int) -> Path:
     """The folder of a run's evaluation under ``cfg``'s evaluation settings and world."""
     return run_dir(cfg, method, seed) / "eval" / eval_key(cfg, labels(cfg, progress=False))
@@ -623,11 +629,11 @@ def trajectory_panels(cfg: Config, traj_id: str | None = None, k: int = 6) -> di
     index = benchmark(cfg, progress=False)
     lab = labels(cfg, index, progress=False)
     traj_id = traj_id or pick_trajectory(index, lab)
-    row = index.set_index("traj_id").loc[traj_id]
+    row = index[index.traj_id == traj_id].iloc[0]
     mot = load_motion(motion_dir(cfg, index) / f"{traj_id}.npz")
     rt = retarget(mot.joints, mot.conf, mot.fps, name=traj_id)
     info = {"traj_id": traj_id, "fit_cm": 100 * rt.mean_error, "stature_m": rt.stature}
-    video, times = sample_frames(video_path_fn(cfg)(index[index.traj_id == traj_id].iloc[0]), k=k)
+    video, times = sample_frames(video_path_fn(cfg)(row), k=k)
     meta = json.loads(row.meta) if isinstance(row.meta, str) and row.meta else {}
     hum = None
     if "camera" in meta:

@@ -23,4 +23,5 @@ def test_compare_tables_names_each_differing_or_missing_table(tmp_path, capsys):
     assert ct.compare(ref, rerun) == {"a.csv": "identical", "b.csv": "differs", "c.csv": "missing"}
     assert ct.main([str(ref), str(rerun)]) == 1
     assert "1 of 3 CSV tables byte-identical" in capsys.readouterr().out
-    assert ct.main([str(ref), str(tmp_path / "empty")]) == 1 if (tmp_path / "empty").mkdir() is None else False
+    (tmp_path / "empty").mkdir()
+    assert ct.main([str(ref), str(tmp_path / "empty")]) == 1           # nothing compared is not a pass
