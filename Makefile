@@ -64,7 +64,9 @@ CELL_TIMEOUT ?= 7200
 
 runs: env  ## train and evaluate every method the notebooks compare (RUN_PARTS processes, one thread each)
 	@mkdir -p artifacts/logs
-	@echo "== training runs ($(PROFILE)): $(RUN_METHODS) x seeds $(RUN_SEEDS); progress in artifacts/logs/runs_*.log"
+	@echo "== data stages ($(PROFILE)): SimFall, motion, labels, clips, evaluation world ($$(date +%T))"
+	PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib data --profile $(PROFILE) --datasets $(DATASETS)
+	@echo "== training runs ($(PROFILE)): $(RUN_METHODS) x seeds $(RUN_SEEDS); progress in artifacts/logs/runs_*.log ($$(date +%T))"
 	@pids=""; for k in $$(seq 0 $$(($(RUN_PARTS) - 1))); do \
 	  PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib train --profile $(PROFILE) --datasets $(DATASETS) \
 	    --method $(RUN_METHODS) --seed $(RUN_SEEDS) --part $$k/$(RUN_PARTS) --threads 1 \
@@ -74,11 +76,12 @@ runs: env  ## train and evaluate every method the notebooks compare (RUN_PARTS p
 
 paper: sync runs  ## rebuild every table and figure: training runs first (make runs), then notebooks in order, in place, in PROFILE
 	@for nb in $(NOTEBOOKS); do \
-	  echo "== $$nb ($(PROFILE))"; \
+	  echo "== $$nb ($(PROFILE), $$(date +%T))"; \
 	  PHARL_PROFILE=$(PROFILE) $(PY) -m papermill --log-output --execution-timeout $(CELL_TIMEOUT) \
 	    $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
 	$(PY) tools/sync_notebooks.py
+	@echo "== make paper done ($$(date +%T))"
 
 identical: env  ## re-run every notebook into a scratch folder and compare its CSV tables with figures/ byte for byte
 	@rm -rf artifacts/identical && mkdir -p artifacts/identical/notebooks artifacts/identical/figures

@@ -85,12 +85,16 @@ if cfg.clips.crop == "person" and "simfall" in cfg.data.datasets:
 # %% [markdown]
 # ## What makes the representation carry physics: the lever study
 #
-# One lever at a time against the landed `cpu` setting, PHARL (and `vanilla` for the input lever), seed 0,
-# scored on a **selection world** (SimFall seed 2000) that is neither the training world nor the
-# evaluation world, so the choice below cannot flatter the reported numbers. `same_traj_nn` is the share of
-# windows whose nearest neighbour lies in their own trajectory (lower: less memorisation);
-# `var_hinge_last` the variance term's value in the last epoch. The study is expensive (ten runs), so
-# `make paper` shows the committed table; `make levers` re-runs it (`pharl_lib/studies/levers.py`).
+# One lever at a time against the study's starting point (64×48 clips, 8 frames per window, 10 epochs,
+# width 1/4), PHARL (and `vanilla` where a lever changes what both see), seed 0, scored on a **selection
+# world** (SimFall seed 2000) that is neither the training world nor the evaluation world, so the choice
+# cannot flatter the reported numbers. `same_traj_nn` is the share of windows whose nearest neighbour lies
+# in their own trajectory (lower: less memorisation); `var_hinge_last` the variance term's value in the
+# last epoch. The *cost* levers ask what the 90-minute `make paper` can afford for its 42 runs: a person
+# crop with 4 frames per window and 5 epochs kept PHARL's ρ within seed noise of the chosen variance-term
+# row (0.143 here, 0.178 for seed 1, against 0.152) in 120 s of training instead of 1021 s, where halving
+# the width instead lost it (0.123, then −0.011 for seed 1). That is the `cpu` profile now. The study is expensive, so `make paper` shows the
+# committed table; `make levers` re-runs it (`pharl_lib/studies/levers.py`, `--seed 1` for the second seed).
 
 # %%
 lever_csv = paths.figures_dir() / "03_lever_study.csv"

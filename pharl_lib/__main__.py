@@ -1,6 +1,8 @@
 """Command line: ``python -m pharl_lib STAGE --profile P`` (docs/design.md §4).
 
-Stages: benchmark, windows, pose, motion, contacts, labels, clips, train. A stage builds the stages it needs.
+Stages: benchmark, windows, pose, motion, contacts, labels, clips, data, train. A stage builds the stages it
+needs; ``data`` builds every one a run reads (the training benchmark's labels and clips, and the evaluation
+world), so that parallel ``train --part`` processes find them built.
 ``python -m pharl_lib embed VIDEO... --run RUN_DIR [--out DIR]`` runs a trained encoder on video files
 (:mod:`pharl_lib.embed`).
 Any config field can be overridden with ``--set section.field=value`` (repeatable), e.g.
@@ -23,7 +25,7 @@ from .executors import ExecutorError, check_executor
 from .learning.device import DeviceUnavailable, resolve_device
 from .learning.distributed import init_from_env, rank_device_spec
 
-STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "train")
+STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "data", "train")
 
 
 def embed_main(argv: list[str]) -> int:
@@ -162,6 +164,12 @@ def _run(args, cfg) -> int:
     elif args.stage == "clips":
         arr = pipeline.clips(cfg)
         print(f"clips {arr.shape} {arr.dtype}")
+    elif args.stage == "data":   # every data stage a run reads, built once before parallel training
+        index = pipeline.benchmark(cfg)
+        arr = pipeline.clips(cfg, index, pipeline.labels(cfg, index))
+        _, wlab, warr = pipeline.world(cfg)
+        print(f"training benchmark: {len(index)} trajectories, clips {arr.shape}; "
+              f"evaluation world: {wlab.traj_id.nunique()} trajectories, clips {warr.shape}")
     elif args.stage == "train":
         if args.threads:   # embedding and probes of cached runs too, not only training
             torch.set_num_threads(args.threads)

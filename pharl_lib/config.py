@@ -75,7 +75,7 @@ class WindowConfig:
 
     length_s: float = 1.0
     stride_s: float = 0.5
-    fps: float = 8.0            # frames per second sampled into each clip
+    fps: float = 4.0            # frames per second sampled into each clip (cpu: 4, set by the lever study)
 
 
 @dataclass
@@ -122,7 +122,7 @@ class TrainConfig:
 
     width_mult: float = 0.25     # ResNet-18 channel multiplier (1.0 = standard ResNet-18)
     embed_dim: int = 128
-    epochs: int = 10
+    epochs: int = 5              # cpu: 5 (the lever study's cost levers; docs/design.md §9)
     batch_size: int = 32
     lr: float = 1e-4
     weight_decay: float = 1e-4
@@ -130,7 +130,7 @@ class TrainConfig:
     tau_p: float = 0.2           # physics-branch temperature
     lambda_phys: float = 1.0
     lambda_var: float = 1.0
-    warmup_epochs: int = 2       # lambda_phys ramps up linearly over these epochs
+    warmup_epochs: int = 1       # lambda_phys ramps up linearly over these epochs
     bank_size: int = 1024
     label_mode: str = "union"
     var_on: str = "z"            # where L_var acts: "z" sqrt(D) * z (the lever study), "p" pre-normalisation projections

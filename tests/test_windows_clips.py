@@ -22,7 +22,7 @@ def _row(traj, n, fps, duration=None, fall=False):
 
 
 def test_window_counts_and_bounds():
-    cfg = load_config("cpu")                          # length 1 s, stride 0.5 s, 8 fps
+    cfg = load_config("cpu", {"windows": {"fps": 8.0}})   # length 1 s, stride 0.5 s, 8 fps
     idx = pd.DataFrame([_row("a", 100, 25.0, fall=True), _row("b", 15, 25.0), _row("c", 91, 30.0, duration=3.0333)])
     w = make_windows(idx, cfg.windows)
     assert list(w.columns[:len(WINDOW_COLUMNS)]) == WINDOW_COLUMNS
@@ -45,7 +45,7 @@ def _vfr_timestamps():
 
 
 def test_vfr_frame_indices_nearest_by_timestamp():
-    cfg = load_config("cpu")
+    cfg = load_config("cpu", {"windows": {"fps": 8.0}})
     ts = _vfr_timestamps()
     idx = pd.DataFrame([_row("v", len(ts), 24.0)])
     w = make_windows(idx, cfg.windows, timestamps={"v": ts})

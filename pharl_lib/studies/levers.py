@@ -33,33 +33,47 @@ def _deep_merge(a: dict, b: dict) -> dict:
     return out
 
 
-CROP = {"clips": {"crop": "person"}}
+# The study's starting point, pinned so that its runs keep their keys when the `cpu` profile moves on
+# (the profile was set from this study: docs/design.md §9). The study is cumulative: the levers after the
+# variance term build on the person crop and the variance term it chose.
+STUDY_BASE = {"windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
+              "train": {"width_mult": 0.25, "epochs": 10, "warmup_epochs": 2, "var_on": "p"}}
+CROP = {"clips": {"crop": "person"}, "train": {"var_on": "p"}}
+CHOSEN = _deep_merge(CROP, {"train": {"var_on": "z"}})      # person crop, L_var on sqrt(D) z
+FPS4 = _deep_merge(CHOSEN, {"windows": {"fps": 4.0}})
 
-# (variant, lever, overrides on the `cpu` profile of the landed artifact, methods)
+# (variant, lever, overrides on the study's starting point, methods)
 LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
     ("full frame 64x48", "input", {"clips": {"crop": "full"}}, ("pharl", "vanilla")),
     ("person crop 64x48", "input", CROP, ("pharl", "vanilla")),
-    ("person crop, L_var on sqrt(D) z", "variance term", _deep_merge(CROP, {"train": {"var_on": "z"}}), ("pharl",)),
-    ("person crop 96x72", "clip resolution", _deep_merge(CROP, {"clips": {"width": 96, "height": 72}}), ("pharl",)),
-    ("person crop, 4 frames per window", "frames per window", _deep_merge(CROP, {"windows": {"fps": 4.0}}),
+    ("person crop, L_var on sqrt(D) z", "variance term", CHOSEN, ("pharl",)),
+    ("person crop 96x72", "clip resolution", _deep_merge(CHOSEN, {"clips": {"width": 96, "height": 72}}),
      ("pharl",)),
-    ("person crop, 20 epochs", "epochs", _deep_merge(CROP, {"train": {"epochs": 20, "warmup_epochs": 4}}),
+    ("person crop, 4 frames per window", "frames per window", FPS4, ("pharl",)),
+    ("person crop, 20 epochs", "epochs", _deep_merge(CHOSEN, {"train": {"epochs": 20, "warmup_epochs": 4}}),
      ("pharl",)),
     ("person crop, 2x training trajectories", "training trajectories",
-     _deep_merge(CROP, {"simfall": {"counts": {"caucafall": [26, 26], "gmdcsa24": [40, 40], "le2i": [64, 32],
-                                               "urfd": [32, 20]}}}), ("pharl",)),
+     _deep_merge(CHOSEN, {"simfall": {"counts": {"caucafall": [26, 26], "gmdcsa24": [40, 40], "le2i": [64, 32],
+                                                 "urfd": [32, 20]}}}), ("pharl",)),
     ("person crop, strong colour/crop augmentation", "appearance variety",
-     _deep_merge(CROP, {"train": {"augment": "strong"}}), ("pharl",)),
+     _deep_merge(CHOSEN, {"train": {"augment": "strong"}}), ("pharl",)),
+    # the cost levers: what the 90-minute `make paper` can afford (42 runs on two cores)
+    ("person crop, 4 frames, width 1/8", "cost", _deep_merge(FPS4, {"train": {"width_mult": 0.125}}),
+     ("pharl", "vanilla")),
+    ("person crop, 4 frames, 5 epochs", "cost", _deep_merge(FPS4, {"train": {"epochs": 5, "warmup_epochs": 1}}),
+     ("pharl", "vanilla")),
 ]
 
 
 def variant_config(overrides: dict, threads: int | None = None):
-    """The `cpu` profile with ``overrides``, scored on the selection world (same size as the training world).
-    ``threads`` sets torch's thread count (not part of any key)."""
+    """The study's starting point (:data:`STUDY_BASE` on the `cpu` profile) with ``overrides``, scored on the
+    selection world (same size as the training world). ``threads`` sets torch's thread count (not part of
+    any key)."""
     base = load_config("cpu")
-    world = {"world": {"seed": SELECTION_WORLD_SEED, "counts": copy.deepcopy(base.simfall.counts)}}
+    world = _deep_merge(STUDY_BASE, {"world": {"seed": SELECTION_WORLD_SEED,
+                                               "counts": copy.deepcopy(base.simfall.counts)}})
     if threads:
-        world["train"] = {"num_threads": int(threads)}
+        world = _deep_merge(world, {"train": {"num_threads": int(threads)}})
     return load_config("cpu", _deep_merge(world, overrides))
 
 
@@ -78,20 +92,21 @@ def _row(variant: str, lever: str, method: str, m: dict) -> dict:
         "same_traj_nn": best["same_trajectory_nn"]["world"],
         "mean_S": means[0], "mean_T": means[1], "mean_H": means[2],
         "ordered": bool(means[0] < means[1] < means[2]),
-        "train_s": m["seconds"]["train"] if isinstance(m.get("seconds"), dict) else float("nan"),
+        "train_s": pipeline.train_seconds(m),     # the epochs' seconds: right for a re-evaluated run too
         "windows_per_s": (sum(h["windows_per_s"] for h in hist) / len(hist)) if hist else float("nan"),
         "var_hinge_last": hist[-1].get("var", float("nan")) if hist else float("nan"),
     }
 
 
 def run_levers(progress: bool = False, only: str | None = None, part: tuple[int, int] = (0, 1),
-               threads: int | None = None, collect: bool = False) -> pd.DataFrame:
+               threads: int | None = None, collect: bool = False, seed: int = 0) -> pd.DataFrame:
     """Train and score every variant (cached); one row per (variant, method).
 
     ``part = (k, n)`` runs only every n-th (variant, method) job starting at k, so n processes with one
     torch thread each can share the machine (on 2 cores that is faster than one 2-thread process when
     anything else runs: OpenMP barriers stall whenever one thread is preempted). ``collect`` trains
-    nothing: variants without a finished run get a row marked ``not run``.
+    nothing: variants without a finished run get a row marked ``not run``. ``seed`` other than 0 re-runs
+    variants with another training seed, to see how far one seed's row can be trusted.
     """
     rows = []
     jobs = [(v, lv, ov, m) for v, lv, ov, ms in LEVERS for m in ms if not only or only in v]
@@ -99,12 +114,12 @@ def run_levers(progress: bool = False, only: str | None = None, part: tuple[int,
         if j % part[1] != part[0]:
             continue
         cfg = variant_config(overrides, threads)
-        if collect and not pipeline.is_evaluated(cfg, method, 0):
-            status = "trained" if (pipeline.run_dir(cfg, method, 0) / "result.json").exists() else "not run"
+        if collect and not pipeline.is_evaluated(cfg, method, seed):
+            status = "trained" if (pipeline.run_dir(cfg, method, seed) / "result.json").exists() else "not run"
             rows.append({"lever": lever, "variant": variant, "method": method, "status": status})
             continue
         t0 = time.time()
-        m = pipeline.train(cfg, method, 0, progress=progress)
+        m = pipeline.train(cfg, method, seed, progress=progress)
         rows.append({**_row(variant, lever, method, m), "status": "done"})
         print(f"{variant:45s} {method:8s} rho {rows[-1]['spearman_rho']:+.3f} POA {rows[-1]['poa_macro']:.3f} "
               f"nn {rows[-1]['same_traj_nn']:.2f} ({time.time() - t0:.0f} s)", flush=True)
@@ -120,10 +135,11 @@ def main(argv=None) -> int:
     ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
     ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished variants")
+    ap.add_argument("--seed", type=int, default=0, help="training seed (the committed table is seed 0)")
     args = ap.parse_args(argv)
     k, n = (int(x) for x in args.part.split("/"))
-    df = run_levers(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
-    if not args.no_table and args.only is None and n == 1:
+    df = run_levers(only=args.only, part=(k, n), threads=args.threads, collect=args.collect, seed=args.seed)
+    if not args.no_table and args.only is None and n == 1 and args.seed == 0:
         write_table(df, "03_lever_study", best={"spearman_rho": "max", "poa_macro": "max", "rho_gt": "max", "same_traj_nn": "min"}, digits=3,
                     groups=None)
     print(df.round(3).to_string(index=False))
