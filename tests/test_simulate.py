@@ -234,3 +234,25 @@ def test_fidelity_cache_gives_the_same_table_without_simulating(fall, cfg, tmp_p
     pd.testing.assert_frame_equal(plain, first)
     with pytest.raises(AssertionError, match="simulated"):   # another setting is another key
         F.sensitivity(gt, wdf, cfg, "friction", [0.5], noise_level=0.0, cache=tmp_path)
+
+
+def test_fidelity_subset_in_two_processes_equals_one(fall, cfg):
+    """The sweep's trajectories simulated in two spawned processes give the contacts of one process."""
+    from pharl_lib.physics import fidelity as F
+
+    rows, gt = [], {}
+    for tid in ("a", "b"):
+        gt[tid] = {"joints": fall["joints"], "fps": 30.0, "camera_pos": fall["camera_pos"],
+                   "records": fall["records"], "fall": True}
+        rows += [{"window_id": f"{tid}{i}", "traj_id": tid, "t0": a, "t1": b, "start_s": a / 30, "end_s": b / 30,
+                  "fall": True, "split": "train"} for i, (a, b) in enumerate(_windows(len(fall["joints"])))]
+    wdf = pd.DataFrame(rows)
+    serial = F.simulate_subset(gt, wdf, cfg, noise_level=0.5, workers=1)[1]
+    parallel = F.simulate_subset(gt, wdf, cfg, noise_level=0.5, workers=2)[1]
+    assert list(parallel) == ["a", "b"]
+
+    def timeless(c):   # the simulation's wall and CPU seconds differ from run to run
+        return {**c, "meta": {k: v for k, v in c["meta"].items() if k not in ("sim_wall_s", "cpu_s")}}
+
+    assert all(timeless(serial[t]) == timeless(parallel[t]) for t in serial)
+    assert serial["a"]["records"] != serial["b"]["records"]     # each trajectory draws its own noise

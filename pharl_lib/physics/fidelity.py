@@ -92,40 +92,55 @@ def _with(cfg, section: str, **values):
     return c
 
 
+def _subset_job(job):
+    """One trajectory of :func:`simulate_subset`: estimator noise -> retarget -> simulate (a worker's job)."""
+    from .simulate import label_trajectory_contacts
+
+    tid, joints, fps, camera_pos, level, motion_seed, spans, cfg = job
+    j, conf = motion_mod.add_estimator_noise(joints, fps, camera_pos, level, motion_seed, (tid,))
+    mot = motion_mod.validate_motion(j, conf, fps, "simfall-gt+noise", name=str(tid))
+    return label_trajectory_contacts(mot, spans, cfg, traj_id=str(tid))
+
+
 def simulate_subset(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_level: float | None = None,
                     cache: Path | str | None = None, **physics_overrides):
     """Estimator noise -> retarget -> simulate for the trajectories of ``windows_df`` in ``gt_by_traj``.
     Returns ``(windows, contacts_by_traj, gt_records_by_traj, fall_by_traj)``.
 
-    With ``cache`` (a folder), each trajectory's contacts are stored there as JSON under a key of
-    everything they depend on (SimFall, motion and physics settings, the noise level, the windows), and a
-    later call reads them instead of simulating; fresh contacts pass through the same JSON round trip, so a
-    cached sweep gives the same numbers as the first one."""
-    from .simulate import label_trajectory_contacts
+    Trajectories are simulated in ``physics.workers`` processes (or on ``physics.executor``), one thread
+    each, as the contacts stage does. With ``cache`` (a folder), each trajectory's contacts are stored
+    there as JSON under a key of everything they depend on (SimFall, motion and physics settings, the
+    noise level, the windows), and a later call reads them instead of simulating; fresh contacts pass
+    through the same JSON round trip, so a cached sweep gives the same numbers as the first one."""
+    from ..executors import run_jobs
 
     c = _with(cfg, "physics", **physics_overrides) if physics_overrides else cfg
     lv = cfg.motion.noise_level if noise_level is None else float(noise_level)
     w = windows_df[windows_df["traj_id"].isin(list(gt_by_traj))].copy()
-    contacts, gt, fall = {}, {}, {}
+    job_cfg = _with(c, "physics", workers=1)
+    contacts, gt, fall, jobs, files = {}, {}, {}, [], {}
     for tid, tw in w.groupby("traj_id", sort=True):
         g = gt_by_traj[tid]
         spans = list(zip(tw["t0"].astype(float), tw["t1"].astype(float)))
-        f = None
         if cache is not None:
             key = stage_key("fidelity", c.section_hash("simfall", "motion", "physics"), lv, str(tid), spans)
-            f = Path(cache) / f"{tid}-{key}.json"
-        if f is not None and f.exists():
-            contacts[tid] = read_json(f)
+            files[tid] = Path(cache) / f"{tid}-{key}.json"
+        if tid in files and files[tid].exists():
+            contacts[tid] = read_json(files[tid])
         else:
-            j, conf = motion_mod.add_estimator_noise(g["joints"], g["fps"], g["camera_pos"], lv, cfg.motion.seed, (tid,))
-            mot = motion_mod.validate_motion(j, conf, g["fps"], "simfall-gt+noise", name=str(tid))
-            contacts[tid] = label_trajectory_contacts(mot, spans, c, traj_id=str(tid))
-            if f is not None:
-                write_json(f, contacts[tid])
-                contacts[tid] = read_json(f)
+            jobs.append((tid, g["joints"], g["fps"], g["camera_pos"], lv, cfg.motion.seed, spans, job_cfg))
         gt[tid] = g["records"]
         fall[tid] = bool(g.get("fall", tw["fall"].iloc[0] if "fall" in tw else True))
-    return w, contacts, gt, fall
+    for i, res, exc in run_jobs(_subset_job, jobs, c.physics.executor, c.physics.workers):
+        tid = jobs[i][0]
+        if exc is not None:
+            exc.add_note(f"while simulating trajectory {tid} of the subset")
+            raise exc
+        if tid in files:
+            write_json(files[tid], res)
+            res = read_json(files[tid])
+        contacts[tid] = res
+    return w, {t: contacts[t] for t in sorted(contacts)}, gt, fall
 
 
 def gt_contacts(gt_records: Mapping, windows_df: pd.DataFrame, fps_by_traj: Mapping, horizon_s: float) -> dict:
