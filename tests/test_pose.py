@@ -219,3 +219,19 @@ def test_validation_errors_ignore_heading_and_origin():
     e = pose_errors(m.joints, gt_turned, 30.0)
     assert e["mpjpe_root_m"] < 0.02 and e["mpjpe_world_m"] < 0.05 and e["root_height_err_m"] < 0.05
     assert abs(e["impact_speed_pelvis_err"]) < 0.1 and e["impact_speed_pelvis_gt"] > 1.0
+
+
+def test_pose_worker_failure_says_why_and_drops_the_kernel_backend(tmp_path, monkeypatch):
+    """A failing pose environment's last stderr lines reach the error; a Jupyter kernel's MPLBACKEND (an
+    inline backend the pose environment lacks) is not passed on to it."""
+    from pharl_lib.pose import worker
+    from pharl_lib.pose.blazepose import PoseUnavailable
+
+    fake = tmp_path / "python"
+    fake.write_text('#!/bin/sh\necho "backend=[$MPLBACKEND]" >&2\necho "ImportError: no module named x" >&2\nexit 1\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv("PHARL_POSE_PYTHON", str(fake))
+    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    monkeypatch.setattr(worker, "available", lambda: False)
+    with pytest.raises(PoseUnavailable, match=r"exit code 1: backend=\[\] \| ImportError: no module named x"):
+        worker.run_jobs([{"id": "a", "video": tmp_path / "a.mp4", "out": tmp_path / "a.npz"}], progress=False)

@@ -88,10 +88,19 @@ def run_jobs(jobs: list[dict], progress: bool = True) -> list[dict]:
         jp, rp = Path(d) / "jobs.json", Path(d) / "results.json"
         jp.write_text(json.dumps({"jobs": jobs, "progress": bool(progress)}))
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-        res = subprocess.run([str(py), "-m", "pharl_lib.pose.worker", str(jp), str(rp)], env=env,
-                             stdout=subprocess.PIPE, text=True)
-        if res.returncode != 0 or not rp.exists():
-            raise PoseUnavailable(f"pose worker ({py}) failed with exit code {res.returncode}")
+        # a Jupyter kernel's inline matplotlib backend does not exist in the pose environment
+        env.pop("MPLBACKEND", None)
+        proc = subprocess.Popen([str(py), "-m", "pharl_lib.pose.worker", str(jp), str(rp)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        tail = b""
+        for chunk in iter(lambda: os.read(proc.stderr.fileno(), 4096), b""):   # progress, live
+            sys.stderr.write(chunk.decode(errors="replace"))
+            tail = (tail + chunk)[-2000:]
+        code = proc.wait()
+        if code != 0 or not rp.exists():
+            last = [ln for ln in tail.decode(errors="replace").replace("\r", "\n").splitlines() if ln.strip()]
+            raise PoseUnavailable(f"pose worker ({py}) failed with exit code {code}: "
+                                  f"{' | '.join(last[-3:]) or 'no message'}")
         return json.loads(rp.read_text())
 
 
