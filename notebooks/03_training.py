@@ -93,7 +93,10 @@ if cfg.clips.crop == "person" and "simfall" in cfg.data.datasets:
 # last epoch. The *cost* levers ask what the 90-minute `make paper` can afford for its 42 runs: a person
 # crop with 4 frames per window and 5 epochs kept PHARL's ρ within seed noise of the chosen variance-term
 # row (0.143 here, 0.178 for seed 1, against 0.152) in 120 s of training instead of 1021 s, where halving
-# the width instead lost it (0.123, then −0.011 for seed 1). That is the `cpu` profile now. The study is expensive, so `make paper` shows the
+# the width instead lost it (0.123, then −0.011 for seed 1). That is the `cpu` profile now. The last row
+# came after it: views whose random crop keeps the body's aspect ratio and size (`train.augment=posture`)
+# gave PHARL 0.221 and 0.290 for seeds 0 and 1, `vanilla` 0.195 and 0.190. It is the next change to try on
+# the evaluation world, and is not adopted yet. The study is expensive, so `make paper` shows the
 # committed table; `make levers` re-runs it (`pharl_lib/studies/levers.py`, `--seed 1` for the second seed).
 
 # %%

@@ -34,6 +34,7 @@ SIMFALL_DOMAINS = ("caucafall", "gmdcsa24", "le2i", "urfd")
 # a run trains on a pipeline label mode, or on SimFall's ground truth (the `pharl-gt` reference)
 TRAIN_LABEL_COLUMNS = LABEL_MODES + tuple(f"gt_{m}" for m in LABEL_MODES)
 CLIP_CROPS = ("full", "person")
+AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.views.VIEW_PRESETS
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
 _NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last"})
@@ -134,7 +135,7 @@ class TrainConfig:
     bank_size: int = 1024
     label_mode: str = "union"
     var_on: str = "z"            # where L_var acts: "z" sqrt(D) * z (the lever study), "p" pre-normalisation projections
-    augment: str = "default"     # view augmentation preset (learning.views.VIEW_PRESETS)
+    augment: str = "default"     # view augmentation preset (AUGMENT_PRESETS; learning.views.VIEW_PRESETS)
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     num_threads: int = 2
     device: str = "auto"         # cpu | cuda | cuda:N | auto (cuda when available); pharl_lib/learning/device.py
@@ -313,7 +314,7 @@ def validate(cfg: Config) -> Config:
     _check(t.label_mode in TRAIN_LABEL_COLUMNS, "train.label_mode",
            f"{t.label_mode!r} is not one of {TRAIN_LABEL_COLUMNS}")
     _check(t.var_on in ("p", "z"), "train.var_on", f"{t.var_on!r} is not 'p' or 'z'")
-    _check(t.augment in ("default", "strong"), "train.augment", f"{t.augment!r} is not 'default' or 'strong'")
+    _check(t.augment in AUGMENT_PRESETS, "train.augment", f"{t.augment!r} is not one of {AUGMENT_PRESETS}")
     _check(len(t.seeds) >= 1 and all(isinstance(x, int) and not isinstance(x, bool) for x in t.seeds),
            "train.seeds", f"expected a non-empty list of integers, got {t.seeds!r}")
     _check(isinstance(t.device, str) and (t.device in ("cpu", "cuda", "auto") or t.device.startswith("cuda:")),

@@ -129,3 +129,13 @@ def test_views_grayscale_and_value_range():
     assert torch.allclose(rgb[:, :, 0], rgb[:, :, 1], atol=1e-5)
     assert torch.allclose(rgb[:, :, 1], rgb[:, :, 2], atol=1e-5)
     assert rgb.min() >= -1e-5 and rgb.max() <= 1 + 1e-5
+
+
+def test_view_presets_match_the_config_names_and_posture_keeps_geometry():
+    """Every ``train.augment`` name has a preset; "posture" never changes the crop's aspect ratio."""
+    from pharl_lib.config import AUGMENT_PRESETS
+    from pharl_lib.learning.views import VIEW_PRESETS
+
+    assert set(VIEW_PRESETS) == set(AUGMENT_PRESETS)
+    p = VIEW_PRESETS["posture"]
+    assert p.crop_ratio == (1.0, 1.0) and p.crop_scale[0] >= 0.85

@@ -41,9 +41,12 @@ class ViewConfig:
 
 # ``train.augment`` presets. "strong" widens colour and crop variety, so that two views of a window
 # share less of the trajectory's appearance (room colours, lighting) and more of the body's motion.
+# "posture" keeps the person crop's geometry: no aspect-ratio change and at most a 15 % smaller crop, so
+# the views cannot teach invariance to how wide or tall the body is in the frame (lying vs upright).
 VIEW_PRESETS = {
     "default": ViewConfig(),
     "strong": ViewConfig(crop_scale=(0.25, 1.0), brightness=0.8, contrast=0.8, saturation=0.8, p_gray=0.5),
+    "posture": ViewConfig(crop_scale=(0.85, 1.0), crop_ratio=(1.0, 1.0)),
 }
 
 

@@ -62,6 +62,9 @@ LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
      ("pharl", "vanilla")),
     ("person crop, 4 frames, 5 epochs", "cost", _deep_merge(FPS4, {"train": {"epochs": 5, "warmup_epochs": 1}}),
      ("pharl", "vanilla")),
+    # after the cost levers (the `cpu` profile): views that keep the body's geometry in the crop
+    ("cpu profile, posture-preserving views", "view geometry",
+     _deep_merge(FPS4, {"train": {"epochs": 5, "warmup_epochs": 1, "augment": "posture"}}), ("pharl", "vanilla")),
 ]
 
 
