@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import re
+
 import numpy as np
 import pandas as pd
 
@@ -29,11 +30,11 @@ def run_methods() -> list[str]:
 def ledger(cfg) -> pd.DataFrame:
     """One row per (method, seed) of `make runs`: its recorded training and evaluation seconds (NaN when
     it has not run under ``cfg``'s evaluation settings)."""
-    eval_dirs = {(m, s): pipeline.eval_dir(cfg, m, s) for m in run_methods() for s in cfg.train.seeds}
+    lab = pipeline.labels(cfg, progress=False)
     rows = []
     for method in run_methods():
         for seed in cfg.train.seeds:
-            f = eval_dirs[method, seed] / "metrics.json"
+            f = pipeline.eval_dir(cfg, method, seed, lab) / "metrics.json"
             m = read_json(f) if f.exists() else None
             rows.append({"method": method, "seed": seed,
                          "train_s": pipeline.train_seconds(m) if m else np.nan,

@@ -516,9 +516,11 @@ def train_seconds(metrics: dict) -> float:
     return float(sum(h.get("time_s", 0.0) for h in metrics["train"].get("history", [])))
 
 
-def eval_dir(cfg: Config, method: str, seed: int) -> Path:
-    """The folder of a run's evaluation under ``cfg``'s evaluation settings and world."""
-    return run_dir(cfg, method, seed) / "eval" / eval_key(cfg, labels(cfg, progress=False))
+def eval_dir(cfg: Config, method: str, seed: int, lab: pd.DataFrame | None = None) -> Path:
+    """The folder of a run's evaluation under ``cfg``'s evaluation settings and world (``lab``: the
+    training world's labels, read here when not given)."""
+    lab = labels(cfg, progress=False) if lab is None else lab
+    return run_dir(cfg, method, seed) / "eval" / eval_key(cfg, lab)
 
 
 def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = True, evaluate: bool = True) -> dict:
@@ -573,7 +575,8 @@ def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", targe
     seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
     for s in seeds:
         train(cfg, method, s, progress=False)
-    return [load_run_scores(eval_dir(cfg, method, s), split, target, ckpt) for s in seeds]
+    lab = labels(cfg, progress=False)
+    return [load_run_scores(eval_dir(cfg, method, s, lab), split, target, ckpt) for s in seeds]
 
 
 def paired_table(cfg: Config, method: str, others, seeds=None, splits=("world", "test"), targets=EVAL_TARGETS,
