@@ -93,10 +93,13 @@ if cfg.clips.crop == "person" and "simfall" in cfg.data.datasets:
 # last epoch. The *cost* levers ask what the 90-minute `make paper` can afford for its 42 runs: a person
 # crop with 4 frames per window and 5 epochs kept PHARL's ρ within seed noise of the chosen variance-term
 # row (0.143 here, 0.178 for seed 1, against 0.152) in 120 s of training instead of 1021 s, where halving
-# the width instead lost it (0.123, then −0.011 for seed 1). That is the `cpu` profile now. The last row
-# came after it: views whose random crop keeps the body's aspect ratio and size (`train.augment=posture`)
-# gave PHARL 0.221 and 0.290 for seeds 0 and 1, `vanilla` 0.195 and 0.190. It is the next change to try on
-# the evaluation world, and is not adopted yet. The study is expensive, so `make paper` shows the
+# the width instead lost it (0.123, then −0.011 for seed 1). The last row came after them: views whose
+# random crop keeps the body's aspect ratio and nearly its size (`train.augment=posture`) gave PHARL 0.221
+# and 0.290 for seeds 0 and 1 (against 0.143 and 0.178 with the default views) and put it ahead of
+# `vanilla` (0.195 and 0.190) in both. The default views stretch the crop by up to 4/3 and cut it to 40 %
+# of its area, which teaches invariance to exactly the width and height of the body that separate a
+# standing person from one on the floor. Person crop, 4 frames, 5 epochs and posture views together are
+# the `cpu` profile. The study is expensive, so `make paper` shows the
 # committed table; `make levers` re-runs it (`pharl_lib/studies/levers.py`, `--seed 1` for the second seed).
 
 # %%

@@ -101,9 +101,10 @@ if "gt_union" in results["full PHARL"][seeds[0]]["best"]:
 # part helped; an interval that excludes 0 is decisive at this scale.
 
 # %%
-paired = pd.concat([pipeline.paired_table(cfg, TABLE3_METHODS[v], ["pharl"], seeds).assign(variant=v)
-                    for v in ablations], ignore_index=True)
-paired = paired.drop(columns="other")[["variant"] + [c for c in paired.columns if c not in ("variant", "other")]]
+paired = pipeline.paired_table(cfg, [TABLE3_METHODS[v] for v in ablations], ["pharl"] * len(ablations), seeds)
+paired.insert(0, "variant", paired.method.map({TABLE3_METHODS[v]: v for v in ablations}))
+paired = (paired.drop(columns=["method", "other"])
+          .sort_values("variant", key=lambda v: v.map(ablations.index), kind="stable").reset_index(drop=True))
 tables.write_table(paired.rename(columns={"a_mean": "variant_mean", "b_mean": "full_mean"}), "05_paired_vs_full",
                    best={}, caption="Ablation - full PHARL, paired trajectory bootstrap (95% interval).")
 plots.show(plots.plot_paired_deltas(paired.rename(columns={"variant": "other"}),

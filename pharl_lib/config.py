@@ -135,7 +135,8 @@ class TrainConfig:
     bank_size: int = 1024
     label_mode: str = "union"
     var_on: str = "z"            # where L_var acts: "z" sqrt(D) * z (the lever study), "p" pre-normalisation projections
-    augment: str = "default"     # view augmentation preset (AUGMENT_PRESETS; learning.views.VIEW_PRESETS)
+    augment: str = "posture"     # view augmentation preset (AUGMENT_PRESETS; learning.views.VIEW_PRESETS);
+                                 # "posture" keeps the body's aspect ratio (the lever study; docs/design.md §9)
     seeds: list = field(default_factory=lambda: [0, 1, 2])
     num_threads: int = 2
     device: str = "auto"         # cpu | cuda | cuda:N | auto (cuda when available); pharl_lib/learning/device.py
@@ -165,6 +166,7 @@ class EvalConfig:
     poa_pairs: int = 100000      # the paper's sampled POA estimate; the exact value is also reported
     knn_k: int = 10
     seed: int = 0
+    workers: int = 2             # processes for the paired bootstrap (pipeline.paired_table); not hashed
     # checkpoints embedded and scored; "best" (lowest validation loss) is the one every table reports.
     # Add "final" to score the last epoch's weights too (it doubles the evaluation's cost).
     checkpoints: list = field(default_factory=lambda: ["best"])

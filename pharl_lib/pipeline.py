@@ -579,27 +579,38 @@ def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", targe
     return [load_run_scores(eval_dir(cfg, method, s, lab), split, target, ckpt) for s in seeds]
 
 
-def paired_table(cfg: Config, method: str, others, seeds=None, splits=("world", "test"), targets=EVAL_TARGETS,
+def paired_table(cfg: Config, method, others, seeds=None, splits=("world", "test"), targets=EVAL_TARGETS,
                  n_boot: int | None = None) -> pd.DataFrame:
     """``method`` − each of ``others`` on every split and target: the paired trajectory bootstrap of
     :func:`pharl_lib.evaluation.compare.paired_difference` over ``seeds`` (default the profile's), one row
-    per (split, target, other, metric). Targets a benchmark lacks (``gt_union`` off SimFall) are skipped."""
-    from .evaluation.compare import ComparisonError, paired_difference
+    per (split, target, other, metric). ``method`` may also be a list, one per entry of ``others`` (then
+    row i compares ``method[i]`` with ``others[i]``; column ``method`` says which). Targets a benchmark
+    lacks (``gt_union`` off SimFall) are skipped. Every run is resampled once, however many comparisons
+    it is in, in ``evaluation.workers`` processes."""
+    from .evaluation.compare import ComparisonError, bootstrap_runs, paired_difference
 
     seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
     n_boot = cfg.evaluation.bootstrap if n_boot is None else n_boot
-    out = []
+    others = list(others)
+    pairs = list(zip(method, others)) if isinstance(method, (list, tuple)) else [(method, o) for o in others]
+    if len(pairs) != len(others):
+        raise ValueError(f"paired_table: {len(method)} methods for {len(others)} others")
+    plan = []                                   # (split, target, a, b, runs of a, runs of b)
     for split in splits:
         for target in targets:
+            got = {}
             try:
-                a = run_scores(cfg, method, seeds, split, target)
+                for m in dict.fromkeys([x for p in pairs for x in p]):
+                    got[m] = run_scores(cfg, m, seeds, split, target)
             except ComparisonError:     # this benchmark has no such target
                 continue
-            for other in others:
-                d = paired_difference(a, run_scores(cfg, other, seeds, split, target), n_boot=n_boot,
-                                      seed=cfg.evaluation.seed)
-                out.append(d.assign(split=split, target=target, other=other))
-    cols = ["split", "target", "other", "metric", "a_mean", "a_sd", "b_mean", "b_sd", "delta", "lo", "hi", "p_le_0"]
+            plan += [(split, target, a, b, got[a], got[b]) for a, b in pairs]
+    cache = bootstrap_runs([r for *_, ra, rb in plan for r in ra + rb], n_boot, cfg.evaluation.seed,
+                           workers=cfg.evaluation.workers)
+    out = [paired_difference(ra, rb, n_boot=n_boot, seed=cfg.evaluation.seed, cache=cache)
+           .assign(split=split, target=target, method=a, other=b) for split, target, a, b, ra, rb in plan]
+    cols = ["split", "target", "method", "other", "metric", "a_mean", "a_sd", "b_mean", "b_sd", "delta", "lo",
+            "hi", "p_le_0"]
     return pd.concat(out, ignore_index=True)[cols] if out else pd.DataFrame(columns=cols)
 
 

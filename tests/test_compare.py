@@ -1,5 +1,6 @@
 """Paired comparisons: the fast bootstrap metrics against the plain ones, and what is refused."""
 import numpy as np
+import pandas as pd
 import pytest
 
 from pharl_lib.evaluation import metrics as M
@@ -115,3 +116,24 @@ def test_paired_table_compares_one_method_with_each_other_on_every_split(monkeyp
     rho = t[t.metric == "spearman_rho"].set_index(["split", "other"])
     assert (rho.xs("vanilla", level="other").lo > 0).all()          # a real effect is decisive
     assert (rho.xs("bt", level="other").lo < 0).all() and (rho.xs("bt", level="other").hi > 0).all()
+
+
+def test_two_processes_and_a_shared_cache_give_the_serial_difference():
+    """Each run is resampled apart (in worker processes, once per run) yet the draws stay paired: the same
+    table as one process computing both sides in one loop."""
+    from pharl_lib.evaluation.compare import _Scorer, _boot_key, bootstrap_runs
+
+    a = [_run("pharl/0", 1.0, 0), _run("pharl/1", 1.0, 1)]
+    b = [_run("vanilla/0", 0.3, 0), _run("vanilla/1", 0.3, 1)]
+    serial = paired_difference(a, b, n_boot=60, seed=4)
+    cache = bootstrap_runs(a + b, n_boot=60, seed=4, workers=2)
+    assert len(cache) == 4
+    pooled = paired_difference(a, b, n_boot=60, seed=4, cache=cache)
+    pd.testing.assert_frame_equal(serial, pooled, check_exact=True)
+    # a resample of A alone, by hand, is the one the pair saw
+    g = rng(4, "paired-bootstrap")
+    pick = g.integers(0, 30, 30)
+    mult = np.bincount(pick, minlength=30).astype(float)
+    first = _Scorer(a[0])(mult)
+    row = cache[_boot_key(a[0], 60, 4, M.METRICS)][1][0]
+    assert np.allclose(row, [first[m] for m in M.METRICS], equal_nan=True)

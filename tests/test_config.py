@@ -51,3 +51,17 @@ def test_worker_count_does_not_change_stage_keys(monkeypatch):
     a = load_config("smoke")
     b = load_config("smoke", {"simfall": {"workers": 1}, "physics": {"workers": 1}})
     assert a.section_hash("simfall", "physics") == b.section_hash("simfall", "physics")
+
+
+def test_the_lever_studys_cpu_row_is_the_cpu_profile(monkeypatch):
+    """The profile was set from the lever study: its CPU variant trains exactly what the `cpu` profile trains
+    (only the world it is scored on differs), and the starting point keeps the keys the study was run under."""
+    from pharl_lib.studies import levers
+
+    monkeypatch.delenv("PHARL_PROFILE", raising=False)
+    cpu, row = load_config("cpu"), levers.variant_config(levers.CPU)
+    for section in ("simfall", "windows", "clips", "motion", "physics", "train"):
+        assert cpu.section_hash(section) == row.section_hash(section), section
+    assert row.world.seed == levers.SELECTION_WORLD_SEED != cpu.world.seed
+    base = levers.variant_config({})
+    assert (base.train.augment, base.windows.fps, base.train.epochs) == ("default", 8.0, 10)

@@ -13,6 +13,7 @@ Refused: runs scored on different windows, against different targets, or on diff
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,30 +101,78 @@ class _Scorer:
         return self.fast(mult[self.traj_of], mult[self.bgroup])
 
 
+def run_bootstrap(r: RunScores, n_boot: int = 1000, seed: int = 0, metrics=METRICS) -> tuple[dict, np.ndarray]:
+    """One run's metrics on the whole split and on each of ``n_boot`` trajectory resamples: ``(point,
+    boot)`` with ``boot`` (n_boot, n_metrics). The resamples depend only on ``seed`` and the number of
+    trajectories, so every run on the same windows sees the same draws: two methods' matrices can be
+    computed apart (and once per run, however many comparisons it is in) and still be paired."""
+    scorer = _Scorer(r)
+    cols = list(metrics)
+    n_traj = np.unique(r.traj).size
+    gen = rng(seed, "paired-bootstrap")
+    boot = np.full((n_boot, len(cols)), np.nan)
+    for b in range(n_boot):
+        pick = gen.integers(0, n_traj, n_traj)
+        mult = np.bincount(pick, minlength=n_traj).astype(np.float64)       # draws per trajectory
+        d = scorer(mult)
+        boot[b] = [d[m] for m in cols]
+    return scorer(), boot
+
+
+def _bootstrap_job(job) -> tuple[dict, np.ndarray]:
+    r, n_boot, seed, metrics = job
+    return run_bootstrap(r, n_boot, seed, metrics)
+
+
+def _boot_key(r: RunScores, n_boot: int, seed: int, metrics) -> tuple:
+    """What a run's resampled metrics depend on: its scores (hashed) and the bootstrap's settings."""
+    h = hashlib.sha1()
+    for a in (r.window_id, r.traj, r.y, r.s, r.contact, r.fall, r.fall_t, r.emb):
+        h.update(b"-" if a is None else np.ascontiguousarray(a).tobytes())
+    return (r.name, r.split, r.target, r.world, h.hexdigest(), int(n_boot), int(seed), tuple(metrics))
+
+
+def bootstrap_runs(runs: list[RunScores], n_boot: int = 1000, seed: int = 0, metrics=METRICS,
+                   workers: int = 1, cache: dict | None = None) -> dict:
+    """:func:`run_bootstrap` of every run not yet in ``cache`` (keyed by the run's name, split, target,
+    world and scores, and the bootstrap's settings), in ``workers`` local processes; returns the cache."""
+    from ..executors import run_jobs
+
+    cache = {} if cache is None else cache
+    todo = {}
+    for r in runs:
+        todo.setdefault(_boot_key(r, n_boot, seed, metrics), r)
+    todo = {k: r for k, r in todo.items() if k not in cache}
+    keys = list(todo)
+    jobs = [(todo[k], n_boot, seed, tuple(metrics)) for k in keys]
+    for i, res, err in run_jobs(_bootstrap_job, jobs, workers=min(int(workers), max(1, len(jobs)))):
+        if err is not None:
+            raise err
+        cache[keys[i]] = res
+    return cache
+
+
 def paired_difference(runs_a: list[RunScores], runs_b: list[RunScores], n_boot: int = 1000, seed: int = 0,
-                      level: float = 0.95, metrics=METRICS) -> pd.DataFrame:
+                      level: float = 0.95, metrics=METRICS, workers: int = 1,
+                      cache: dict | None = None) -> pd.DataFrame:
     """Δ = mean over A's seeds − mean over B's seeds of each metric, with its trajectory-bootstrap interval.
 
     Columns: ``metric``, ``a_mean``, ``a_sd``, ``b_mean``, ``b_sd`` (over seeds; sd with ddof=1, NaN for
     one seed), ``delta``, ``lo``, ``hi`` (percentile interval at ``level``), ``n_valid`` (resamples where
-    the metric was defined for every run), ``p_le_0`` (share of resamples with Δ <= 0).
+    the metric was defined for every run), ``p_le_0`` (share of resamples with Δ <= 0). Each run's
+    resampled metrics come from :func:`bootstrap_runs` (``workers`` processes; ``cache`` shares them
+    between comparisons).
     """
     if not runs_a or not runs_b:
         raise ComparisonError("each side needs at least one run")
     _check_same(list(runs_a) + list(runs_b))
-    sa, sb = [_Scorer(r) for r in runs_a], [_Scorer(r) for r in runs_b]
-    pa = pd.DataFrame([s() for s in sa])
-    pb = pd.DataFrame([s() for s in sb])
-    cols = list(metrics)
-    codes = np.unique(runs_a[0].traj)
-    gen = rng(seed, "paired-bootstrap")
-    boot = np.full((n_boot, len(metrics)), np.nan)
-    for b in range(n_boot):
-        pick = gen.integers(0, codes.size, codes.size)
-        mult = np.bincount(pick, minlength=codes.size).astype(np.float64)     # draws per trajectory
-        va = np.array([[d[m] for m in cols] for d in (s(mult) for s in sa)])   # (n_a, n_metrics)
-        vb = np.array([[d[m] for m in cols] for d in (s(mult) for s in sb)])
-        boot[b] = va.mean(0) - vb.mean(0)
+    cache = bootstrap_runs(list(runs_a) + list(runs_b), n_boot, seed, metrics, workers, cache)
+    res_a = [cache[_boot_key(r, n_boot, seed, metrics)] for r in runs_a]
+    res_b = [cache[_boot_key(r, n_boot, seed, metrics)] for r in runs_b]
+    pa = pd.DataFrame([p for p, _ in res_a])
+    pb = pd.DataFrame([p for p, _ in res_b])
+    boot = (np.stack([b for _, b in res_a]).mean(0)                                  # (n_boot, n_metrics)
+            - np.stack([b for _, b in res_b]).mean(0))
     rows = []
     for j, m in enumerate(metrics):
         ci = percentile_ci(boot[:, j], level)

@@ -37,11 +37,13 @@ def _deep_merge(a: dict, b: dict) -> dict:
 # (the profile was set from this study: docs/design.md §9). The study is cumulative: the levers after the
 # variance term build on the person crop and the variance term it chose.
 STUDY_BASE = {"windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
-              "train": {"width_mult": 0.25, "epochs": 10, "warmup_epochs": 2, "var_on": "p"}}
+              "train": {"width_mult": 0.25, "epochs": 10, "warmup_epochs": 2, "var_on": "p",
+                        "augment": "default"}}
 CROP = {"clips": {"crop": "person"}}
 CHOSEN = _deep_merge(CROP, {"train": {"var_on": "z"}})      # person crop, L_var on sqrt(D) z
 FPS4 = _deep_merge(CHOSEN, {"windows": {"fps": 4.0}})
-CPU = _deep_merge(FPS4, {"train": {"epochs": 5, "warmup_epochs": 1}})   # the `cpu` profile this study set
+CPU_COST = _deep_merge(FPS4, {"train": {"epochs": 5, "warmup_epochs": 1}})   # the cost levers' choice
+CPU = _deep_merge(CPU_COST, {"train": {"augment": "posture"}})               # the `cpu` profile this study set
 
 # (variant, lever, overrides on the study's starting point, methods)
 LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
@@ -61,10 +63,9 @@ LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
     # the cost levers: what the 90-minute `make paper` can afford (42 runs on two cores)
     ("person crop, 4 frames, width 1/8", "cost", _deep_merge(FPS4, {"train": {"width_mult": 0.125}}),
      ("pharl", "vanilla")),
-    ("person crop, 4 frames, 5 epochs", "cost", CPU, ("pharl", "vanilla")),
-    # after the cost levers (the `cpu` profile): views that keep the body's geometry in the crop
-    ("cpu profile, posture-preserving views", "view geometry",
-     _deep_merge(CPU, {"train": {"augment": "posture"}}), ("pharl", "vanilla")),
+    ("person crop, 4 frames, 5 epochs", "cost", CPU_COST, ("pharl", "vanilla")),
+    # after the cost levers: views that keep the body's geometry in the crop (the `cpu` profile)
+    ("4 frames, 5 epochs, posture-preserving views (cpu profile)", "view geometry", CPU, ("pharl", "vanilla")),
 ]
 
 
