@@ -148,10 +148,12 @@ for split, title in (("world", "evaluation world"), ("test", "in-split test set"
     display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t)))
 
 # %% [markdown]
-# **Reading the tables (`cpu`, 3 seeds, as committed).** On the evaluation world no trained encoder beats
-# the untrained one: `random` has the highest ρ and POA, `supervised` comes next, and PHARL and `vanilla`
-# are level (the paired Δρ below has an interval across 0). PHARL's edge is on the contact probe and, against
-# the generator's ground truth, on ρ: there its interval excludes 0. The in-split test set (14
+# **Reading the tables (`cpu`, 3 seeds, as committed).** On the evaluation world PHARL has the highest ρ and
+# POA of the trained encoders (its probe AUCs level with `supervised`), and its lead over `vanilla` is
+# decisive: the paired Δρ below has an interval above 0. Against the generator's ground truth the gap is much wider, because `vanilla`'s
+# axis there is near zero; `supervised` is highest on that target. The untrained encoder is level with
+# PHARL against the pipeline's labels and above it on the contact probe: training adds ordinal signal over
+# a random projection of these clips only against the true contacts. The in-split test set (14
 # trajectories) ranks the methods differently, which is why the evaluation world exists.
 
 # %% [markdown]
