@@ -150,8 +150,8 @@ for split, title in (("world", "evaluation world"), ("test", "in-split test set"
 # %% [markdown]
 # **Reading the tables (`cpu`, 3 seeds, as committed).** On the evaluation world PHARL has the highest ρ and
 # POA of the trained encoders (its probe AUCs level with `supervised`), and its lead over `vanilla` is
-# decisive: the paired Δρ below has an interval above 0. Against the generator's ground truth the gap is much wider, because `vanilla`'s
-# axis there is near zero; `supervised` is highest on that target. The untrained encoder is level with
+# decisive: the paired Δρ below has an interval above 0. Against the generator's ground truth the gap is
+# much wider, because `vanilla`'s axis there is near zero; `supervised` is highest on that target. The untrained encoder is level with
 # PHARL against the pipeline's labels and above it on the contact probe: training adds ordinal signal over
 # a random projection of these clips only against the true contacts. The in-split test set (14
 # trajectories) ranks the methods differently, which is why the evaluation world exists.

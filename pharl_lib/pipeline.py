@@ -605,8 +605,9 @@ def paired_table(cfg: Config, method, others, seeds=None, splits=("world", "test
             except ComparisonError:     # this benchmark has no such target
                 continue
             plan += [(split, target, a, b, got[a], got[b]) for a, b in pairs]
-    cache = bootstrap_runs([r for *_, ra, rb in plan for r in ra + rb], n_boot, cfg.evaluation.seed,
-                           workers=cfg.evaluation.workers)
+    cache: dict = {}
+    bootstrap_runs([r for *_, ra, rb in plan for r in ra + rb], n_boot, cfg.evaluation.seed,
+                   workers=cfg.evaluation.workers, cache=cache)
     out = [paired_difference(ra, rb, n_boot=n_boot, seed=cfg.evaluation.seed, cache=cache)
            .assign(split=split, target=target, method=a, other=b) for split, target, a, b, ra, rb in plan]
     cols = ["split", "target", "method", "other", "metric", "a_mean", "a_sd", "b_mean", "b_sd", "delta", "lo",

@@ -126,7 +126,8 @@ def test_two_processes_and_a_shared_cache_give_the_serial_difference():
     a = [_run("pharl/0", 1.0, 0), _run("pharl/1", 1.0, 1)]
     b = [_run("vanilla/0", 0.3, 0), _run("vanilla/1", 0.3, 1)]
     serial = paired_difference(a, b, n_boot=60, seed=4)
-    cache = bootstrap_runs(a + b, n_boot=60, seed=4, workers=2)
+    cache: dict = {}
+    bootstrap_runs(a + b, n_boot=60, seed=4, workers=2, cache=cache)
     assert len(cache) == 4
     pooled = paired_difference(a, b, n_boot=60, seed=4, cache=cache)
     pd.testing.assert_frame_equal(serial, pooled, check_exact=True)

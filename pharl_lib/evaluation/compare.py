@@ -133,23 +133,22 @@ def _boot_key(r: RunScores, n_boot: int, seed: int, metrics) -> tuple:
 
 
 def bootstrap_runs(runs: list[RunScores], n_boot: int = 1000, seed: int = 0, metrics=METRICS,
-                   workers: int = 1, cache: dict | None = None) -> dict:
-    """:func:`run_bootstrap` of every run not yet in ``cache`` (keyed by the run's name, split, target,
-    world and scores, and the bootstrap's settings), in ``workers`` local processes; returns the cache."""
+                   workers: int = 1, cache: dict | None = None) -> list[tuple[dict, np.ndarray]]:
+    """:func:`run_bootstrap` of each run, in order. Runs not yet in ``cache`` (keyed by the run's name,
+    split, target, world and scores, and the bootstrap's settings) are computed in ``workers`` local
+    processes and added to it."""
     from ..executors import run_jobs
 
     cache = {} if cache is None else cache
-    todo = {}
-    for r in runs:
-        todo.setdefault(_boot_key(r, n_boot, seed, metrics), r)
-    todo = {k: r for k, r in todo.items() if k not in cache}
-    keys = list(todo)
-    jobs = [(todo[k], n_boot, seed, tuple(metrics)) for k in keys]
+    keys = [_boot_key(r, n_boot, seed, metrics) for r in runs]
+    todo = {k: r for k, r in zip(keys, runs) if k not in cache}          # one job per distinct run
+    todo_keys = list(todo)
+    jobs = [(todo[k], n_boot, seed, tuple(metrics)) for k in todo_keys]
     for i, res, err in run_jobs(_bootstrap_job, jobs, workers=min(int(workers), max(1, len(jobs)))):
         if err is not None:
             raise err
-        cache[keys[i]] = res
-    return cache
+        cache[todo_keys[i]] = res
+    return [cache[k] for k in keys]
 
 
 def paired_difference(runs_a: list[RunScores], runs_b: list[RunScores], n_boot: int = 1000, seed: int = 0,
@@ -166,9 +165,8 @@ def paired_difference(runs_a: list[RunScores], runs_b: list[RunScores], n_boot: 
     if not runs_a or not runs_b:
         raise ComparisonError("each side needs at least one run")
     _check_same(list(runs_a) + list(runs_b))
-    cache = bootstrap_runs(list(runs_a) + list(runs_b), n_boot, seed, metrics, workers, cache)
-    res_a = [cache[_boot_key(r, n_boot, seed, metrics)] for r in runs_a]
-    res_b = [cache[_boot_key(r, n_boot, seed, metrics)] for r in runs_b]
+    res = bootstrap_runs(list(runs_a) + list(runs_b), n_boot, seed, metrics, workers, cache)
+    res_a, res_b = res[:len(runs_a)], res[len(runs_a):]
     pa = pd.DataFrame([p for p, _ in res_a])
     pb = pd.DataFrame([p for p, _ in res_b])
     boot = (np.stack([b for _, b in res_a]).mean(0)                                  # (n_boot, n_metrics)
