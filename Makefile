@@ -81,6 +81,7 @@ paper: sync runs  ## rebuild every table and figure: training runs first (make r
 	    $$nb $$nb -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
 	$(PY) tools/sync_notebooks.py
+	$(PY) tools/render_results.py
 	@echo "== make paper done ($$(date +%T))"
 
 identical: env  ## re-run every notebook into a scratch folder and compare its CSV tables with figures/ byte for byte

@@ -1,6 +1,6 @@
 """Labelling throughput on a Dask LocalCluster with 1 and with 2 workers (and their ratio).
 
-Each job is one trajectory of the ``contacts`` stage (``pipeline._contacts_job``: retarget, tracking
+Each job is one trajectory of the ``contacts`` stage (``pipeline.contacts_job``: retarget, tracking
 simulation and window-boundary continuations, result written atomically), submitted through
 ``executors.run_jobs`` exactly as ``python -m pharl_lib contacts --executor dask://HOST:PORT`` does.
 Test motion: ``simulate.synthetic_fall`` (falls in four directions and non-falls), so no SimFall
@@ -29,7 +29,7 @@ from pharl_lib.data.windows import make_windows  # noqa: E402
 from pharl_lib.executors import run_jobs  # noqa: E402
 from pharl_lib.motion import save_motion  # noqa: E402
 from pharl_lib.physics.simulate import synthetic_fall  # noqa: E402
-from pharl_lib.pipeline import _contacts_job  # noqa: E402
+from pharl_lib.pipeline import contacts_job  # noqa: E402
 
 DIRECTIONS = ("backward", "forward", "left", "right")
 TIMING = re.compile(rb'"(cpu_s|sim_wall_s)": [0-9.e+-]+')   # a job's own timings differ between any two runs
@@ -72,11 +72,11 @@ def main() -> int:
         with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
                           silence_logs=logging.ERROR) as cluster:
             spec = "dask://" + cluster.scheduler_address.replace("tcp://", "")
-            list(run_jobs(_contacts_job, jobs[:n_workers], spec))          # warm-up: imports, model build
+            list(run_jobs(contacts_job, jobs[:n_workers], spec))          # warm-up: imports, model build
             for f in out.glob("*.json"):
                 f.unlink()
             t0 = time.perf_counter()
-            errors = [e for _, _, e in run_jobs(_contacts_job, jobs, spec) if e is not None]
+            errors = [e for _, _, e in run_jobs(contacts_job, jobs, spec) if e is not None]
             wall = time.perf_counter() - t0
         rates[n_workers] = seconds / wall
         outputs[n_workers] = {p.name: TIMING.sub(rb'"\1": 0', p.read_bytes()) for p in sorted(out.glob("*.json"))}

@@ -37,8 +37,9 @@ from pharl_lib.learning.bank import MemoryBank  # noqa: E402
 from pharl_lib.learning.model import PHARLEncoder  # noqa: E402
 from pharl_lib.learning.objectives import lambda_phys_at  # noqa: E402
 from pharl_lib.learning.sampler import TrajectoryBatchSampler  # noqa: E402
-from pharl_lib.learning.train import (_pharl, _prepare, embed, get_method, iter_views, loss_on_views,  # noqa: E402
-                                      make_optimizer)
+from pharl_lib.learning.inference import embed  # noqa: E402
+from pharl_lib.learning.methods import get_method  # noqa: E402
+from pharl_lib.learning.train import _pharl, _prepare, iter_views, loss_on_views, make_optimizer  # noqa: E402
 from pharl_lib.learning.views import ViewConfig, augment, to_model_input  # noqa: E402
 from pharl_lib.seeding import rng, seed_torch, torch_generator  # noqa: E402
 

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from pharl_lib import pipeline
+from pharl_lib import paths, pipeline
 from pharl_lib.config import load_config
 from pharl_lib.data.person_box import track_person
 from pharl_lib.simfall.generate import simfall_root
@@ -26,10 +26,10 @@ def main():
     a = ap.parse_args()
     cfg = load_config(a.profile, {"clips": {"crop": "person"}})
     if a.world:
-        cfg = pipeline.world_config(cfg)
+        cfg = pipeline.eval_world_config(cfg)
     index = pipeline.benchmark(cfg, progress=False)
     pipeline.clips(cfg, index, pipeline.windows(cfg, index))
-    cdir = pipeline.paths.stage_dir("clips", pipeline.clips_key(cfg, index))
+    cdir = paths.stage_dir("clips", pipeline.clips_key(cfg, index))
     root = simfall_root(cfg)
     df = track_iou_table(index, cdir / "boxes", root / "joints")
     print(f"{len(df)} trajectories; IoU with ground-truth boxes (median over frames, then over trajectories):")

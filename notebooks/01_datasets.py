@@ -24,7 +24,7 @@ datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
 import pandas as pd
 from IPython.display import Markdown, display
 
-from pharl_lib import load_config, pipeline
+from pharl_lib import load_config, paths, pipeline
 from pharl_lib.provenance import run_note
 
 cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
@@ -79,7 +79,7 @@ for dom, rows in (sim.assign(domain=[json.loads(m)["domain"] for m in sim.meta])
     pick = o[o.fall].sort_values("outcome", key=lambda c: c.map({CLASS_NAMES[k]: i for i, k in enumerate(HIERARCHY)})).index[0]
     row = rows.set_index("traj_id").loc[pick]
     frames, times = sample_frames(video_path(rows[rows.traj_id == pick].iloc[0]), k=6)
-    recs = pipeline.paths.read_json(simfall_root(cfg) / "contacts" / f"{pick}.json")["records"]
+    recs = paths.read_json(simfall_root(cfg) / "contacts" / f"{pick}.json")["records"]
     fi = (row.fall_start / row.fps, row.fall_end / row.fps) if pd.notna(row.fall_start) else None
     m = json.loads(row.meta)
     plots.show(plots.plot_trajectory(

@@ -26,7 +26,7 @@ n_subset = 24           # trajectories re-labelled for the noise and sensitivity
 import pandas as pd
 from IPython.display import Markdown, display
 
-from pharl_lib import load_config, pipeline
+from pharl_lib import load_config, paths, pipeline
 from pharl_lib.provenance import run_note
 
 cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
@@ -125,7 +125,7 @@ n = min(n_subset, 6) if cfg.profile == "smoke" else n_subset   # smoke: a quick 
 sub_ids = list(rng(cfg.physics.seed, "subset").choice(ids, size=min(n, len(ids)), replace=False))
 gt_sub = pipeline.simfall_ground_truth(cfg, index, sub_ids)
 wsub = lab[lab.traj_id.isin(sub_ids)]
-sweep_cache = pipeline.paths.stage_dir("fidelity", "contacts")   # each (trajectory, setting) simulated once
+sweep_cache = paths.stage_dir("fidelity", "contacts")   # each (trajectory, setting) simulated once
 noise = fidelity.noise_sweep(gt_sub, wsub, cfg, levels=(0.0, 0.5, 1.0, 2.0), cache=sweep_cache)
 with plots.paper_style():
     fig, ax = plots.plt.subplots(figsize=(3.4, 2.2))

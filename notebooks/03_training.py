@@ -38,7 +38,7 @@ from pharl_lib.provenance import run_note
 cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
 run_note(cfg);
 from pharl_lib.evaluation import plots, tables
-from pharl_lib.evaluation.metrics import probe_sensitivity
+from pharl_lib.evaluation.protocol import probe_sensitivity
 from pharl_lib.outcomes import CLASS_NAMES
 
 method_list = [m for m in methods.split(",") if m]
@@ -53,7 +53,7 @@ seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.s
 
 # %%
 lab = pipeline.labels(cfg)
-wcfg, wlab, _ = pipeline.world(cfg)
+wcfg, wlab, _ = pipeline.eval_world(cfg)
 both = pd.concat([lab, wlab])
 counts = pd.crosstab(both["split"], both["union"].map(dict(enumerate(CLASS_NAMES)))).reindex(["train", "val", "test", "world"])
 counts.insert(0, "trajectories", both.groupby("split").traj_id.nunique().reindex(counts.index))
@@ -227,7 +227,7 @@ order.round(3)
 import numpy as np
 
 rd = pipeline.eval_dir(cfg, "pharl", seeds[0])
-emb = np.concatenate([np.load(rd / "embeddings_best.npy"), np.load(rd / "world_embeddings_best.npy")])
+emb = np.concatenate([np.load(rd / "embeddings_best.npy"), np.load(rd / "eval_world_embeddings_best.npy")])
 probe_sensitivity(emb, pd.concat([lab, wlab], ignore_index=True), "union", "world").round(3)
 
 # %% [markdown]

@@ -39,7 +39,7 @@ from IPython.display import Markdown, display
 from pharl_lib import load_config, pipeline
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.evaluation.paper_tables import TABLE3_METHODS, direction_check, paper_deltas, paper_table3
-from pharl_lib.learning.train import get_method
+from pharl_lib.learning.methods import get_method
 from pharl_lib.provenance import run_note
 
 t_start = time.time()

@@ -4,7 +4,8 @@ Stages: benchmark, windows, pose, motion, contacts, labels, clips, data, train. 
 needs; ``data`` builds every one a run reads (the training benchmark's labels and clips, and the evaluation
 world), so that parallel ``train --part`` processes find them built.
 ``python -m pharl_lib embed VIDEO... --run RUN_DIR [--out DIR]`` runs a trained encoder on video files
-(:mod:`pharl_lib.embed`).
+(:mod:`pharl_lib.embed`). The project's own errors (:class:`pharl_lib.errors.PharlError`) end a command with one line,
+``error: <message>``, and exit code 2; any other exception is a bug and keeps its traceback.
 Any config field can be overridden with ``--set section.field=value`` (repeatable), e.g.
 ``python -m pharl_lib train --profile smoke --set train.epochs=3 --set simfall.seed=5``.
 ``train`` also runs under ``torchrun --nproc-per-node N -m pharl_lib train ...`` (one process per GPU;
@@ -20,30 +21,34 @@ import sys
 import torch.distributed
 
 from . import pipeline
-from .config import ConfigError, load_config
-from .executors import ExecutorError, check_executor
-from .learning.device import DeviceUnavailable, resolve_device
+from .config import load_config
+from .errors import PharlError
+from .executors import check_executor
+from .learning.device import resolve_device
 from .learning.distributed import init_from_env, rank_device_spec
 
 STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "data", "train")
 
 
 def embed_main(argv: list[str]) -> int:
-    from .embed import EmbedError, embed_videos
+    from .embed import RUN_LAYOUT, embed_videos
 
     ap = argparse.ArgumentParser(prog="python -m pharl_lib embed",
                                  description="window embeddings and severity scores of video files")
     ap.add_argument("videos", nargs="+", help="video files")
-    ap.add_argument("--run", required=True, help="a training run folder (metrics.json with an axis, best.pt)")
-    ap.add_argument("--out", default=None, help="output folder (default RUN/embed)")
+    ap.add_argument("--run", required=True, help=f"a training run folder: {RUN_LAYOUT}")
+    ap.add_argument("--eval", dest="eval_key", default=None, metavar="KEY",
+                    help="use the evaluation RUN/eval/KEY (default: the one under the run's recorded settings)")
+    ap.add_argument("--target", default="union", help="whose severity axis: union (default) | gt_union")
+    ap.add_argument("--device", default="auto", help="cpu | cuda | cuda:N | auto (default: auto)")
+    ap.add_argument("--out", default=None, help="output folder (default RUN/eval/KEY/embed)")
     ap.add_argument("--no-plot", action="store_true", help="write the CSVs only")
     args = ap.parse_args(argv)
-    try:
-        rep = embed_videos(args.videos, args.run, args.out, plot=not args.no_plot)
-    except EmbedError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(rep.to_string(index=False))
+    rep = embed_videos(args.videos, args.run, args.out, plot=not args.no_plot, eval_key=args.eval_key,
+                       target=args.target, device=args.device)
+    a = rep.attrs
+    print(f"run {a['run_dir']}, evaluation {a['eval_key']} (target {a['target']}, best.pt) -> {a['out_dir']}")
+    print(rep.drop(columns="reason").to_string(index=False))
     for r in rep.itertuples():
         if r.status != "ok":
             print(f"error: {r.reason}", file=sys.stderr)
@@ -51,6 +56,16 @@ def embed_main(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; a project error (:class:`~pharl_lib.errors.PharlError`) ends it with ``error: <message>`` on one
+    line of stderr and exit code 2."""
+    try:
+        return _main(argv)
+    except PharlError as exc:
+        print("error: " + " ".join(line.strip() for line in str(exc).splitlines()), file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "embed":
         return embed_main(argv[1:])
@@ -91,29 +106,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.executor:
         overrides["simfall"] = {"executor": args.executor}
         overrides["physics"] = {"executor": args.executor}
-    try:
-        cfg = load_config(args.profile, overrides, sets=args.sets)
-        check_executor(cfg.physics.executor)
-        if cfg.simfall.executor != cfg.physics.executor:
-            check_executor(cfg.simfall.executor)
-        if args.stage == "train":
-            resolve_device(cfg.train.device)   # --device cuda without a GPU: say so before anything runs
-    except (ConfigError, ExecutorError, DeviceUnavailable) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    cfg = load_config(args.profile, overrides, sets=args.sets)
+    check_executor(cfg.physics.executor)
+    if cfg.simfall.executor != cfg.physics.executor:
+        check_executor(cfg.simfall.executor)
+    if args.stage == "train":
+        resolve_device(cfg.train.device)   # --device cuda without a GPU: say so before anything runs
     if args.stage == "train":   # a bad method name fails before any data stage runs
-        from .learning.train import get_method
+        from .learning.methods import get_method
         try:
             for method, _ in args.jobs:
                 get_method(method)
         except KeyError as exc:
             print(f"error: {exc.args[0]}", file=sys.stderr)
             return 2
-    try:
-        return _run(args, cfg)
-    except (ExecutorError, DeviceUnavailable) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return _run(args, cfg)
 
 
 def train_jobs(methods: str, seeds: str, part: str = "0/1") -> list[tuple[str, int]]:
@@ -167,7 +174,7 @@ def _run(args, cfg) -> int:
     elif args.stage == "data":   # every data stage a run reads, built once before parallel training
         index = pipeline.benchmark(cfg)
         arr = pipeline.clips(cfg, index, pipeline.labels(cfg, index))
-        _, wlab, warr = pipeline.world(cfg)
+        _, wlab, warr = pipeline.eval_world(cfg)
         print(f"training benchmark: {len(index)} trajectories, clips {arr.shape}; "
               f"evaluation world: {wlab.traj_id.nunique()} trajectories, clips {warr.shape}")
     elif args.stage == "train":

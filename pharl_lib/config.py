@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
 import json
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Iterable
 
+from .errors import PharlError
+from .keys import digest
 from .outcomes import LABEL_MODES
 
 PROFILES = ("smoke", "cpu", "paper")
@@ -37,10 +39,10 @@ CLIP_CROPS = ("full", "person")
 AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.views.VIEW_PRESETS
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
-_NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last"})
+NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last"})
 
 
-class ConfigError(ValueError):
+class ConfigError(PharlError, ValueError):
     """A config value is invalid; the message names the field."""
 
 
@@ -66,6 +68,7 @@ class DataConfig:
 
     datasets: list = field(default_factory=lambda: ["simfall"])
     roots: dict = field(default_factory=dict)  # dataset -> root; PHARL_DATA_<NAME> overrides
+    motion_roots: dict = field(default_factory=dict)  # dataset -> folder of <traj_id>.npz; PHARL_MOTION_<NAME>
     split_fractions: list = field(default_factory=lambda: [438 / 550, 56 / 550, 56 / 550])
     split_seed: int = 0
 
@@ -145,7 +148,7 @@ class TrainConfig:
 
 
 @dataclass
-class WorldConfig:
+class EvalWorldConfig:
     """The evaluation world (docs/design.md §10): a second SimFall draw that training never sees.
 
     Its own generator seed gives it its own rooms, camera mounts and actors; every other SimFall,
@@ -183,18 +186,17 @@ class Config:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     evaluation: EvalConfig = field(default_factory=EvalConfig)
-    world: WorldConfig = field(default_factory=WorldConfig)
+    eval_world: EvalWorldConfig = field(default_factory=EvalWorldConfig)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     def section_hash(self, *sections: str, extra: Any = None) -> str:
         """Short stable hash of the named sections (and ``extra``), used to key stage folders."""
-        payload = {s: {k: v for k, v in dataclasses.asdict(getattr(self, s)).items() if k not in _NOT_HASHED}
+        payload = {s: {k: v for k, v in dataclasses.asdict(getattr(self, s)).items() if k not in NOT_HASHED}
                    for s in sections}
         payload["extra"] = extra
-        blob = json.dumps(payload, sort_keys=True, default=str).encode()
-        return hashlib.sha256(blob).hexdigest()[:12]
+        return digest(json.dumps(payload, sort_keys=True, default=str))
 
 
 # Overrides per profile, applied on top of the dataclass defaults (which are the `cpu` values).
@@ -207,7 +209,7 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
         "train": {"width_mult": 0.125, "epochs": 2, "batch_size": 16, "bank_size": 128,
                   "warmup_epochs": 1, "seeds": [0]},
         "evaluation": {"bootstrap": 50, "poa_pairs": 2000},
-        "world": {"counts": {"caucafall": [1, 1], "gmdcsa24": [1, 1], "le2i": [2, 1], "urfd": [1, 1]}},
+        "eval_world": {"counts": {"caucafall": [1, 1], "gmdcsa24": [1, 1], "le2i": [2, 1], "urfd": [1, 1]}},
     },
     "cpu": {
         "simfall": {"counts": {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "urfd": [16, 10]}},
@@ -222,7 +224,7 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
 }
 
 
-SECTIONS = ("simfall", "data", "windows", "clips", "motion", "physics", "train", "evaluation", "world")
+SECTIONS = ("simfall", "data", "windows", "clips", "motion", "physics", "train", "evaluation", "eval_world")
 
 
 def _field_names(obj: Any) -> list[str]:
@@ -288,6 +290,14 @@ def validate(cfg: Config) -> Config:
            f"{d.datasets!r}: each must be one of {DATASETS}")
     _check(len(d.split_fractions) == 3 and all(f > 0 for f in d.split_fractions)
            and abs(sum(d.split_fractions) - 1) < 1e-6, "data.split_fractions", "three positive fractions summing to 1")
+    for ds, folder in d.motion_roots.items():
+        if ds not in d.datasets:
+            continue
+        where = f"PHARL_MOTION_{ds.upper()}={folder}"
+        _check(ds != "simfall", "data.motion_roots", "SimFall's motion comes from its ground truth, not a folder")
+        _check(Path(folder).is_dir(), f"data.motion_roots.{ds}", f"{where}: no such folder")
+        _check(any(Path(folder).glob("*.npz")), f"data.motion_roots.{ds}",
+               f"{where}: no motion files (<traj_id>.npz) in the folder")
     w = cfg.windows
     _check(w.length_s > 0, "windows.length_s", "must be > 0")
     _check(0 < w.stride_s <= w.length_s * 4, "windows.stride_s", "must be > 0")
@@ -297,8 +307,8 @@ def validate(cfg: Config) -> Config:
     _check(cfg.clips.crop in CLIP_CROPS, "clips.crop", f"{cfg.clips.crop!r} is not one of {CLIP_CROPS}")
     _check(0 <= cfg.clips.crop_margin <= 2, "clips.crop_margin", "must be in [0, 2]")
     _check(0 < cfg.clips.crop_min_frac <= 1, "clips.crop_min_frac", "must be in (0, 1]")
-    _check(set(cfg.world.counts) <= set(SIMFALL_DOMAINS), "world.counts", f"domains must be among {SIMFALL_DOMAINS}")
-    _check(cfg.world.seed != cfg.simfall.seed, "world.seed",
+    _check(set(cfg.eval_world.counts) <= set(SIMFALL_DOMAINS), "eval_world.counts", f"domains must be among {SIMFALL_DOMAINS}")
+    _check(cfg.eval_world.seed != cfg.simfall.seed, "eval_world.seed",
            f"the evaluation world needs its own generator seed (simfall.seed is also {cfg.simfall.seed})")
     _check(cfg.motion.noise_level >= 0, "motion.noise_level", "must be >= 0")
     p = cfg.physics
@@ -428,8 +438,8 @@ def load_config(profile: str | None = None, overrides: dict | None = None,
     """Resolve a named profile (``PHARL_PROFILE`` overrides it), apply ``overrides``, then ``sets``
     (``["train.epochs=3", ...]``, see :func:`parse_set`), and validate.
 
-    Dataset roots are filled from ``PHARL_DATA_<NAME>`` environment variables (a ``--set data.roots.X``
-    wins over them).
+    Dataset roots are filled from ``PHARL_DATA_<NAME>`` environment variables and external motion folders
+    from ``PHARL_MOTION_<NAME>`` (a ``--set data.roots.X`` / ``data.motion_roots.X`` wins over them).
     """
     name = resolve_profile(profile)
     cfg = Config(profile=name)
@@ -440,6 +450,9 @@ def load_config(profile: str | None = None, overrides: dict | None = None,
         env = os.environ.get(f"PHARL_DATA_{ds.upper()}")
         if env:
             cfg.data.roots[ds] = env
+        env = os.environ.get(f"PHARL_MOTION_{ds.upper()}")
+        if env and ds != "simfall":
+            cfg.data.motion_roots[ds] = env
     for item in sets:
         _set(cfg, *parse_set(item, cfg))
     return validate(cfg)

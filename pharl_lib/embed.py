@@ -1,107 +1,215 @@
 """``python -m pharl_lib embed VIDEO... --run RUN_DIR``: a trained encoder on any video file.
 
-For each video: windows on the video's own decoded clock with the run's ``windows`` settings, clips at
-the run's ``clips`` size (the same sampling as :mod:`pharl_lib.data.clips`), the embedding of every
-window from the run's ``best.pt``, and its severity score ``s = z . v`` along the run's axis ``v``
-(``metrics.json`` -> ``best.test.axis``, fitted on the run's train split; paper Eq. 8).
+``RUN_DIR`` is a run folder as ``python -m pharl_lib train`` writes it (:data:`RUN_LAYOUT`). Its
+evaluation is the one under the settings its ``run.json`` records, keyed as the current code keys it
+(:func:`pharl_lib.pipeline.eval_key`; ``--eval KEY`` picks another ``eval/<KEY>``). For each video:
+windows on the video's own decoded clock with the run's ``windows`` settings, clips at the run's ``clips``
+size and crop (the sampling of :mod:`pharl_lib.data.clips`), the embedding of every window from the run's
+``best.pt``, and its severity score ``s = z . v`` along the evaluation's axis ``v`` (``metrics.json`` ->
+``best.<target>.train.axis``, fitted on the training world's train split; paper Eq. 8).
 
-Writes, into ``--out`` (default ``<RUN_DIR>/embed``):
+Writes, into ``--out`` (default ``<RUN_DIR>/eval/<key>/embed``):
 
-- ``<stem>_windows.csv``: ``video, window, start_s, end_s, score, e0..e{D-1}``;
-- ``<stem>_score.pdf`` / ``.png``: the score over time with frames of the video under it, and the run's
-  test-split class means of the score for scale;
-- ``embed_report.csv``: one row per video, ``ok`` or the reason it could not be read (the others are
-  still processed).
+- ``<name>_windows.csv``: ``video, window, start_s, end_s, score, person, e0..e{D-1}`` (``person``: the
+  share of the window's frames where the person was found, for person crops; NaN for full frames);
+- ``<name>_score.pdf`` / ``.png``: the score over time with frames of the video under it, and the
+  evaluation's test-split class means of the score for scale;
+- ``embed_report.csv``: one row per video: ``ok``, ``no_person`` (person crops, and no window shows a
+  person: its windows are whole frames) or ``unreadable``, with the reason; the others are still
+  processed. A video shorter than one window gets one window, as in the pipeline's windows;
+- ``embed.json``: the run, evaluation key, target and checkpoint the scores come from.
 
-A run folder without ``metrics.json``, without an axis or without ``best.pt`` is an :class:`EmbedError`
-naming the file.
+A run folder that is not one (missing, older layout, not evaluated under its settings) is an
+:class:`EmbedError` that says what to run.
 """
 from __future__ import annotations
 
+import json
+import shlex
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from . import paths
+from .errors import PharlError
+
+RUN_LAYOUT = ("<run>/run.json, <run>/best.pt and <run>/eval/<evaluation key>/metrics.json "
+              "(the folder `python -m pharl_lib train` writes under artifacts/runs/<key>/<method>/<seed>)")
+AXIS_SPLITS = ("train", "test", "world", "val")   # every entry of one target holds the same train-split axis
 
 
-class EmbedError(ValueError):
-    """A run folder or video that cannot be embedded; the message names the file and the reason."""
+class EmbedError(PharlError, ValueError):
+    """A run folder or video that cannot be embedded; the message names the file and what to do."""
 
 
-def load_run(run_dir) -> dict:
-    """The run's encoder, axis, window/clip settings and test-split class means of the score."""
-    run_dir = Path(run_dir)
+def _set_text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def run_config(stored: dict):
+    """The config recorded in a ``run.json``, rebuilt by the current code: ``(cfg, sets, unknown)``.
+
+    ``sets``: the ``--set section.field=value`` items that turn the recorded profile into the recorded
+    config (fields that key nothing left out), so ``train --profile P`` with them reproduces the run's
+    config; ``unknown``: recorded fields the current code does not have (ignored).
+    """
+    from .config import NOT_HASHED, load_config
+
+    profile = stored.get("profile")
+    base = load_config(profile).to_dict()
+    sets, unknown = [], []
+    for sec, fields in stored.items():
+        if sec == "profile":
+            continue
+        if sec not in base or not isinstance(fields, dict):
+            unknown.append(sec)
+            continue
+        for name, value in fields.items():
+            if name not in base[sec]:
+                unknown.append(f"{sec}.{name}")
+            elif name not in NOT_HASHED and value != base[sec][name]:
+                sets.append(f"{sec}.{name}={_set_text(value)}")
+    return load_config(profile, sets=sets), sets, unknown
+
+
+def train_command(profile: str, method: str, seed, sets) -> str:
+    """The ``python -m pharl_lib train`` command line that trains (or finds) and evaluates one run."""
+    parts = ["python", "-m", "pharl_lib", "train", "--profile", profile, "--method", method, "--seed", str(seed)]
+    for s in sets:
+        parts += ["--set", s]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def _run_folder(run_dir: Path) -> tuple[Path, str | None]:
+    """``(run folder, evaluation key or None)``; ``<run>/eval/<key>`` is taken as that evaluation."""
     if not run_dir.is_dir():
         raise EmbedError(f"{run_dir}: run folder does not exist")
-    mpath, ckpt = run_dir / "metrics.json", run_dir / "best.pt"
+    if run_dir.parent.name == "eval" and (run_dir.parent.parent / "run.json").exists():
+        return run_dir.parent.parent, run_dir.name
+    if not (run_dir / "run.json").exists():
+        if (run_dir / "metrics.json").exists():
+            raise EmbedError(f"{run_dir}: a run folder of an older layout (metrics.json in the run folder, no "
+                             f"run.json); embed reads {RUN_LAYOUT}: train the run again with the current code")
+        raise EmbedError(f"{run_dir}: not a training run folder (no run.json); embed reads {RUN_LAYOUT}")
+    return run_dir, None
+
+
+def load_run(run_dir, eval_key: str | None = None, target: str = "union", device: str = "cpu") -> dict:
+    """The run's encoder (``best.pt`` on ``device``), its evaluation's severity axis and test-split class
+    means for ``target``, and the run's config (windows, clips) under the current code.
+
+    Without ``eval_key`` the evaluation is the one the run's recorded settings key (which builds the
+    training world's labels if they are not cached). Raises :class:`EmbedError`.
+    """
+    from . import pipeline
+    from .config import ConfigError
+
+    rdir, key = _run_folder(Path(run_dir))
+    key = eval_key or key
+    info_path, ckpt = rdir / "run.json", rdir / "best.pt"
+    try:
+        info = paths.read_json(info_path)
+        method, seed = info["method"], info["seed"]
+        cfg, sets, unknown = run_config(info["config"])
+    except (ValueError, KeyError, TypeError) as exc:
+        why = exc if isinstance(exc, ConfigError) else f"{type(exc).__name__}: {exc}"
+        raise EmbedError(f"{info_path}: cannot rebuild the run's config under the current code ({why}); "
+                         f"train the run again") from exc
+    if not ckpt.exists():
+        raise EmbedError(f"{ckpt}: missing encoder checkpoint (training has not finished: run "
+                         f"{train_command(cfg.profile, method, seed, sets)})")
+    if key is None:
+        key = pipeline.eval_key(cfg, pipeline.labels(cfg, progress=False))
+    edir = rdir / "eval" / key
+    mpath = edir / "metrics.json"
     if not mpath.exists():
-        raise EmbedError(f"{mpath}: missing (not a finished training run folder)")
+        cmd = train_command(cfg.profile, method, seed, sets)
+        msg = f"{rdir}: no evaluation {key} (eval/{key}/metrics.json)"
+        if eval_key is None:
+            msg += f" under the settings of its run.json; evaluate it with: {cmd}"
+            try:
+                home = pipeline.run_dir(cfg, method, seed)
+            except KeyError:                 # a method the current code does not have
+                home = None
+            if home is None or home.resolve() != rdir.resolve():
+                msg += f" (which evaluates {home or 'no run: unknown method'}, not this folder)"
+        others = sorted(p.parent.name for p in (rdir / "eval").glob("*/metrics.json"))
+        if others:
+            msg += f"; evaluations in this folder: {', '.join(others)} (--eval KEY embeds with one)"
+        if (rdir / "metrics.json").exists():
+            msg += "; metrics.json in the run folder itself is an evaluation of an older layout, not read"
+        if unknown:
+            msg += f"; run.json fields the current code does not have: {', '.join(unknown[:6])}"
+        raise EmbedError(msg)
     try:
         metrics = paths.read_json(mpath)
     except ValueError as exc:
         raise EmbedError(f"{mpath}: not valid JSON ({exc})") from exc
-    axis = ((metrics.get("best") or {}).get("test") or {}).get("axis")
+    best = metrics.get("best") or {}
+    if target not in best:
+        raise EmbedError(f"{mpath}: no target {target!r}; targets: {', '.join(metrics.get('targets', []))}")
+    res = best[target]
+    axis = next((res[s]["axis"] for s in AXIS_SPLITS if isinstance(res.get(s), dict) and "axis" in res[s]), None)
     if axis is None:
-        raise EmbedError(f"{mpath}: no severity axis (best.test.axis); the run was not evaluated")
+        raise EmbedError(f"{mpath}: no severity axis (best.{target}.train.axis), an evaluation of an older "
+                         f"version: delete {edir} and run {train_command(cfg.profile, method, seed, sets)}")
     axis = np.asarray(axis, dtype=np.float64)
     if axis.ndim != 1 or not np.isfinite(axis).all():
-        raise EmbedError(f"{mpath}: best.test.axis is not a finite vector")
-    if not ckpt.exists():
-        raise EmbedError(f"{ckpt}: missing encoder checkpoint")
-    cfg = ((metrics.get("provenance") or {}).get("config") or {})
-    win, clips = cfg.get("windows") or {}, cfg.get("clips") or {}
-    if not win or not clips:
-        raise EmbedError(f"{mpath}: provenance.config lacks the windows/clips settings")
-    from .learning.train import load_encoder
+        raise EmbedError(f"{mpath}: best.{target}.train.axis is not a finite vector")
+    from .learning.device import resolve_device
+    from .learning.inference import load_encoder
 
+    resolve_device(device)               # --device cuda without a GPU: DeviceUnavailable, not a load error
     try:
-        model = load_encoder(ckpt)
-    except Exception as exc:  # noqa: BLE001
+        model = load_encoder(ckpt, device)
+    except Exception as exc:  # noqa: BLE001  (a corrupt or foreign checkpoint: say which file)
         raise EmbedError(f"{ckpt}: cannot load the encoder ({type(exc).__name__}: {exc})") from exc
-    if getattr(model, "embed_dim", len(axis)) != len(axis):
-        raise EmbedError(f"{mpath}: axis has {len(axis)} dims, the encoder {model.embed_dim}")
-    means = ((metrics["best"]["test"].get("category_means")) or {})
-    return {"model": model, "axis": axis, "windows": win, "clips": clips, "category_means": means,
-            "run_dir": run_dir, "method": metrics.get("method", ""), "seed": metrics.get("seed", "")}
+    if model.embed_dim != len(axis):
+        raise EmbedError(f"{mpath}: the axis has {len(axis)} dims, the encoder {model.embed_dim}")
+    means = (res.get("test") or {}).get("category_means", {})
+    return {"model": model, "axis": axis, "cfg": cfg, "category_means": means, "run_dir": rdir, "eval_key": key,
+            "eval_dir": edir, "target": target, "method": method, "seed": seed}
 
 
-class _W:
-    def __init__(self, d):
-        self.length_s, self.stride_s, self.fps = float(d["length_s"]), float(d["stride_s"]), float(d["fps"])
-
-
-def video_windows(path, wcfg: dict) -> tuple[pd.DataFrame, np.ndarray]:
-    """Windows of one video on its decoded clock (and the decoded timestamps)."""
-    from .video import iter_frames
+def video_windows(path, wcfg) -> pd.DataFrame:
+    """The windows of one video on its decoded clock (``wcfg``: a :class:`~pharl_lib.config.WindowConfig`)."""
     from .data.windows import make_windows
+    from .video import iter_frames
 
     ts = np.asarray([t for t, _ in iter_frames(path, lazy=True)], np.float64)
     fps = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 1 and ts[-1] > ts[0] else 30.0
     row = {"traj_id": Path(path).stem, "dataset": "video", "subject": "", "video": str(path), "fps": fps,
            "n_frames": len(ts), "fall": False, "fall_start": None, "fall_end": None, "split": "", "meta": "{}"}
-    win = make_windows(pd.DataFrame([row]), _W(wcfg), {row["traj_id"]: ts})
-    return win, ts
+    return make_windows(pd.DataFrame([row]), wcfg, {row["traj_id"]: ts})
 
 
 def embed_video(path, run: dict) -> pd.DataFrame:
-    """Embeddings and scores of one video's windows (columns of ``<stem>_windows.csv``)."""
-    from .data.clips import fill_video_clips
-    from .data.windows import n_clip_frames
-    from .learning.train import embed
+    """Embeddings and scores of one video's windows (the columns of ``<name>_windows.csv``)."""
+    from .data.clips import fill_video_clips, fill_video_crops
+    from .data.windows import n_clip_frames, nearest_frames
+    from .evaluation.metrics import severity_scores
+    from .learning.inference import embed
 
-    w = _W(run["windows"])
-    win, _ = video_windows(path, run["windows"])
-    F, W, H = n_clip_frames(w), int(run["clips"]["width"]), int(run["clips"]["height"])
-    arr = np.zeros((len(win), F, H, W, 3), np.uint8)
-    fill_video_clips(arr, np.arange(len(win)), win.start_s.to_numpy(float), Path(path), F, w.fps, (W, H))
+    cfg = run["cfg"]
+    win = video_windows(path, cfg.windows)
+    F, fps, size = n_clip_frames(cfg.windows), float(cfg.windows.fps), (int(cfg.clips.width), int(cfg.clips.height))
+    arr = np.zeros((len(win), F, size[1], size[0], 3), np.uint8)
+    rows, starts = np.arange(len(win)), win.start_s.to_numpy(float)
+    person = np.full(len(win), np.nan)
+    if len(win) and cfg.clips.crop == "full":
+        fill_video_clips(arr, rows, starts, Path(path), F, fps, size)
+    elif len(win):                       # the crops the run's clip cache was cut with
+        _, track = fill_video_crops(arr, rows, starts, Path(path), F, fps, size, float(cfg.clips.crop_margin),
+                                    float(cfg.clips.crop_min_frac))
+        rel = track["timestamps"] - track["timestamps"][0]
+        person = np.array([track["found"][nearest_frames(rel, s + np.arange(F) / fps)].mean() for s in starts])
     z = embed(run["model"], arr)
-    score = z.astype(np.float64) @ run["axis"]
-    out = pd.DataFrame({"video": Path(path).name, "window": np.arange(len(win)), "start_s": win.start_s.to_numpy(),
-                        "end_s": win.end_s.to_numpy(), "score": score})
-    emb = pd.DataFrame(z, columns=[f"e{i}" for i in range(z.shape[1])])
-    return pd.concat([out, emb], axis=1)
+    out = pd.DataFrame({"video": Path(path).name, "window": rows, "start_s": win.start_s.to_numpy(),
+                        "end_s": win.end_s.to_numpy(), "score": severity_scores(z, run["axis"]), "person": person})
+    return pd.concat([out, pd.DataFrame(z, columns=[f"e{i}" for i in range(z.shape[1])])], axis=1)
 
 
 def plot_scores(table: pd.DataFrame, video, run: dict, n_frames: int = 6):
@@ -123,7 +231,8 @@ def plot_scores(table: pd.DataFrame, video, run: dict, n_frames: int = 6):
     ax.set_xlim(0, max(float(table.end_s.max()), float(times[-1])))
     ax.set_xlabel("time (s), window centre")
     ax.set_ylabel("severity score s = z·v")
-    ax.set_title(f"{Path(video).name}: {run.get('method', '')} seed {run.get('seed', '')}", fontsize=9)
+    ax.set_title(f"{Path(video).name}: {run.get('method', '')} seed {run.get('seed', '')}, "
+                 f"evaluation {run.get('eval_key', '')}", fontsize=9)
     ax.legend(fontsize=7, loc="best")
     for k in range(n_frames):
         a = fig.add_subplot(gs[1, k])
@@ -134,8 +243,18 @@ def plot_scores(table: pd.DataFrame, video, run: dict, n_frames: int = 6):
     return fig
 
 
-def embed_videos(videos, run_dir, out_dir=None, plot: bool = True) -> pd.DataFrame:
-    """Embed every video (see the module docstring); returns the per-video report."""
+REPORT_COLUMNS = ["video", "status", "reason", "n_windows", "name"]
+
+
+def _status(table: pd.DataFrame, cfg) -> tuple[str, str]:
+    if cfg.clips.crop != "full" and not (table.person > 0).any():
+        return "no_person", "no person found in any window (background subtraction): scores of whole frames"
+    return "ok", ""
+
+
+def embed_videos(videos, run_dir, out_dir=None, plot: bool = True, eval_key: str | None = None,
+                 target: str = "union", device: str = "cpu") -> pd.DataFrame:
+    """Embed every video (see the module docstring); returns the per-video report (``attrs``: the run)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,9 +262,12 @@ def embed_videos(videos, run_dir, out_dir=None, plot: bool = True) -> pd.DataFra
 
     from .video import VideoError
 
-    run = load_run(run_dir)
-    out_dir = Path(out_dir) if out_dir else Path(run_dir) / "embed"
+    run = load_run(run_dir, eval_key, target, device)
+    out_dir = Path(out_dir) if out_dir else run["eval_dir"] / "embed"
     out_dir.mkdir(parents=True, exist_ok=True)
+    paths.write_json(out_dir / "embed.json", {"run": str(run["run_dir"]), "eval_key": run["eval_key"],
+                                              "target": run["target"], "checkpoint": "best",
+                                              "method": run["method"], "seed": run["seed"]})
     report, used = [], set()
     for v in videos:
         v = Path(v)
@@ -159,16 +281,18 @@ def embed_videos(videos, run_dir, out_dir=None, plot: bool = True) -> pd.DataFra
                 raise VideoError(f"{v}: no such file")
             table = embed_video(v, run)
         except (VideoError, OSError) as exc:
-            report.append({"video": str(v), "status": "unreadable", "reason": str(exc), "n_windows": 0,
-                           "name": name})
+            report.append({"video": str(v), "status": "unreadable", "reason": str(exc), "n_windows": 0, "name": name})
             continue
+        status, reason = _status(table, run["cfg"])
+        report.append({"video": str(v), "status": status, "reason": f"{v}: {reason}" if reason else "",
+                       "n_windows": len(table), "name": name})
         paths.write_csv(out_dir / f"{name}_windows.csv", table)
         if plot:
             fig = plot_scores(table, v, run)
             for ext in ("pdf", "png"):
                 fig.savefig(out_dir / f"{name}_score.{ext}", dpi=120)
             plt.close(fig)
-        report.append({"video": str(v), "status": "ok", "reason": "", "n_windows": len(table), "name": name})
-    rep = pd.DataFrame(report, columns=["video", "status", "reason", "n_windows", "name"])
+    rep = pd.DataFrame(report, columns=REPORT_COLUMNS)
     paths.write_csv(out_dir / "embed_report.csv", rep)
+    rep.attrs.update({"out_dir": str(out_dir), **{k: str(run[k]) for k in ("run_dir", "eval_key", "target")}})
     return rep

@@ -27,13 +27,15 @@ from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import Callable, Iterable, Iterator
 
+from .errors import PharlError
+
 LOCAL = "local"
 DASK_PREFIX = "dask://"
 CONNECT_TIMEOUT_S = 10.0   # PHARL_DASK_TIMEOUT_S overrides
 _HOST_PORT = re.compile(r"^(?P<host>[A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:]+\]):(?P<port>\d{1,5})$")
 
 
-class ExecutorError(RuntimeError):
+class ExecutorError(PharlError, RuntimeError):
     """An executor string is malformed or its scheduler cannot be reached; the message names it."""
 
 

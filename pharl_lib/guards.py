@@ -9,13 +9,14 @@ import sys
 from pathlib import Path
 
 from . import paths
+from .errors import PharlError
 
 
-class EmptyStageInput(RuntimeError):
+class EmptyStageInput(PharlError, RuntimeError):
     """A stage has nothing to work on; the message names the stage and the report file that says why."""
 
 
-class MainGuardMissing(RuntimeError):
+class MainGuardMissing(PharlError, RuntimeError):
     """A parallel stage was called at the top level of a script without ``if __name__ == "__main__":``."""
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from . import paths
+from .errors import PharlError
 from .seeding import rng as make_rng
 
 H36M_JOINTS = ("pelvis", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle", "spine", "thorax",
@@ -59,7 +60,7 @@ BLAZEPOSE33_JOINTS = ("nose", "l_eye_inner", "l_eye", "l_eye_outer", "r_eye_inne
                       "l_foot_index", "r_foot_index")
 
 
-class MotionError(ValueError):
+class MotionError(PharlError, ValueError):
     """Motion that violates the contract; the message names the trajectory/file and the reason."""
 
 

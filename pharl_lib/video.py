@@ -10,8 +10,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .errors import PharlError
 
-class VideoError(IOError):
+
+class VideoError(PharlError, IOError):
     """A video cannot be opened or decoded; the message names the file and the reason."""
 
 

@@ -1,8 +1,9 @@
-"""Shared fixtures: an isolated artifacts folder, the optional real data beside the project, and a
-method registry that methods registered by a test do not outlive."""
+"""Shared fixtures: an isolated artifacts folder, the optional real data beside the project, torch's
+global state put back after a training test, and one real smoke-profile training run per session."""
 import os
 from contextlib import contextmanager
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -28,33 +29,52 @@ def shared_data():
 
 
 @contextmanager
-def restored_methods():
-    """The method registry (``learning.train.METHODS``), put back as it was on exit."""
-    from pharl_lib.learning.train import METHODS
+def torch_globals_restored():
+    """Torch's thread count, deterministic mode and RNG state, put back as they were on exit."""
+    import torch
 
-    saved = dict(METHODS)
+    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    rng_state = torch.get_rng_state()
     try:
-        yield METHODS
+        yield
     finally:
-        METHODS.clear()
-        METHODS.update(saved)
-
-
-@pytest.fixture
-def method_registry():
-    """For tests that call ``register_method``: their methods are removed after the test."""
-    with restored_methods() as methods:
-        yield methods
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(det)
+        torch.set_rng_state(rng_state)
 
 
 @pytest.fixture
 def restore_torch_globals():
     """train_run calls seeding.seed_torch (threads, deterministic mode); undo it for the other tests."""
-    import torch
+    with torch_globals_restored():
+        yield
 
-    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    rng_state = torch.get_rng_state()
-    yield
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(det)
-    torch.set_rng_state(rng_state)
+
+@pytest.fixture(scope="session")
+def smoke_run_session(tmp_path_factory):
+    """One real ``python -m pharl_lib train --profile smoke --method pharl --seed 0`` (about 30 s), made
+    once per session in its own artifacts folder; use :func:`smoke_run`, which points PHARL_ARTIFACTS at it.
+
+    ``artifacts``, ``run_dir``, ``eval_dir`` (its evaluation under the smoke settings), ``metrics``
+    (that evaluation's ``metrics.json``), ``cfg``. Tests that change the run work on a copy of it."""
+    from pharl_lib import paths, pipeline
+    from pharl_lib.__main__ import main
+    from pharl_lib.config import load_config
+
+    art = tmp_path_factory.mktemp("smoke_run") / "artifacts"
+    with pytest.MonkeyPatch.context() as mp, torch_globals_restored():
+        mp.setenv("PHARL_ARTIFACTS", str(art))
+        mp.delenv("PHARL_PROFILE", raising=False)
+        assert main(["train", "--profile", "smoke", "--method", "pharl", "--seed", "0"]) == 0
+        cfg = load_config("smoke")
+        edir = pipeline.eval_dir(cfg, "pharl", 0)
+        return SimpleNamespace(artifacts=art, run_dir=pipeline.run_dir(cfg, "pharl", 0), eval_dir=edir,
+                               metrics=paths.read_json(edir / "metrics.json"), cfg=cfg)
+
+
+@pytest.fixture
+def smoke_run(smoke_run_session, monkeypatch):
+    """The session's smoke run (:func:`smoke_run_session`), with PHARL_ARTIFACTS pointed at its artifacts."""
+    monkeypatch.setenv("PHARL_ARTIFACTS", str(smoke_run_session.artifacts))
+    monkeypatch.delenv("PHARL_PROFILE", raising=False)
+    return smoke_run_session

@@ -12,8 +12,8 @@ from pharl_lib.learning.bank import MemoryBank
 from pharl_lib.learning.baselines import BASELINES, HNM, BarlowTwins, SimSiam
 from pharl_lib.learning.model import PHARLEncoder
 from pharl_lib.learning.monitor import DimStd
-from pharl_lib.learning.train import (METHODS, MethodSpec, _prepare, draw_third, get_method, loss_on_views,
-                                      make_optimizer, make_views, train_run)
+from pharl_lib.learning.methods import METHODS, MethodSpec, get_method
+from pharl_lib.learning.train import _prepare, draw_third, loss_on_views, make_optimizer, make_views, train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import rng, torch_generator
 
@@ -49,15 +49,15 @@ def test_registry_holds_the_paper_baselines_and_unknown_names_list_them():
     assert not get_method("simsiam").bank and get_method("simsiam").phase_view
     assert not get_method("bt").bank and get_method("hnm").bank
     assert get_method("vanilla-out").form == "out"
-    # hyper-parameters enter the run hash through the objective's repr; old methods keep their hash
+    # hyper-parameters enter the run hash through the objective's repr; every field is described
     assert "n_hard=64" in get_method("hnm").describe()["objective"]
-    assert "bank" not in get_method("pharl").describe() and "phase_view" not in get_method("vanilla").describe()
+    assert get_method("pharl").describe()["bank"] is True and get_method("vanilla").describe()["phase_view"] is False
     assert get_method("bt").describe()["bank"] is False
 
 
 def test_incompatible_options_are_refused_with_what_is_available():
     with pytest.raises(ValueError, match=r"bank=True \(SimSiam has no negatives.*Available for SimSiam: "
-                                         r"bank=False, phase_view=True.*Registered methods: \["):
+                                         r"bank=False, phase_view=True$"):
         MethodSpec("simsiam-bank", objective=SimSiam(), phase_view=True)
     with pytest.raises(ValueError, match="phase_view=False .*needs third"):
         MethodSpec("simsiam-2v", objective=SimSiam(), bank=False)

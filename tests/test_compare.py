@@ -5,7 +5,7 @@ import pytest
 
 from pharl_lib.evaluation import metrics as M
 from pharl_lib.evaluation.compare import ComparisonError, RunScores, paired_difference
-from pharl_lib.evaluation.metrics import fast_metrics
+from pharl_lib.evaluation.resample import ResampleMetrics, fast_metrics
 from pharl_lib.seeding import rng
 
 
@@ -16,7 +16,7 @@ def _run(name, signal, seed, n_traj=30, per=8, window_id=None, y=None):
     s = signal * yy + g.normal(0, 1, traj.size)
     emb = np.c_[s, g.normal(0, 1, (traj.size, 3))]
     fall_t = (yy > 0) | (rng(0, "fall").random(traj.size) < 0.3)
-    return RunScores(name=name, split="world", target="union", world="w0",
+    return RunScores(name=name, split="world", target="union", eval_world="w0",
                      window_id=np.array(window_id if window_id is not None else [f"w{i}" for i in range(traj.size)]),
                      traj=traj, y=yy, s=s, contact=s + g.normal(0, 0.5, traj.size), fall=s + g.normal(0, 1, traj.size),
                      fall_t=fall_t.astype(int), emb=emb)
@@ -24,13 +24,13 @@ def _run(name, signal, seed, n_traj=30, per=8, window_id=None, y=None):
 
 def test_fast_metrics_equal_the_plain_metrics_on_resamples_with_ties():
     r = _run("a", 1.0, 0)
-    S, count, bclass, _ = M._block_distance_sums(r.emb, r.y, r.traj)
+    S, count, bclass, _ = M.block_distance_sums(r.emb, r.y, r.traj)
     g = rng(3, "pick")
     for _ in range(5):
         idx = g.integers(0, r.y.size, r.y.size)          # duplicates: tied scores, as in the bootstrap
         s_, y_ = np.round(r.s[idx], 1), r.y[idx]         # rounding adds ties across windows too
         fast = fast_metrics(s_, y_, r.contact[idx], r.fall_t[idx], r.fall[idx], lambda: 1.0)
-        plain = M._test_metrics(s_, y_, r.contact[idx], r.fall_t[idx], r.fall[idx], lambda: 1.0)
+        plain = M.split_metrics(s_, y_, r.contact[idx], r.fall_t[idx], r.fall[idx], lambda: 1.0)
         for k in M.METRICS:
             assert fast[k] == pytest.approx(float(plain[k]), abs=1e-10), k
 
@@ -60,7 +60,7 @@ def test_other_windows_or_labels_or_worlds_are_refused():
     with pytest.raises(ComparisonError, match="different 'union' labels"):
         paired_difference([a], [other_labels], n_boot=5)
     other_world = _run("d", 1.0, 1)
-    other_world.world = "w1"
+    other_world.eval_world = "w1"
     with pytest.raises(ComparisonError, match="different evaluation worlds"):
         paired_difference([a], [other_world], n_boot=5)
 
@@ -72,9 +72,9 @@ def test_weighted_resample_metrics_equal_the_materialised_resample(rounding):
     rd = (lambda v: v) if rounding is None else (lambda v: np.round(v, rounding))   # ties across windows
     s, contact, fall = rd(r.s), rd(r.contact), rd(r.fall)
     codes, traj = np.unique(r.traj, return_inverse=True)
-    blocks = M._block_distance_sums(r.emb, r.y, r.traj)
+    blocks = M.block_distance_sums(r.emb, r.y, r.traj)
     S, count, bclass, bgroup = blocks
-    fastw = M.ResampleMetrics(s, r.y, contact, r.fall_t, fall, blocks)
+    fastw = ResampleMetrics(s, r.y, contact, r.fall_t, fall, blocks)
     members = [np.flatnonzero(traj == t) for t in range(codes.size)]
     g = rng(5, "pick")
     for _ in range(6):
@@ -82,7 +82,7 @@ def test_weighted_resample_metrics_equal_the_materialised_resample(rounding):
         idx = np.concatenate([members[t] for t in pick])
         mult = np.bincount(pick, minlength=codes.size).astype(float)
         ref = fast_metrics(s[idx], r.y[idx], contact[idx], r.fall_t[idx], fall[idx],
-                           lambda: M._pcr_from_blocks(S, count, bclass, mult[bgroup]))
+                           lambda: M.pcr_from_blocks(S, count, bclass, mult[bgroup]))
         got = fastw(mult[traj], mult[bgroup])
         for k in M.METRICS:
             assert got[k] == pytest.approx(ref[k], abs=1e-9), k
@@ -92,7 +92,7 @@ def test_weighted_resample_metrics_equal_the_materialised_resample(rounding):
 
 def test_weighted_metrics_are_undefined_where_a_resample_has_one_class():
     r = _run("a", 1.0, 0, y=np.zeros(240, int))
-    fastw = M.ResampleMetrics(r.s, r.y, r.contact, r.fall_t, r.fall, M._block_distance_sums(r.emb, r.y, r.traj))
+    fastw = ResampleMetrics(r.s, r.y, r.contact, r.fall_t, r.fall, M.block_distance_sums(r.emb, r.y, r.traj))
     out = fastw(np.ones(240), np.ones(30))
     assert np.isnan(out["spearman_rho"]) and np.isnan(out["contact_auc"]) and np.isfinite(out["fall_auc"])
 
@@ -103,12 +103,13 @@ def test_paired_table_compares_one_method_with_each_other_on_every_split(monkeyp
 
     signal = {"pharl": 1.5, "vanilla": 0.0, "bt": 1.5}
 
-    def fake_scores(cfg, method, seeds, split, target):
+    def fake_scores(cfg, method, seeds, split, target, **_):
         if target == "gt_union":
             raise ComparisonError("no such target")
         return [_run(method, signal[method], s) for s in seeds]
 
-    monkeypatch.setattr(pipeline, "run_scores", fake_scores)
+    monkeypatch.setattr(pipeline.runs, "run_scores", fake_scores)
+    monkeypatch.setattr(pipeline.runs, "_training_world", lambda cfg: (None, None))
     cfg = load_config("smoke", {"evaluation": {"bootstrap": 100}})
     t = pipeline.paired_table(cfg, "pharl", ["vanilla", "bt"], seeds=[0, 1])
     assert set(t.split) == {"world", "test"} and set(t.target) == {"union"} and set(t.other) == {"vanilla", "bt"}

@@ -62,6 +62,6 @@ def test_the_lever_studys_cpu_row_is_the_cpu_profile(monkeypatch):
     cpu, row = load_config("cpu"), levers.variant_config(levers.CPU)
     for section in ("simfall", "windows", "clips", "motion", "physics", "train"):
         assert cpu.section_hash(section) == row.section_hash(section), section
-    assert row.world.seed == levers.SELECTION_WORLD_SEED != cpu.world.seed
+    assert row.eval_world.seed == levers.SELECTION_WORLD_SEED != cpu.eval_world.seed
     base = levers.variant_config({})
     assert (base.train.augment, base.windows.fps, base.train.epochs) == ("default", 8.0, 10)

@@ -101,10 +101,9 @@ def test_train_batches_split_into_parts_that_cover_every_job_once():
             cli.train_jobs(*bad)
 
 
-def test_command_line_trains_every_job_of_its_part(monkeypatch, capsys):
+def test_command_line_trains_every_job_of_its_part(monkeypatch, capsys, smoke_run):
     seen = []
-    metrics = {"best": {"union": {"world": {"metrics": {"spearman_rho": 0.1, "poa_macro": 0.6}}}},
-               "targets": ["union"], "seconds": {"train": 1.0, "evaluate": 2.0}}
+    metrics = smoke_run.metrics              # what pipeline.train returns for a real run (tests/conftest.py)
 
     def fake_train(cfg, method, seed, progress=True):
         seen.append((method, seed, cfg.train.num_threads))
@@ -115,7 +114,8 @@ def test_command_line_trains_every_job_of_its_part(monkeypatch, capsys):
                    "--threads", "1", "--device", "cpu"])
     out = capsys.readouterr().out
     assert rc == 0 and seen == [("random", 0, 1), ("random", 1, 1)]
-    assert out.count("world rho +0.100") == 2
+    rho = metrics["best"]["union"]["world"]["metrics"]["spearman_rho"]
+    assert out.count(f"world rho {rho:+.3f}") == 2 and out.count(f"{metrics['seconds']['train']:.0f} s") >= 2
 
 
 def test_command_line_names_an_unknown_method_in_a_batch(monkeypatch, capsys):

@@ -8,7 +8,7 @@ from pharl_lib.__main__ import main
 from pharl_lib.learning import device as DV
 from pharl_lib.learning.distributed import SyncBatchNorm2d, convert_sync_batchnorm
 from pharl_lib.learning.model import PHARLEncoder
-from pharl_lib.learning.train import embed, load_encoder
+from pharl_lib.learning.inference import embed, load_encoder
 
 
 @pytest.fixture

@@ -79,7 +79,7 @@ def _files(folder: Path) -> dict:
 
 def _dying_contacts_job(args):
     """Kills its worker process the first time it sees trajectory ext-001 (a worker lost mid-job)."""
-    from pharl_lib.pipeline import _contacts_job as real   # the worker's own, unpatched module
+    from pharl_lib.pipeline.stages import contacts_job as real   # the worker's own, unpatched module
 
     tid, dst = args[0], Path(args[-1])
     marker = dst.parent.parent / "killed-once"
@@ -113,7 +113,7 @@ def test_local_cluster_labels_byte_identical_and_lost_worker_redone(cluster, mot
     assert _files(out_d) == _files(out_l) and lab_d == lab_l
 
     # a worker dies in the middle of a job: the finished files stay, the job is redone, same bytes
-    monkeypatch.setattr(pipeline, "_contacts_job", _dying_contacts_job)
+    monkeypatch.setattr(pipeline.stages, "contacts_job", _dying_contacts_job)
     out_k, lab_k = _contacts(dask_cfg, index, monkeypatch, tmp_path / "killed")
     assert (out_k.parent / "killed-once").exists()
     assert _files(out_k) == _files(out_l) and lab_k == lab_l

@@ -76,7 +76,7 @@ def test_guarded_script_passes_the_check(tmp_path):
 
 def test_an_empty_index_stops_the_labels_stage_before_any_work(artifacts, monkeypatch, tmp_path):
     monkeypatch.delenv("PHARL_PROFILE", raising=False)
-    monkeypatch.setattr(pipeline, "contacts", lambda *a, **k: pytest.fail("contacts ran on no windows"))
+    monkeypatch.setattr(pipeline.stages, "contacts", lambda *a, **k: pytest.fail("contacts ran on no windows"))
     cfg = load_config("smoke")
     empty = pd.DataFrame(columns=["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width",
                                   "height", "fall", "fall_start", "fall_end", "split", "meta", "head_contact"])
@@ -95,8 +95,8 @@ def test_contacts_stage_stops_when_every_trajectory_fails(artifacts, monkeypatch
     mdir.mkdir(parents=True)
     for t in ("a", "b"):
         (mdir / f"{t}.npz").write_bytes(b"not a motion file")
-    monkeypatch.setattr(pipeline, "motion", lambda cfg, index: mdir)
-    monkeypatch.setattr(pipeline, "contacts_dir", lambda cfg, index: artifacts / "contacts" / "k")
+    monkeypatch.setattr(pipeline.stages, "motion", lambda cfg, index: mdir)
+    monkeypatch.setattr(pipeline.stages, "contacts_dir", lambda cfg, index: artifacts / "contacts" / "k")
     (artifacts / "contacts" / "k").mkdir(parents=True)
     with pytest.raises(EmptyStageInput, match=r"^contacts: all 2 trajectories failed to simulate; see .*"
                                               r"contacts/k/report\.csv$"):

@@ -1,4 +1,5 @@
-"""The library's rooms import downwards only: physics below SimFall below data (tools/import_graph.py)."""
+"""The library imports downwards only: physics below SimFall below data, and no import cycle between rooms or
+between modules (tools/import_graph.py)."""
 import importlib.util
 from pathlib import Path
 
@@ -23,7 +24,33 @@ def graph(ig):
 def test_graph_sees_lazy_and_relative_imports(graph):
     assert "pharl_lib.physics.humanoid" in graph["pharl_lib.physics.view"]          # from . import humanoid
     assert "pharl_lib.physics.render" in graph["pharl_lib.physics.view"]            # inside a function
-    assert "pharl_lib.simfall.generate" in graph["pharl_lib.pipeline"]              # from .simfall.generate
+
+
+def _package(tmp_path, files: dict) -> Path:
+    root = tmp_path / "pkg"
+    for name, text in files.items():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text(text)
+    return root
+
+
+def test_graph_resolves_submodules_and_finds_cycles(ig, tmp_path):
+    root = _package(tmp_path, {
+        "__init__.py": "from .a import f\n",
+        "a.py": "from .sub import g\ndef f():\n    from . import b\n",       # lazy, relative
+        "b.py": "import pkg.sub.c\n",
+        "sub/__init__.py": "from .c import h\ng = 1\n",                      # re-exports its submodule
+        "sub/c.py": "from . import d\nimport pkg\n",                        # a submodule; the root package
+        "sub/d.py": "from .. import b\n",                                   # closes b -> sub.c -> sub.d -> b
+    })
+    g = ig.module_graph(root)
+    assert g["pkg.a"] == {"pkg.sub", "pkg.b"} and g["pkg.b"] == {"pkg.sub.c"}
+    assert g["pkg.sub.c"] == {"pkg.sub.d", "pkg"}                  # "from . import d": the module, not pkg.sub
+    assert ig.cycles(g, root="pkg") == [["pkg.b", "pkg.sub.c", "pkg.sub.d", "pkg.b"]]
+    assert ig.cycles({"x": {"x"}, "y": set()}) == [["x", "x"]]
+    (root / "sub" / "d.py").write_text("")
+    # pkg -> a -> sub -> sub.c -> pkg is left: edges into the root package close no cycle
+    assert ig.cycles(ig.module_graph(root), root="pkg") == []
 
 
 def test_physics_imports_neither_data_nor_simfall(graph):
@@ -38,20 +65,15 @@ def test_simfall_does_not_import_data(graph):
     assert not {m: d for m, d in bad.items() if d}, bad
 
 
+def _shown(cycles) -> str:
+    return "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
 def test_rooms_form_no_cycle(ig, graph):
-    rooms = ig.room_graph(graph)
-    rooms.pop("pharl_lib", None)             # the root package (sets MUJOCO_GL) is imported by all
-    state: dict = {}
+    found = ig.cycles(ig.room_graph(graph))     # the root package (sets MUJOCO_GL) is imported by all
+    assert not found, _shown(found)
 
-    def visit(r, stack):
-        if state.get(r) == "done":
-            return
-        assert state.get(r) != "open", " -> ".join(stack + [r])
-        state[r] = "open"
-        for d in rooms.get(r, ()):
-            if d != "pharl_lib":
-                visit(d, stack + [r])
-        state[r] = "done"
 
-    for r in rooms:
-        visit(r, [])
+def test_modules_form_no_cycle(ig, graph):
+    found = ig.cycles(graph)                    # lazy imports inside functions count too
+    assert not found, _shown(found)

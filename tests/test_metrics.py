@@ -10,6 +10,7 @@ from sklearn.metrics import average_precision_score, roc_auc_score
 
 from pharl_lib.config import EvalConfig
 from pharl_lib.evaluation import metrics as M
+from pharl_lib.evaluation import protocol as P
 from pharl_lib.evaluation.metrics import MetricError
 from pharl_lib.seeding import rng
 
@@ -132,7 +133,7 @@ def test_pcr_hand_case_and_brute_force():
     assert M.pcr(z, y) == pytest.approx(brute_pcr(z, y), rel=1e-10)
     assert M.pcr(z, y) == pytest.approx(brute_pcr(z, y), rel=1e-10)
     # chunked block sums equal the plain pairwise sum
-    S, count, bclass, _ = M._block_distance_sums(z, y, np.arange(120) % 7, chunk=17)
+    S, count, bclass, _ = M.block_distance_sums(z, y, np.arange(120) % 7, chunk=17)
     assert S.sum() == pytest.approx(2 * pdist(z).sum(), rel=1e-10)
     assert count.sum() == 120
 
@@ -143,10 +144,10 @@ def test_pcr_bootstrap_weights_equal_materialised_pairs():
     z = g.normal(size=(30, 3))
     y = g.choice(3, 30)
     groups = np.repeat(np.arange(6), 5)
-    S, count, bclass, bgroup = M._block_distance_sums(z, y, groups)
+    S, count, bclass, bgroup = M.block_distance_sums(z, y, groups)
     pick = np.array([0, 0, 3, 5, 5, 5])
     mult = np.bincount(pick, minlength=6).astype(float)
-    got = M._pcr_from_blocks(S, count, bclass, mult[bgroup])
+    got = M.pcr_from_blocks(S, count, bclass, mult[bgroup])
     idx = np.concatenate([np.flatnonzero(groups == t) for t in pick])
     zz, yy, orig = z[idx], y[idx], idx
     d = cdist(zz, zz)
@@ -201,7 +202,7 @@ def test_knn_matches_brute_force_and_balances_database():
 def test_evaluate_end_to_end_against_sklearn():
     z, df = toy()
     cfg = EvalConfig(bootstrap=60, poa_pairs=5000)
-    res = M.evaluate(z, df, "union", cfg, seed=0)
+    res = P.evaluate(z, df, "union", cfg, seed=0)
     assert list(res["metrics"]) == list(M.METRICS)
     te, tr = (df.split == "test").to_numpy(), (df.split == "train").to_numpy()
     y = df["union"].to_numpy()
@@ -243,9 +244,9 @@ def test_evaluate_end_to_end_against_sklearn():
 def test_bootstrap_ci_contains_point_and_is_reproducible():
     z, df = toy(seed=1)
     cfg = EvalConfig(bootstrap=80, poa_pairs=2000)
-    a = M.evaluate(z, df, "union", cfg, seed=3, knn=False)
-    b = M.evaluate(z, df, "union", cfg, seed=3, knn=False)
-    c = M.evaluate(z, df, "union", cfg, seed=4, knn=False)
+    a = P.evaluate(z, df, "union", cfg, seed=3, knn=False)
+    b = P.evaluate(z, df, "union", cfg, seed=3, knn=False)
+    c = P.evaluate(z, df, "union", cfg, seed=4, knn=False)
     assert a["ci"] == b["ci"] and a["metrics"] == b["metrics"]
     assert a["ci"] != c["ci"] and a["metrics"] == c["metrics"]  # seed moves only the resampling
     for name in M.METRICS:
@@ -255,7 +256,7 @@ def test_bootstrap_ci_contains_point_and_is_reproducible():
     for cname, d in a["category_means"].items():
         assert d["lo"] <= d["mean"] <= d["hi"], cname
     # no resamples: the bounds are NaN, the metrics are still there
-    d = M.evaluate(z, df, "union", EvalConfig(bootstrap=0, poa_pairs=100), seed=0, knn=False)
+    d = P.evaluate(z, df, "union", EvalConfig(bootstrap=0, poa_pairs=100), seed=0, knn=False)
     assert np.isnan(d["ci"]["pcr"]["lo"]) and d["ci"]["pcr"]["n_valid"] == 0
     assert d["metrics"] == a["metrics"]
 
@@ -274,24 +275,24 @@ def test_metric_errors_on_empty_or_single_class():
     z, df = toy()
     cfg = EvalConfig(bootstrap=5, poa_pairs=100)
     with pytest.raises(MetricError, match="split 'holdout' is empty"):
-        M.evaluate(z, df, "union", cfg, 0, test_split="holdout")
+        P.evaluate(z, df, "union", cfg, 0, test_split="holdout")
     one = df.copy()
     one.loc[one.split == "test", "union"] = 0
     with pytest.raises(MetricError, match="single class"):
-        M.evaluate(z, one, "union", cfg, 0)
+        P.evaluate(z, one, "union", cfg, 0)
     nohead = df.copy()
     nohead.loc[(nohead.split == "train") & (nohead.union == 2), "union"] = 1
     with pytest.raises(MetricError, match="no Head windows in the train split"):
-        M.evaluate(z, nohead, "union", cfg, 0)
+        P.evaluate(z, nohead, "union", cfg, 0)
     nofall = df.copy()
     nofall.loc[nofall.split == "test", "fall"] = True
     with pytest.raises(MetricError, match="Fall Detection AUC"):
-        M.evaluate(z, nofall, "union", cfg, 0)
-    lax = M.evaluate(z, nofall, "union", cfg, 0, strict=False)
+        P.evaluate(z, nofall, "union", cfg, 0)
+    lax = P.evaluate(z, nofall, "union", cfg, 0, strict=False)
     assert np.isnan(lax["metrics"]["fall_auc"]) and "fall_auc" in lax["undefined"]
     assert np.isfinite(lax["metrics"]["spearman_rho"])
     with pytest.raises(MetricError, match="do not match"):
-        M.evaluate(z[:-1], df, "union", cfg, 0)
+        P.evaluate(z[:-1], df, "union", cfg, 0)
 
 
 def test_evaluate_accepts_csv_round_trip_and_whole_config(tmp_path):
@@ -302,15 +303,15 @@ def test_evaluate_accepts_csv_round_trip_and_whole_config(tmp_path):
     df.assign(fall=df.fall.map({True: "True", False: "False"})).to_csv(p, index=False)
     back = pd.read_csv(p, dtype={"fall": str})
     cfg = load_config("smoke")
-    a = M.evaluate(z, back, "union", cfg, seed=0, knn=False)  # a whole Config: its evaluation section is used
-    b = M.evaluate(z, df, "union", cfg.evaluation, seed=0, knn=False)
+    a = P.evaluate(z, back, "union", cfg, seed=0, knn=False)  # a whole Config: its evaluation section is used
+    b = P.evaluate(z, df, "union", cfg.evaluation, seed=0, knn=False)
     assert a["metrics"] == b["metrics"] and a["settings"]["bootstrap"] == cfg.evaluation.bootstrap
-    per_split = M.knn_by_split(z, df, "union", k=3, seed=0)
+    per_split = P.knn_by_split(z, df, "union", k=3, seed=0)
     assert set(per_split) == {"train", "val", "test"}
     bad = df.assign(union=df.union.astype(float))
     bad.loc[0, "union"] = np.nan
     with pytest.raises(MetricError, match="column 'union'"):
-        M.evaluate(z, bad, "union", cfg, 0)
+        P.evaluate(z, bad, "union", cfg, 0)
 
 
 def test_same_trajectory_nn_rate_against_brute_force():

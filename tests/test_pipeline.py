@@ -28,7 +28,7 @@ CHANGES = [
     ("train", "var_on", "p", {"train"}),
     ("evaluation", "bootstrap", 10, {"evaluation"}),
     ("evaluation", "knn_k", 5, {"evaluation"}),
-    ("world", "seed", 7, {"evaluation"}),
+    ("eval_world", "seed", 7, {"evaluation"}),
 ]
 
 
@@ -65,10 +65,10 @@ def test_two_builds_give_identical_keys():
 
 def test_a_run_is_refused_on_a_world_built_with_other_settings():
     cfg = load_config("smoke")
-    pipeline.check_world(cfg, pipeline.world_config(cfg))                   # its own world: fine
+    pipeline.check_eval_world(cfg, pipeline.eval_world_config(cfg))                   # its own world: fine
     other = load_config("smoke", {"physics": {"friction": 0.5}})
-    with pytest.raises(pipeline.WorldMismatch, match=r"physics\.friction") as e:
-        pipeline.check_world(cfg, pipeline.world_config(other))
+    with pytest.raises(pipeline.EvalWorldMismatch, match=r"physics\.friction") as e:
+        pipeline.check_eval_world(cfg, pipeline.eval_world_config(other))
     assert "settings" in str(e.value) and str(e.value).count("settings") >= 2   # both configurations named
 
 

@@ -1,4 +1,5 @@
 """Results tables (CSV -> LaTeX / Markdown with best/second marks) and figures (PDF + PNG)."""
+import copy
 import json
 
 import numpy as np
@@ -84,12 +85,13 @@ def test_write_table_csv_is_canonical(artifacts, tmp_path):
         tables.write_table(paper_df(), "../escape")
 
 
-def test_results_table_from_evaluate_shape():
-    res = {"metrics": {m: 0.5 for m in METRICS}, "ci": {m: {"lo": 0.4, "hi": 0.6, "n_valid": 10} for m in METRICS},
-           "poa_macro_sampled": 0.51}
+def test_results_table_from_evaluate_shape(smoke_run):
+    res = smoke_run.metrics["best"]["union"]["test"]     # what evaluate() wrote for a real run (tests/conftest.py)
     df = tables.results_table({"PHARL": res, "Vanilla": res}, with_ci=True)
-    assert list(df["method"]) == ["PHARL", "Vanilla"] and df["pcr_lo"].tolist() == [0.4, 0.4]
-    assert "0.5000 [0.4000, 0.6000]" in tables.render_markdown(df)
+    assert list(df["method"]) == ["PHARL", "Vanilla"] and df["pcr_lo"].tolist() == [res["ci"]["pcr"]["lo"]] * 2
+    assert df[list(METRICS)].iloc[0].tolist() == [res["metrics"][m] for m in METRICS]
+    rho, ci = res["metrics"]["spearman_rho"], res["ci"]["spearman_rho"]
+    assert tables.format_with_ci(rho, ci["lo"], ci["hi"]) in tables.render_markdown(df)
 
 
 def _check_saved(folder, name):
@@ -98,45 +100,44 @@ def _check_saved(folder, name):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
-def test_plots_write_pdf_and_png(artifacts, tmp_path):
+def test_plots_write_pdf_and_png(smoke_run, tmp_path, monkeypatch):
+    """Toy scores, and the files a real run wrote (the session's smoke run): its evaluation's class means
+    and k-NN result, its trainer log, a trajectory's contact records and labelled windows."""
     import matplotlib.pyplot as plt
 
+    from pharl_lib import pipeline
+    from pharl_lib.evaluation.plots.training import read_jsonl
+
+    monkeypatch.setenv("PHARL_FIGURES", str(tmp_path / "figures"))
     out = tmp_path / "figures"
     g = rng(0, "plots")
     s = g.normal(size=120)
     y = np.r_[np.zeros(60, int), np.ones(40, int), np.full(20, 2)]
     plots.plot_severity_kde(s + 0.5 * y, y, name="kde", title="toy")
-    cm = {"Supported": {"mean": 0.0, "lo": -0.1, "hi": 0.1, "n": 60}, "Trunk": {"mean": 0.2, "lo": 0.1, "hi": 0.3},
-          "Head": {"mean": 0.5, "lo": 0.3, "hi": 0.6}}
-    plots.plot_category_means({"PHARL": cm, "Vanilla": cm}, name="means")
-    plots.plot_knn_consistency({"PHARL": {"diagonal": {"Supported": 0.5, "Trunk": 0.4, "Head": 0.3}, "k": 10}},
-                               name="knn")
-    log = tmp_path / "train_log.jsonl"
-    log.write_text("\n".join(json.dumps({"epoch": e, "loss": 2.0 / (e + 1), "loss_traj": 1.0 / (e + 1),
-                                         "loss_phys": 0.5, "val_loss": 2.2 / (e + 1), "lr": 1e-4})
-                             for e in range(4)) + "\n\n")
+    res = smoke_run.metrics["best"]["union"]
+    plots.plot_category_means({"world": res["world"]["category_means"], "test": res["test"]["category_means"]},
+                              name="means")
+    plots.plot_knn_consistency({"PHARL": res["test"]["knn"]}, name="knn")
+    log = smoke_run.run_dir / "log.jsonl"              # a start line, then one line per epoch
     fig = plots.plot_loss_curves(log, name="loss")
+    trainer_log = read_jsonl(log)
+    epochs = [r for r in trainer_log if "event" not in r]
+    keys = plots.loss_keys(epochs)
+    assert {"loss", "motion", "physics", "val_loss", "val_motion", "val_physics"} <= set(keys)
     labels = [line.get_label() for line in fig.axes[0].lines] + [line.get_label() for line in fig.axes[1].lines]
-    assert labels == ["loss", "loss_traj", "loss_phys", "val_loss"]
-    # the trainer's log.jsonl: event lines, terms motion/physics/var with val_ twins, counters and lr
-    trainer_log = [{"event": "start", "method": "pharl", "seed": 0}]
-    trainer_log += [{"epoch": e, "step": 3 * e, "loss": 3.0 - e, "motion": 2.0, "physics": 0.8, "var": 0.2,
-                     "used_anchors": 10, "lr": 1e-4, "lambda_phys": 1.0, "val_loss": 3.1 - e, "val_motion": 2.1,
-                     "val_physics": 0.9, "val_var": 0.1, "time_s": 1.0} for e in range(3)]
-    trainer_log.append({"event": "resume", "epoch": 3, "step": 9})
-    assert plots.loss_keys(trainer_log[1:]) == ["loss", "motion", "physics", "var", "val_loss", "val_motion",
-                                                "val_physics", "val_var"]
+    assert labels == [k for k in keys if not k.startswith("val")] + [k for k in keys if k.startswith("val")]
+    trainer_log.append({"event": "resume", "epoch": len(epochs), "step": epochs[-1]["step"]})
     fig = plots.plot_loss_curves(trainer_log, name="loss_trainer")
-    assert [ln.get_label() for ln in fig.axes[1].lines] == ["val_loss", "val_motion", "val_physics", "val_var"]
-    assert list(fig.axes[0].lines[0].get_xdata()) == [0, 1, 2]  # the resume line adds no epoch
+    assert list(fig.axes[0].lines[0].get_xdata()) == [r["epoch"] for r in epochs]  # the resume line adds no epoch
     plots.plot_confusion([[50, 3, 1], [4, 20, 2], [0, 1, 9]], name="confusion")
-    recs = [{"source": "window", "boundary_frame": None, "group": "arm", "body": "hand_l", "t_start": 2.0,
-             "t_end": 2.3, "impulse": 5.0},
-            {"source": "continuation", "boundary_frame": 20, "group": "head", "body": "head", "t_start": 2.5,
-             "t_end": 2.6, "impulse": 3.0}]
-    w = pd.DataFrame({"start_s": np.arange(0, 4, 0.5), "end_s": np.arange(0, 4, 0.5) + 1.0,
-                      "union": [0, 0, 0, 1, 2, 2, 0, 0]})
-    plots.plot_contact_timeline(recs, w, fall_interval=(1.8, 2.8), name="timeline")
+    index = pipeline.benchmark(smoke_run.cfg, progress=False)
+    lab = pipeline.labels(smoke_run.cfg, index, progress=False)
+    row = index[index.fall.astype(bool)].iloc[0]
+    recs = pipeline.read_contacts(pipeline.contacts_dir(smoke_run.cfg, index), [row.traj_id])[row.traj_id]["records"]
+    w = lab[lab.traj_id == row.traj_id]
+    assert recs and {"source", "group", "body", "t_start", "t_end", "impulse"} <= set(recs[0])
+    fall = None if pd.isna(row.fall_start) else (row.fall_start / row.fps, row.fall_end / row.fps)
+    plots.plot_contact_timeline(recs, w, fall_interval=fall, name="timeline")
     for name in ("kde", "means", "knn", "loss", "loss_trainer", "confusion", "timeline"):
         _check_saved(out, name)
     # save_figure: both formats, relative repr, byte-identical PDF on a second save
@@ -158,18 +159,24 @@ def test_loss_log_errors_name_the_line(tmp_path):
         plots.plot_loss_curves(bad)
 
 
-def _metrics_json(rho):
-    return {"best": {"union": {"world": {"metrics": {m: rho for m in METRICS}}}}}
+def _with_rho(metrics, rho):
+    """A copy of a real run's ``metrics.json`` (the session's smoke run) whose world metrics all read ``rho``."""
+    m = copy.deepcopy(metrics)
+    m["best"]["union"]["world"]["metrics"] = {k: rho for k in m["best"]["union"]["world"]["metrics"]}
+    return m
 
 
-def test_seed_table_means_over_seeds_and_never_ranks_the_seed_count():
-    results = {"pharl": {0: _metrics_json(0.2), 1: _metrics_json(0.4)}, "vanilla": {0: _metrics_json(0.1)}}
+def test_seed_table_means_over_seeds_and_never_ranks_the_seed_count(smoke_run):
+    m = smoke_run.metrics
+    results = {"pharl": {0: _with_rho(m, 0.2), 1: _with_rho(m, 0.4)}, "vanilla": {0: _with_rho(m, 0.1)}}
     t = tables.seed_table(results, "world")
     assert list(t.method) == ["pharl", "vanilla"] and list(t.seeds) == [2, 1]
     assert t.spearman_rho.tolist() == pytest.approx([0.3, 0.1])
     assert t.spearman_rho_std.iloc[0] == pytest.approx(np.std([0.2, 0.4], ddof=1))
     assert (tables.rank_marks(t)["seeds"] == "").all()
-    assert tables.seed_table(results, "test").empty            # a split no run has: no rows, not an error
+    assert tables.seed_table(results, "holdout").empty         # a split no run has: no rows, not an error
+    rho = m["best"]["union"]["test"]["metrics"]["spearman_rho"]
+    assert tables.seed_table(results, "test").spearman_rho.iloc[0] == pytest.approx(rho, nan_ok=True)
 
 
 def test_paired_deltas_plot(artifacts, tmp_path):

@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from pharl_lib.config import load_config
-from pharl_lib.learning.train import (MethodSpec, NonFiniteLoss, RunDirMismatch, embed, get_method, iter_views,
-                                      load_encoder, register_method, train_run)
+from pharl_lib.learning.inference import embed, load_encoder
+from pharl_lib.learning.methods import METHODS, MethodSpec, get_method
+from pharl_lib.learning.train import NonFiniteLoss, RunDirMismatch, iter_views, train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import torch_generator
 from pharl_lib.seeding import rng
@@ -133,31 +134,25 @@ def test_config_hash_mismatch_is_refused(tmp_path):
         train_run(_cfg(epochs=1), clips, windows, "vanilla", 1, tmp_path / "run", progress=False)
 
 
-def test_nan_loss_names_step_term_and_windows(tmp_path, method_registry):
+def test_nan_loss_names_step_term_and_windows(tmp_path):
     def nan_objective(*, z, **_):
         motion = (z * 0).sum()
         physics = motion + float("nan")
         return motion + physics, {"motion": motion, "physics": physics}, {}
 
-    register_method(MethodSpec("test-nan", objective=nan_objective))
+    spec = MethodSpec("test-nan", objective=nan_objective)
     clips, windows = _data(tmp_path)
     with pytest.raises(NonFiniteLoss, match=r"step 0 .*term 'physics'.*window ids: \['w00") as err:
-        train_run(_cfg(epochs=1), clips, windows, "test-nan", 0, tmp_path / "run", progress=False)
+        train_run(_cfg(epochs=1), clips, windows, spec, 0, tmp_path / "run", progress=False)
     assert "non_finite" in (tmp_path / "run" / "log.jsonl").read_text()
     assert not (tmp_path / "run" / "checkpoint.pt").exists()
     del err
 
 
-def test_registered_methods_do_not_outlive_the_registry_fixture():
-    from conftest import restored_methods
-    from pharl_lib.learning.train import METHODS
-
-    before = dict(METHODS)
-    with restored_methods():
-        register_method(MethodSpec("test-leak"))
-        register_method(MethodSpec("pharl", mask=False))           # even an overwritten built-in
-        assert get_method("test-leak").name == "test-leak"
-    assert METHODS == before and "test-leak" not in METHODS and get_method("pharl").mask
+def test_method_table_is_read_only():
+    with pytest.raises(TypeError):
+        METHODS["test-leak"] = MethodSpec("test-leak")          # no registration: a spec is passed instead
+    assert "test-leak" not in METHODS and get_method("pharl").mask
 
 
 def test_prefetched_views_equal_main_thread_views(tmp_path):
@@ -170,8 +165,8 @@ def test_prefetched_views_equal_main_thread_views(tmp_path):
         assert np.array_equal(ra, rb) and torch.equal(va, vb) and va.shape == (2 * len(ra), 2, 3, 16, 16)
 
 
-def test_method_hook_with_extra_module_trains_and_resumes(tmp_path, method_registry):
-    """A later baseline (e.g. SimSiam) registers its own objective and trained extra module."""
+def test_method_hook_with_extra_module_trains_and_resumes(tmp_path):
+    """A method with its own objective and trained extra module (as SimSiam's predictor), passed as a spec."""
     from pharl_lib.learning.objectives import motion_loss
 
     def build_extra(tcfg, model):
@@ -182,12 +177,12 @@ def test_method_hook_with_extra_module_trains_and_resumes(tmp_path, method_regis
         out = motion_loss(q, traj, label, window, None, tau=tcfg.tau, mask=False)
         return out.loss, {"motion": out.loss}, {"used_motion": out.n_used}
 
-    register_method(MethodSpec("test-extra", objective=objective, build_extra=build_extra))
+    spec = MethodSpec("test-extra", objective=objective, build_extra=build_extra)
     cfg = _cfg(epochs=2)
     clips, windows = _data(tmp_path)
-    full = train_run(cfg, clips, windows, "test-extra", 0, tmp_path / "a", progress=False)
-    train_run(cfg, clips, windows, "test-extra", 0, tmp_path / "b", stop_after_epoch=1, progress=False)
-    resumed = train_run(cfg, clips, windows, "test-extra", 0, tmp_path / "b", progress=False)
+    full = train_run(cfg, clips, windows, spec, 0, tmp_path / "a", progress=False)
+    train_run(cfg, clips, windows, spec, 0, tmp_path / "b", stop_after_epoch=1, progress=False)
+    resumed = train_run(cfg, clips, windows, spec, 0, tmp_path / "b", progress=False)
     assert _history(full) == _history(resumed)
     ea = torch.load(tmp_path / "a" / "final.pt", weights_only=True)["extra"]
     eb = torch.load(tmp_path / "b" / "final.pt", weights_only=True)["extra"]

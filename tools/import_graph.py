@@ -2,10 +2,14 @@
 
 Every ``import`` is counted, also the ones inside functions (the library imports heavy modules lazily),
 and relative imports are resolved. An edge ``physics -> data`` means some module under
-``pharl_lib/physics`` imports something under ``pharl_lib/data``.
+``pharl_lib/physics`` imports something under ``pharl_lib/data``. ``from pkg import sub`` with ``sub`` a
+submodule is an edge to ``pkg.sub`` only; ``from pkg import name`` for a name that ``pkg/__init__.py``
+defines is an edge to ``pkg``. The root package (``pharl_lib/__init__.py``: sets MUJOCO_GL) may be
+imported by every module, so edges into it never close a cycle.
 
     python tools/import_graph.py            # room -> rooms it imports
     python tools/import_graph.py --modules  # module -> pharl_lib modules it imports
+    python tools/import_graph.py --cycles   # the import cycles between rooms and between modules (exit 1 if any)
 """
 from __future__ import annotations
 
@@ -26,8 +30,9 @@ def module_name(path: Path, root: Path = ROOT) -> str:
     return ".".join(parts)
 
 
-def imports_of(path: Path, root: Path = ROOT) -> set[str]:
+def imports_of(path: Path, root: Path = ROOT, known: set[str] | None = None) -> set[str]:
     """The ``pharl_lib`` modules (dotted names) that the file at ``path`` imports, anywhere in it."""
+    known = {module_name(p, root) for p in root.rglob("*.py")} if known is None else known
     name = module_name(path, root)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = set()
@@ -40,15 +45,18 @@ def imports_of(path: Path, root: Path = ROOT) -> set[str]:
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
-            found.add(target)
-            found.update(f"{target}.{a.name}" for a in node.names)   # "from . import humanoid" names a module
-    known = {module_name(p, root) for p in root.rglob("*.py")}
+            subs = {f"{target}.{a.name}" for a in node.names} & known   # "from . import humanoid" names a module
+            found.update(subs)
+            if len(subs) < len(node.names):                              # a name defined in target itself
+                found.add(target)
     return {m for m in found if m in known and m != name}
 
 
 def module_graph(root: Path = ROOT) -> dict[str, set[str]]:
     """``{module: {pharl_lib modules it imports}}`` for every source file under ``root``."""
-    return {module_name(p, root): imports_of(p, root) for p in sorted(root.rglob("*.py"))}
+    files = sorted(root.rglob("*.py"))
+    known = {module_name(p, root) for p in files}
+    return {module_name(p, root): imports_of(p, root, known) for p in files}
 
 
 def room(module: str) -> str:
@@ -68,16 +76,82 @@ def room_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
     return dict(out)
 
 
-def main() -> None:
+def cycles(graph: dict[str, set[str]], root: str = PACKAGE) -> list[list[str]]:
+    """One import cycle ``[a, b, ..., a]`` per strongly connected component of ``graph`` (a module that
+    imports itself included), edges into ``root`` left out; ``[]`` when the graph is acyclic."""
+    edges = {m: sorted(d for d in deps if d != root) for m, deps in graph.items()}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[set[str]] = []
+
+    def connect(v: str) -> None:   # Tarjan's algorithm
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in edges.get(v, ()):
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:   # v is the root of a component: pop it
+            comp = set()
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1 or v in edges.get(v, ()):
+                components.append(comp)
+
+    for v in sorted(edges):
+        if v not in index:
+            connect(v)
+    return sorted(_cycle_in(min(comp), comp, edges) for comp in components)
+
+
+def _cycle_in(start: str, comp: set[str], edges: dict[str, list[str]]) -> list[str]:
+    """A shortest cycle through ``start`` inside the component ``comp`` (breadth-first)."""
+    parent: dict[str, str] = {}
+    frontier = [start]
+    while frontier:
+        nxt = []
+        for v in frontier:
+            for w in edges.get(v, ()):
+                if w == start:
+                    path = [v]
+                    while path[-1] != start:
+                        path.append(parent[path[-1]])
+                    return [*reversed(path), start]
+                if w in comp and w not in parent:
+                    parent[w] = v
+                    nxt.append(w)
+        frontier = nxt
+    raise AssertionError(f"{start} is on no cycle of its component")
+
+
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--modules", action="store_true", help="module-level edges instead of rooms")
+    ap.add_argument("--cycles", action="store_true", help="print the import cycles (rooms, then modules)")
     args = ap.parse_args()
     graph = module_graph()
+    if args.cycles:
+        found = [("rooms", c) for c in cycles(room_graph(graph))] + [("modules", c) for c in cycles(graph)]
+        for level, cycle in found:
+            print(f"{level:<8} {' -> '.join(cycle)}")
+        if not found:
+            print("no import cycles")
+        return 1 if found else 0
     edges = graph if args.modules else room_graph(graph)
     for src in sorted(edges):
         deps = sorted(edges[src])
         print(f"{src:<34} -> {', '.join(deps) if deps else '(nothing in pharl_lib)'}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

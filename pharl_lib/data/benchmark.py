@@ -12,7 +12,6 @@ and the SimFall index, so changing any of them rebuilds; an existing ``index.csv
 """
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -20,6 +19,8 @@ import numpy as np
 import pandas as pd
 
 from .. import paths
+from ..errors import PharlError
+from ..keys import digest
 from .readers import read_dataset
 from .readers.common import INDEX_COLUMNS, REPORT_COLUMNS
 from .splits import assign_splits
@@ -29,7 +30,7 @@ INDEX_FILE = "index.csv"
 TIMESTAMPS_FILE = "timestamps.npz"
 
 
-class BenchmarkError(ValueError):
+class BenchmarkError(PharlError, ValueError):
     """A dataset of the benchmark cannot be located or read; the message names it."""
 
 
@@ -45,7 +46,7 @@ def _simfall_index(cfg, simfall_index):
 
 
 def _frame_hash(df: pd.DataFrame) -> str:
-    return hashlib.sha256(df.to_csv(index=False).encode()).hexdigest()[:12]
+    return digest(df.to_csv(index=False))
 
 
 def benchmark_key(cfg, simfall_index: pd.DataFrame | None = None, reader_options: dict | None = None) -> str:
@@ -135,15 +136,9 @@ def video_path(row, cfg) -> Path:
         key = row["dataset"]
     root = cfg.data.roots.get(key)
     if not root and key == "simfall":
-        try:
-            from ..simfall import generate
-        except ImportError as exc:
-            raise BenchmarkError(f"cannot locate SimFall videos: {exc}") from exc
-        for name in ("simfall_root", "simfall_dir", "output_dir"):
-            fn = getattr(generate, name, None)
-            if callable(fn):
-                root = fn(cfg)
-                break
+        from ..simfall.generate import simfall_root
+
+        root = simfall_root(cfg)
     if not root:
         raise BenchmarkError(f"no data root for {key!r} (set data.roots.{key} / PHARL_DATA_{key.upper()})")
     return Path(root) / str(row["video"])

@@ -21,7 +21,6 @@ tracked by background subtraction, and each window's crop box goes to ``clips_wi
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import time
@@ -30,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..keys import digest
 from ..paths import write_csv, write_json
 from ..video import VideoError, iter_frames
 from .windows import n_clip_frames
@@ -39,13 +39,11 @@ CHECKPOINT_S = 2.0      # flush the array + save the status at most this often (
 
 
 def _key(windows: pd.DataFrame, F: int, H: int, W: int, crop: tuple = ("full",)) -> str:
-    h = hashlib.sha256()
-    h.update(f"{F},{H},{W},{len(windows)}".encode())
+    chunks = [f"{F},{H},{W},{len(windows)}"]
     if tuple(crop) != ("full",):
-        h.update(repr(tuple(crop)).encode())
-    for c in ("window_id", "traj_id", "start_s"):
-        h.update("\n".join(map(str, windows[c].tolist())).encode())
-    return h.hexdigest()[:16]
+        chunks.append(repr(tuple(crop)))
+    chunks += ["\n".join(map(str, windows[c].tolist())) for c in ("window_id", "traj_id", "start_s")]
+    return digest(*chunks, n=16)
 
 
 def _save_status(path: Path, status: np.ndarray) -> None:

@@ -13,19 +13,21 @@ Refused: runs scored on different windows, against different targets, or on diff
 """
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from ..errors import PharlError
+from ..keys import digest
 from ..paths import read_json
 from ..seeding import rng
-from .metrics import METRICS, ResampleMetrics, _block_distance_sums, percentile_ci
+from .metrics import METRICS, block_distance_sums
+from .resample import ResampleMetrics, percentile_ci
 
 
-class ComparisonError(ValueError):
+class ComparisonError(PharlError, ValueError):
     """The two sets of runs cannot be compared (other windows, targets or worlds)."""
 
 
@@ -36,7 +38,7 @@ class RunScores:
     name: str                 # "<method>/<seed>"
     split: str
     target: str
-    world: str                # the evaluation-world key (scores on the world split depend on it)
+    eval_world: str           # the evaluation-world key (scores on the world split depend on it)
     window_id: np.ndarray     # (n,) str
     traj: np.ndarray          # (n,) str
     y: np.ndarray             # (n,) int target labels
@@ -59,9 +61,9 @@ def load_run_scores(run_dir: Path | str, split: str = "world", target: str = "un
     if f"{key}/s" not in sc:
         raise ComparisonError(f"{f}: no scores for target '{target}' on split '{split}'")
     emb = np.concatenate([np.load(run_dir / f"embeddings_{ckpt}.npy"),
-                          np.load(run_dir / f"world_embeddings_{ckpt}.npy")])
+                          np.load(run_dir / f"eval_world_embeddings_{ckpt}.npy")])
     meta = read_json(run_dir / "metrics.json")
-    return RunScores(name=f"{meta['method']}/{meta['seed']}", split=split, target=target, world=meta["world"],
+    return RunScores(name=f"{meta['method']}/{meta['seed']}", split=split, target=target, eval_world=meta["eval_world"],
                      window_id=sc[f"{split}/window_id"].astype(str), traj=sc[f"{key}/traj_id"].astype(str),
                      y=sc[f"{key}/y"].astype(np.int64), s=sc[f"{key}/s"],
                      contact=sc[f"{key}/contact"] if f"{key}/contact" in sc else None,
@@ -74,9 +76,9 @@ def _check_same(runs: list[RunScores]) -> None:
     for r in runs[1:]:
         if r.split != ref.split or r.target != ref.target:
             raise ComparisonError(f"{r.name} is scored on {r.split}/{r.target}, {ref.name} on {ref.split}/{ref.target}")
-        if ref.split == "world" and r.world != ref.world:
+        if ref.split == "world" and r.eval_world != ref.eval_world:
             raise ComparisonError(f"{r.name} and {ref.name} were scored on different evaluation worlds "
-                                  f"({r.world} vs {ref.world})")
+                                  f"({r.eval_world} vs {ref.eval_world})")
         if r.window_id.shape != ref.window_id.shape or not np.array_equal(r.window_id, ref.window_id):
             raise ComparisonError(f"{r.name} and {ref.name} were scored on different windows; a paired "
                                   f"comparison needs the same windows")
@@ -87,10 +89,10 @@ def _check_same(runs: list[RunScores]) -> None:
 
 class _Scorer:
     """All seven metrics of one run, on the whole split or on a resample given as per-trajectory
-    multiplicities (:class:`~pharl_lib.evaluation.metrics.ResampleMetrics`; the whole split is all ones)."""
+    multiplicities (:class:`~pharl_lib.evaluation.resample.ResampleMetrics`; the whole split is all ones)."""
 
     def __init__(self, r: RunScores):
-        blocks = _block_distance_sums(r.emb, r.y, r.traj)
+        blocks = block_distance_sums(r.emb, r.y, r.traj)
         codes, self.traj_of = np.unique(r.traj, return_inverse=True)
         self.bgroup = blocks[3]
         self.n_traj = codes.size
@@ -126,16 +128,15 @@ def _bootstrap_job(job) -> tuple[dict, np.ndarray]:
 
 def _boot_key(r: RunScores, n_boot: int, seed: int, metrics) -> tuple:
     """What a run's resampled metrics depend on: its scores (hashed) and the bootstrap's settings."""
-    h = hashlib.sha1()
-    for a in (r.window_id, r.traj, r.y, r.s, r.contact, r.fall, r.fall_t, r.emb):
-        h.update(b"-" if a is None else np.ascontiguousarray(a).tobytes())
-    return (r.name, r.split, r.target, r.world, h.hexdigest(), int(n_boot), int(seed), tuple(metrics))
+    h = digest(*(b"-" if a is None else np.ascontiguousarray(a).tobytes()
+                 for a in (r.window_id, r.traj, r.y, r.s, r.contact, r.fall, r.fall_t, r.emb)), n=40)
+    return (r.name, r.split, r.target, r.eval_world, h, int(n_boot), int(seed), tuple(metrics))
 
 
 def bootstrap_runs(runs: list[RunScores], n_boot: int = 1000, seed: int = 0, metrics=METRICS,
                    workers: int = 1, cache: dict | None = None) -> list[tuple[dict, np.ndarray]]:
     """:func:`run_bootstrap` of each run, in order. Runs not yet in ``cache`` (keyed by the run's name,
-    split, target, world and scores, and the bootstrap's settings) are computed in ``workers`` local
+    split, target, evaluation world and scores, and the bootstrap's settings) are computed in ``workers`` local
     processes and added to it."""
     from ..executors import run_jobs
 

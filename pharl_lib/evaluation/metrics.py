@@ -27,7 +27,8 @@ How each metric reads the paper (§4.2, Eq. 8):
   recomputed on the resampled windows (a trajectory drawn twice contributes its windows twice; for PCR
   two copies of the same window are not counted as a zero-distance pair); the axis
   and both probes stay fixed; percentile 95% interval; resamples where a metric is undefined (e.g. a single
-  class) are dropped for that metric and counted in ``n_valid``.
+  class) are dropped for that metric and counted in ``n_valid`` (``protocol.evaluate``; the resampled
+  metrics are computed by ``resample.py``).
 * **Cross-video k-NN consistency** (§4.6): a class-balanced database (each class subsampled to the smallest
   class size), queries = all windows of the split, cosine similarity, neighbours from the query's own video
   (trajectory) excluded before taking up to the top k; neighbour-class counts summed per query class and
@@ -42,8 +43,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
+from ..errors import PharlError
 from ..outcomes import CLASS_NAMES, HEAD, SUPPORTED, TRUNK  # noqa: F401  (TRUNK re-exported)
 from ..seeding import rng
 
@@ -70,13 +71,13 @@ PROBE_FOLDS = 5
 PROBE_CV_FIT = dict(tol=1e-4, max_iter=500)   # the folds only rank C; the final refit uses PROBE_SETTINGS
 
 
-class MetricError(ValueError):
+class MetricError(PharlError, ValueError):
     """A metric is undefined for this input (empty split, a single class, constant scores, ...)."""
 
 
 # ----------------------------------------------------------------------------------------------- helpers
 
-def _as_labels(y) -> np.ndarray:
+def as_labels(y) -> np.ndarray:
     y = np.asarray(y)
     if y.ndim != 1:
         raise MetricError(f"labels must be 1-D, got shape {y.shape}")
@@ -85,7 +86,7 @@ def _as_labels(y) -> np.ndarray:
     return y.astype(np.int64)
 
 
-def _need_two_classes(y: np.ndarray, what: str) -> np.ndarray:
+def need_two_classes(y: np.ndarray, what: str) -> np.ndarray:
     if y.size == 0:
         raise MetricError(f"{what}: empty split (no windows)")
     present = np.unique(y)
@@ -110,7 +111,7 @@ def _scores_1d(s, n: int | None = None) -> np.ndarray:
 def severity_axis(emb_train, y_train) -> np.ndarray:
     """Unit vector from the train-split Supported centroid to the Head centroid (Eq. 8)."""
     z = np.asarray(emb_train, dtype=np.float64)
-    y = _as_labels(y_train)
+    y = as_labels(y_train)
     if z.ndim != 2 or z.shape[0] != y.shape[0]:
         raise MetricError(f"embeddings {z.shape} and labels {y.shape} do not match")
     for c in (SUPPORTED, HEAD):
@@ -130,7 +131,7 @@ def severity_scores(emb, axis) -> np.ndarray:
 
 def category_means(s, y) -> dict:
     """Mean projection score per class present (keyed by class name) and the class counts."""
-    s, y = np.asarray(s, dtype=np.float64), _as_labels(y)
+    s, y = np.asarray(s, dtype=np.float64), as_labels(y)
     return {CLASS_NAMES[c]: {"mean": float(s[y == c].mean()), "n": int((y == c).sum())}
             for c in range(3) if np.any(y == c)}
 
@@ -139,21 +140,25 @@ def category_means(s, y) -> dict:
 
 def spearman_rho(s, y) -> float:
     """Spearman's rank correlation between projection scores and ordinal labels."""
-    y = _as_labels(y)
+    y = as_labels(y)
     s = _scores_1d(s, y.size)
-    _need_two_classes(y, "Spearman rho")
+    need_two_classes(y, "Spearman rho")
     if np.ptp(s) == 0:
         raise MetricError("Spearman rho: scores are constant")
+    from scipy import stats   # scipy.stats costs ~0.6 s to import: only scoring pays it
+
     return float(stats.spearmanr(s, y).statistic)
 
 
 def kendall_tau_b(s, y) -> float:
     """Kendall's tau-b between projection scores and ordinal labels."""
-    y = _as_labels(y)
+    y = as_labels(y)
     s = _scores_1d(s, y.size)
-    _need_two_classes(y, "Kendall tau")
+    need_two_classes(y, "Kendall tau")
     if np.ptp(s) == 0:
         raise MetricError("Kendall tau: scores are constant")
+    from scipy import stats
+
     return float(stats.kendalltau(s, y, variant="b").statistic)
 
 
@@ -163,9 +168,11 @@ def poa_pairwise(s, y) -> dict:
     ``P(s_i < s_j) + 0.5 P(s_i = s_j)`` over all i in a, j in b, from the mid-ranks of the pooled pair of
     classes (Mann-Whitney U / (n_a n_b)), O(n log n).
     """
-    y = _as_labels(y)
+    y = as_labels(y)
     s = _scores_1d(s, y.size)
-    present = _need_two_classes(y, "POA")
+    present = need_two_classes(y, "POA")
+    from scipy import stats
+
     out = {}
     for ia, a in enumerate(present):
         for b in present[ia + 1:]:
@@ -184,9 +191,9 @@ def poa_macro(s, y) -> float:
 
 def poa_macro_sampled(s, y, n_pairs: int, gen: np.random.Generator) -> float:
     """The paper's sampled POA: ``n_pairs`` random cross-class pairs, split evenly over the class pairs."""
-    y = _as_labels(y)
+    y = as_labels(y)
     s = _scores_1d(s, y.size)
-    present = _need_two_classes(y, "POA")
+    present = need_two_classes(y, "POA")
     class_pairs = [(a, b) for ia, a in enumerate(present) for b in present[ia + 1:]]
     per = max(1, int(n_pairs) // len(class_pairs))
     accs = []
@@ -306,14 +313,14 @@ def average_precision(t, scores, what: str = "AP") -> float:
 
 # ---------------------------------------------------------------------------------------------------- PCR
 
-def _block_distance_sums(emb, y, groups, chunk: int = 1024):
+def block_distance_sums(emb, y, groups, chunk: int = 1024):
     """Sum of Euclidean distances between every pair of blocks (group, class), and block sizes.
 
     Returns ``S`` (B, B) with ``S[p, q] = sum_{i in p, j in q} ||z_i - z_j||``, ``count`` (B,), the block's
     class (B,) and group index (B,). Blocks with no windows are dropped.
     """
     z = np.asarray(emb, dtype=np.float64)
-    y = _as_labels(y)
+    y = as_labels(y)
     g_codes, g_idx = np.unique(np.asarray(groups), return_inverse=True)
     key = g_idx * 3 + y
     blocks, b_idx = np.unique(key, return_inverse=True)
@@ -331,7 +338,7 @@ def _block_distance_sums(emb, y, groups, chunk: int = 1024):
     return S, onehot.sum(0), blocks % 3, blocks // 3
 
 
-def _pcr_from_blocks(S, count, bclass, w=None) -> float:
+def pcr_from_blocks(S, count, bclass, w=None) -> float:
     """PCR from block sums; ``w`` (B,) are per-block multiplicities (bootstrap), default 1."""
     w = np.ones_like(count) if w is None else np.asarray(w, dtype=np.float64)
     same = bclass[:, None] == bclass[None, :]
@@ -352,10 +359,10 @@ def _pcr_from_blocks(S, count, bclass, w=None) -> float:
 
 def pcr(emb, y) -> float:
     """Physics Consistency Ratio: mean inter-class / mean intra-class Euclidean distance (all pairs)."""
-    y = _as_labels(y)
-    _need_two_classes(y, "PCR")
-    S, count, bclass, _ = _block_distance_sums(emb, y, np.zeros(y.size, dtype=np.int64))
-    return _pcr_from_blocks(S, count, bclass)
+    y = as_labels(y)
+    need_two_classes(y, "PCR")
+    S, count, bclass, _ = block_distance_sums(emb, y, np.zeros(y.size, dtype=np.int64))
+    return pcr_from_blocks(S, count, bclass)
 
 
 # ------------------------------------------------------------------------------------ k-NN neighbourhood
@@ -370,9 +377,9 @@ def knn_consistency(emb, y, groups, k: int = 10, seed: int = 0, chunk: int = 204
     ``diagonal`` = its diagonal per class name; ``mean_diagonal`` = their mean.
     """
     z = np.asarray(emb, dtype=np.float64)
-    y = _as_labels(y)
+    y = as_labels(y)
     groups = np.asarray(groups)
-    present = _need_two_classes(y, "k-NN consistency")
+    present = need_two_classes(y, "k-NN consistency")
     gen = rng(seed, "knn")
     n_db = min(int((y == c).sum()) for c in present)
     db = np.sort(np.concatenate([gen.choice(np.flatnonzero(y == c), n_db, replace=False) for c in present]))
@@ -398,7 +405,7 @@ def knn_consistency(emb, y, groups, k: int = 10, seed: int = 0, chunk: int = 204
 
 # ------------------------------------------------------------------------------- one split, all metrics
 
-def _as_bool(values, col: str) -> np.ndarray:
+def as_bool(values, col: str) -> np.ndarray:
     """0/1 from bools, numbers or the strings true/false/1/0 (a CSV round trip)."""
     v = pd.Series(values)
     if not (pd.api.types.is_bool_dtype(v) or pd.api.types.is_numeric_dtype(v)):  # object or string dtype
@@ -411,7 +418,7 @@ def _as_bool(values, col: str) -> np.ndarray:
     return v.astype(bool).to_numpy().astype(np.int64)
 
 
-def _test_metrics(s, y, contact_scores, fall_t, fall_scores, pcr_fn) -> dict:
+def split_metrics(s, y, contact_scores, fall_t, fall_scores, pcr_fn) -> dict:
     """The seven metrics on one (possibly resampled) test set; undefined ones raise MetricError."""
     out = {}
     calls = {
@@ -429,195 +436,6 @@ def _test_metrics(s, y, contact_scores, fall_t, fall_scores, pcr_fn) -> dict:
         except MetricError as e:
             out[name] = e
     return out
-
-
-# ------------------------------------------------------------------ fast path for the bootstrap loops
-from scipy.stats import kendalltau, rankdata  # noqa: E402
-
-
-def _auc(t: np.ndarray, s: np.ndarray) -> float:
-    """ROC-AUC as the Mann-Whitney U of average ranks (= scikit-learn's, ties included); NaN if one class."""
-    n1 = int(t.sum())
-    n0 = t.size - n1
-    if n1 == 0 or n0 == 0:
-        return np.nan
-    return float((rankdata(s)[t].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
-
-
-def _ap(t: np.ndarray, s: np.ndarray) -> float:
-    """Average precision, sum over distinct thresholds of (R_n - R_{n-1}) P_n (scikit-learn's definition)."""
-    if not t.any() or t.all():
-        return np.nan
-    order = np.argsort(-s, kind="mergesort")
-    ss, ts = s[order], t[order]
-    last = np.r_[np.flatnonzero(np.diff(ss) != 0), ss.size - 1]          # last row of each distinct score
-    tp = np.cumsum(ts)[last]
-    fp = np.cumsum(~ts)[last]
-    rec = tp / tp[-1]
-    return float(np.sum(np.diff(np.r_[0.0, rec]) * tp / (tp + fp)))
-
-
-def _poa(s: np.ndarray, y: np.ndarray) -> float:
-    """Macro POA: mean over present class pairs a < b of P(s_a < s_b) + 0.5 P(tie)."""
-    vals = []
-    present = np.unique(y)
-    for i, a in enumerate(present):
-        for b in present[i + 1:]:
-            m = (y == a) | (y == b)
-            vals.append(_auc(y[m] == b, s[m]))
-    return float(np.mean(vals)) if vals else np.nan
-
-
-def fast_metrics(s, y, contact, fall_t, fall, pcr_fn) -> dict:
-    """The seven metrics of one (resampled) split, NaN where undefined: the same values as
-    :func:`_test_metrics`, without its per-call overhead (the bootstrap's inner loop here and in
-    :mod:`.compare`; ``tests/test_compare.py`` checks the two agree)."""
-    out = dict.fromkeys(METRICS, np.nan)
-    if np.unique(y).size >= 2:
-        ry = rankdata(y)
-        rs = rankdata(s)
-        out["spearman_rho"] = float(np.corrcoef(rs, ry)[0, 1])
-        out["kendall_tau"] = float(kendalltau(s, y).statistic)
-        out["poa_macro"] = _poa(s, y)
-        out["pcr"] = float(pcr_fn())
-    t = y > 0
-    if contact is not None:
-        out["contact_ap"], out["contact_auc"] = _ap(t, contact), _auc(t, contact)
-    if fall is not None:
-        out["fall_auc"] = _auc(fall_t.astype(bool), fall)
-    return out
-
-
-def _tie_groups(x: np.ndarray) -> tuple[np.ndarray, int]:
-    """Each element's group of equal values, numbered in ascending order of value, and the group count."""
-    _, gid = np.unique(x, return_inverse=True)
-    return gid.ravel(), int(gid.max()) + 1 if gid.size else 0
-
-
-def _wauc(gid, n_groups, w_pos, w_neg) -> float:
-    """Weighted Mann-Whitney AUC, P(pos > neg) + 0.5 P(tie), over tie groups of the score."""
-    p = np.bincount(gid, w_pos, n_groups)
-    q = np.bincount(gid, w_neg, n_groups)
-    n1, n0 = p.sum(), q.sum()
-    if n1 <= 0 or n0 <= 0:
-        return np.nan
-    below = np.cumsum(q) - q
-    return float(np.dot(p, below + 0.5 * q) / (n1 * n0))
-
-
-class ResampleMetrics:
-    """The seven metrics of one split under per-window multiplicities, in O(n) per resample.
-
-    A trajectory bootstrap draws trajectories with replacement; it is the same as giving every window its
-    trajectory's draw count ``w``. ``self(w)`` returns what :func:`fast_metrics` returns on the
-    materialised resample (``s[idx]``, ...), from tie groups sorted once: ranks, AUCs, POA, Kendall tau-b
-    (with three classes its concordance is a sum of pairwise counts) and AP become weighted sums.
-    ``tests/test_metrics.py`` checks both paths agree. ``pcr_blocks`` is ``_block_distance_sums``'s
-    ``(S, count, bclass, bgroup)`` and ``groups`` the windows' trajectory codes (indices of
-    ``np.unique``), so block multiplicities are ``w_traj[bgroup]``.
-    """
-
-    def __init__(self, s, y, contact, fall_t, fall, pcr_blocks):
-        self.y = _as_labels(y)
-        self.gs, self.ns = _tie_groups(np.asarray(s, dtype=np.float64))
-        self.s = np.asarray(s, dtype=np.float64)
-        self.onehot = np.stack([self.y == c for c in range(3)]).astype(np.float64)        # (3, n)
-        self.contact = None if contact is None else _tie_groups(np.asarray(contact, dtype=np.float64))
-        self.fall = None if fall is None else _tie_groups(np.asarray(fall, dtype=np.float64))
-        self.t_contact = (self.y > 0).astype(np.float64)
-        self.t_fall = np.asarray(fall_t).astype(bool).astype(np.float64)
-        S, count, bclass, self.bgroup = pcr_blocks
-        self.count = np.asarray(count, dtype=np.float64)
-        self.S = S
-        self.class_blocks = [np.flatnonzero(bclass == c) for c in range(3)]
-        self.S_cc = [S[np.ix_(b, b)] for b in self.class_blocks]
-
-    def pcr(self, w_blocks) -> float:
-        """PCR with block multiplicities, as :func:`_pcr_from_blocks` (class sub-blocks, no masks)."""
-        w = np.asarray(w_blocks, dtype=np.float64)
-        wc = w * self.count
-        total_sum, total_n = float(w @ self.S @ w), float(wc.sum()) ** 2
-        intra_sum = sum(float(w[b] @ Sc @ w[b]) for b, Sc in zip(self.class_blocks, self.S_cc))
-        intra_n_all = sum(float(wc[b].sum()) ** 2 for b in self.class_blocks)
-        inter_sum, inter_n = total_sum - intra_sum, total_n - intra_n_all
-        intra_n = intra_n_all - float((w * w * self.count).sum())
-        if inter_n <= 0 or intra_n <= 0 or intra_sum <= 0:
-            return np.nan
-        return (inter_sum / inter_n) / (intra_sum / intra_n)
-
-    def _ranks(self, gid, n_groups, w):
-        """Average rank of each element among the resample's copies (ties share their mean rank)."""
-        W = np.bincount(gid, w, n_groups)
-        return ((np.cumsum(W) - W) + (W + 1.0) / 2.0)[gid]
-
-    def __call__(self, w, w_blocks) -> dict:
-        w = np.asarray(w, dtype=np.float64)
-        out = dict.fromkeys(METRICS, np.nan)
-        wy = self.onehot * w                                                     # (3, n) class weights
-        present = [c for c in range(3) if wy[c].sum() > 0]
-        if len(present) >= 2:
-            n = w.sum()
-            rs = self._ranks(self.gs, self.ns, w)
-            Wc = wy.sum(1)
-            ry_c = np.cumsum(Wc) - Wc + (Wc + 1.0) / 2.0
-            ry = ry_c[self.y]
-            ms, my = (w @ rs) / n, (w @ ry) / n
-            cov = w @ ((rs - ms) * (ry - my))
-            vs, vy = w @ (rs - ms) ** 2, w @ (ry - my) ** 2
-            out["spearman_rho"] = float(cov / np.sqrt(vs * vy)) if vs > 0 and vy > 0 else np.nan
-            # per class: weight in each tie group of s, and the weight below it
-            G = np.stack([np.bincount(self.gs, wy[c], self.ns) for c in range(3)])   # (3, n_groups)
-            below = np.cumsum(G, axis=1) - G
-            above = G.sum(1, keepdims=True) - below - G
-            aucs, con_dis = [], 0.0
-            for i, a in enumerate(present):
-                for b in present[i + 1:]:
-                    gt = float(G[b] @ below[a])          # pairs with s_b > s_a
-                    lt = float(G[b] @ above[a])
-                    eq = float(G[b] @ G[a])
-                    aucs.append((gt + 0.5 * eq) / (Wc[a] * Wc[b]))
-                    con_dis += gt - lt
-            out["poa_macro"] = float(np.mean(aucs))
-            tot = n * (n - 1) / 2
-            Ws = G.sum(0)
-            x_ties = float((Ws * (Ws - 1) / 2).sum())
-            y_ties = float((Wc * (Wc - 1) / 2).sum())
-            den = (tot - x_ties) * (tot - y_ties)
-            out["kendall_tau"] = float(con_dis / np.sqrt(den)) if den > 0 else np.nan
-            out["pcr"] = float(self.pcr(w_blocks))
-        if self.contact is not None:
-            gid, ng = self.contact
-            pos, neg = w * self.t_contact, w * (1.0 - self.t_contact)
-            out["contact_auc"] = _wauc(gid, ng, pos, neg)
-            p = np.bincount(gid, pos, ng)[::-1]              # descending thresholds
-            q = np.bincount(gid, neg, ng)[::-1]
-            keep = (p + q) > 0
-            tp, fp = np.cumsum(p[keep]), np.cumsum(q[keep])
-            if tp.size and tp[-1] > 0 and fp[-1] > 0:
-                rec = tp / tp[-1]
-                out["contact_ap"] = float(np.sum(np.diff(np.r_[0.0, rec]) * tp / (tp + fp)))
-        if self.fall is not None:
-            gid, ng = self.fall
-            out["fall_auc"] = _wauc(gid, ng, w * self.t_fall, w * (1.0 - self.t_fall))
-        return out
-
-    def class_means(self, w) -> np.ndarray:
-        """Mean severity score per class on the resample (NaN for an absent class)."""
-        wy = self.onehot * np.asarray(w, dtype=np.float64)
-        n = wy.sum(1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(n > 0, (wy @ self.s) / n, np.nan)
-
-
-def percentile_ci(values, level: float = 0.95) -> dict:
-    """Percentile interval of the finite ``values`` (NaN bounds when there are none)."""
-    v = np.asarray(values, dtype=np.float64)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return {"lo": float("nan"), "hi": float("nan"), "n_valid": 0}
-    q = 100 * (1 - level) / 2
-    lo, hi = np.percentile(v, [q, 100 - q])
-    return {"lo": float(lo), "hi": float(hi), "n_valid": int(v.size)}
 
 
 def same_trajectory_nn_rate(emb, traj) -> float:
@@ -638,6 +456,3 @@ def same_trajectory_nn_rate(emb, traj) -> float:
         hits += int((t[s.argmax(axis=1)] == t[start:start + len(s)]).sum())
     return hits / len(z)
 
-
-# The evaluation protocol built on these functions lives in .protocol; re-exported here.
-from .protocol import evaluate, knn_by_split, metrics_row, probe_sensitivity  # noqa: E402,F401

@@ -1,7 +1,7 @@
 """The evaluation protocol (paper §4.2): how the metric functions of :mod:`.metrics` are applied to a run.
 
 :func:`evaluate` fits the severity axis and the two probes on the train split, scores one test split with
-all seven metrics, bootstraps its trajectories for intervals, and adds category means and k-NN
+all seven metrics, bootstraps its trajectories for intervals (:mod:`.resample`), and adds category means and k-NN
 consistency; :func:`metrics_row` and :func:`knn_by_split` shape its results; :func:`probe_sensitivity`
 shows how much the probe AUCs move with the probe's settings. The metric definitions are in
 :mod:`.metrics`' docstring.
@@ -15,10 +15,11 @@ import pandas as pd
 
 from ..outcomes import CLASS_NAMES
 from ..seeding import rng
-from .metrics import (METRIC_LABELS, METRICS, PROBE_CS, PROBE_FOLDS, PROBE_SETTINGS, MetricError, _as_bool,
-                      _as_labels, _block_distance_sums, _need_two_classes, _pcr_from_blocks, _test_metrics,
-                      ResampleMetrics, category_means, fit_linear_probe, knn_consistency, percentile_ci,
-                      poa_macro_sampled, poa_pairwise, roc_auc, severity_axis, severity_scores)
+from .metrics import (METRIC_LABELS, METRICS, PROBE_CS, PROBE_FOLDS, PROBE_SETTINGS, MetricError, as_bool,
+                      as_labels, block_distance_sums, category_means, fit_linear_probe, knn_consistency,
+                      need_two_classes, pcr_from_blocks, poa_macro_sampled, poa_pairwise, roc_auc, severity_axis,
+                      severity_scores, split_metrics)
+from .resample import ResampleMetrics, percentile_ci
 
 
 def _cfg(cfg_eval, name, default):
@@ -63,10 +64,10 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
 
     split = windows_df["split"].astype(str).to_numpy()
     try:
-        y_all = _as_labels(windows_df[label_col].to_numpy())
+        y_all = as_labels(windows_df[label_col].to_numpy())
     except MetricError as e:
         raise MetricError(f"column '{label_col}': {e}") from None
-    fall_all = _as_bool(windows_df[fall_col], fall_col)
+    fall_all = as_bool(windows_df[fall_col], fall_col)
     tr, te = split == train_split, split == test_split
     for name, m in ((train_split, tr), (test_split, te)):
         if not m.any():
@@ -75,7 +76,7 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
         raise MetricError(f"split '{test_split}' has a single class "
                           f"({CLASS_NAMES[int(y_all[te][0])]}) in '{label_col}'; the metrics are undefined")
     if strict:
-        _need_two_classes(y_all[tr], f"split '{train_split}' ({label_col})")
+        need_two_classes(y_all[tr], f"split '{train_split}' ({label_col})")
 
     undefined: dict[str, str] = {}
     axis = severity_axis(z[tr], y_all[tr])  # needs Supported and Head in train: always strict
@@ -101,12 +102,12 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
     fall_scores = probe_scores(fall_all, "Fall Detection probe", ("fall", fall_col))
     fall_t = fall_all[te]
 
-    S, count, bclass, bgroup = _block_distance_sums(z[te], y, groups)
+    S, count, bclass, bgroup = block_distance_sums(z[te], y, groups)
 
     def metrics_on(s_, y_, cs_, ft_, fs_, w_blocks):
         def pcr_fn():
-            return _pcr_from_blocks(S, count, bclass, w_blocks)
-        out = _test_metrics(s_, y_, cs_, ft_, fs_, pcr_fn)
+            return pcr_from_blocks(S, count, bclass, w_blocks)
+        out = split_metrics(s_, y_, cs_, ft_, fs_, pcr_fn)
         for key, val in (("contact_ap", cs_), ("contact_auc", cs_), ("fall_auc", fs_)):
             if val is None:
                 out[key] = MetricError("probe could not be fitted")
@@ -198,7 +199,7 @@ def knn_by_split(emb, windows_df: pd.DataFrame, label_col: str = "union", k: int
     """:func:`knn_consistency` within each split ("for each split", §4.6); splits that are empty or have a
     single class are left out."""
     z = np.asarray(emb, dtype=np.float64)
-    y = _as_labels(windows_df[label_col].to_numpy())
+    y = as_labels(windows_df[label_col].to_numpy())
     split = windows_df["split"].astype(str).to_numpy()
     groups = windows_df[group_col].astype(str).to_numpy()
     out = {}
@@ -224,8 +225,8 @@ def probe_sensitivity(emb, windows_df: pd.DataFrame, label_col: str = "union", t
     z = np.asarray(emb, dtype=np.float64)
     split = windows_df["split"].astype(str).to_numpy()
     tr, te = split == train_split, split == test_split
-    y = _as_labels(windows_df[label_col].to_numpy())
-    fall = _as_bool(windows_df[fall_col], fall_col).astype(np.int64)
+    y = as_labels(windows_df[label_col].to_numpy())
+    fall = as_bool(windows_df[fall_col], fall_col).astype(np.int64)
     groups = windows_df[group_col].astype(str).to_numpy()[tr]
     targets = {"contact_auc": (y > 0).astype(np.int64), "fall_auc": fall}
     rows = []

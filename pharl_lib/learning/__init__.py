@@ -5,20 +5,21 @@
 ``objectives``  build_relations, motion_loss (Eq. 1/5), physics_loss (Eq. 7), variance_loss, lambda_phys_at
 ``bank``        MemoryBank (FIFO with metadata, frozen mode)
 ``sampler``     TrajectoryBatchSampler (plain / physics-stratified)
-``train``       MethodSpec registry, train_run, embed, load_encoder
+``methods``     MethodSpec and METHODS, the table of every method and reference; get_method
+``train``       train_run
+``inference``   load_encoder, embed
 """
 from .bank import MemoryBank
+from .inference import embed, load_encoder
+from .methods import METHODS, MethodSpec, get_method
 from .model import PHARLEncoder, load_backbone_weights
 from .objectives import (Candidates, build_relations, lambda_phys_at, motion_loss, pharl_objective,
                          physics_loss, variance_loss)
 from .sampler import TrajectoryBatchSampler
-from .train import (METHODS, MethodSpec, NonFiniteLoss, RunDirMismatch, embed, get_method, load_encoder,
-                    register_method, train_run)
+from .train import NonFiniteLoss, RunDirMismatch, train_run
 from .views import ViewConfig, augment, to_model_input, two_views
 
 __all__ = ["MemoryBank", "PHARLEncoder", "load_backbone_weights", "Candidates", "build_relations",
            "lambda_phys_at", "motion_loss", "pharl_objective", "physics_loss", "variance_loss",
            "TrajectoryBatchSampler", "METHODS", "MethodSpec", "NonFiniteLoss", "RunDirMismatch", "embed",
-           "get_method", "load_encoder", "register_method", "train_run", "ViewConfig", "augment",
-           "to_model_input", "two_views"]
-from . import references  # noqa: E402,F401  (registers random, supervised)
+           "get_method", "load_encoder", "train_run", "ViewConfig", "augment", "to_model_input", "two_views"]

@@ -29,8 +29,10 @@ from contextlib import nullcontext
 
 import torch
 
+from ..errors import PharlError
 
-class DeviceUnavailable(RuntimeError):
+
+class DeviceUnavailable(PharlError, RuntimeError):
     """``--device cuda`` was asked for but torch sees no usable GPU; the message names ``--device cpu``."""
 
 

@@ -14,7 +14,7 @@ of ``(seed, epoch)``, so every rank computes the same batches); rank r encodes t
 - the contrastive objective needs every candidate of the batch: :func:`gather_batch` all-gathers the
   embeddings *with gradients* (:func:`all_gather`, whose backward sums the gradients of all ranks) and restores the one-process order (view 1 of every window, then view 2),
   so every rank evaluates the same full-batch loss L;
-- gradients: the gather's backward gives rank r the gradient of ``world * L`` through its own samples,
+- gradients: the gather's backward gives rank r the gradient of ``n_ranks * L`` through its own samples,
   and DDP averages over ranks, so each rank holds dL/dtheta, the one-process gradient;
 - the memory bank is filled with the gathered embeddings, so every rank holds the same bank and sees
   the same candidates.
@@ -40,17 +40,19 @@ import torch.distributed as dist
 from torch import nn
 from torch.nn import functional as F
 
+from ..errors import PharlError
+
 DEFAULT_TIMEOUT_S = 2 * 3600   # rank 0 may build labels and clips while the others wait at a barrier
 
 
-class RankFailed(RuntimeError):
+class RankFailed(PharlError, RuntimeError):
     """Another rank of the run stopped; the message names it and how to resume."""
 
 
 @dataclass
 class DistContext:
     rank: int
-    world: int
+    n_ranks: int
     local_rank: int
 
     @property
@@ -62,7 +64,7 @@ class DistContext:
 
 
 def current() -> DistContext | None:
-    """The running process group as a :class:`DistContext` (``None`` when not distributed or world 1)."""
+    """The running process group as a :class:`DistContext` (``None`` when not distributed or on one rank)."""
     if not (dist.is_available() and dist.is_initialized()) or dist.get_world_size() < 2:
         return None
     return DistContext(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", dist.get_rank())))
@@ -76,8 +78,8 @@ def is_main_process() -> bool:
 def init_from_env(device_spec: str = "auto") -> DistContext | None:
     """Join the process group ``torchrun`` describes (``WORLD_SIZE`` > 1): NCCL when the run uses CUDA,
     gloo otherwise; each rank takes GPU ``LOCAL_RANK``. Returns ``None`` outside torchrun."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world < 2:
+    n_ranks = int(os.environ.get("WORLD_SIZE", "1"))
+    if n_ranks < 2:
         return None
     if not dist.is_initialized():
         local = int(os.environ.get("LOCAL_RANK", "0"))
@@ -97,13 +99,13 @@ def rank_device_spec(device_spec: str, ctx: DistContext | None) -> str:
 
 
 # --------------------------------------------------------------------------------- batch sharding
-def shard_bounds(n: int, world: int) -> list[tuple[int, int]]:
+def shard_bounds(n: int, n_ranks: int) -> list[tuple[int, int]]:
     """Contiguous ``[lo, hi)`` slices of a batch of ``n`` windows, one per rank (sizes differ by <= 1)."""
-    if n < world:
-        raise ValueError(f"a batch of {n} windows cannot be split over {world} ranks "
+    if n < n_ranks:
+        raise ValueError(f"a batch of {n} windows cannot be split over {n_ranks} ranks "
                          f"(raise train.batch_size or use fewer processes)")
-    edges = np.linspace(0, n, world + 1).round().astype(int)
-    return [(int(edges[r]), int(edges[r + 1])) for r in range(world)]
+    edges = np.linspace(0, n, n_ranks + 1).round().astype(int)
+    return [(int(edges[r]), int(edges[r + 1])) for r in range(n_ranks)]
 
 
 def shard_view_index(n: int, lo: int, hi: int, views: int = 2) -> torch.Tensor:
@@ -116,14 +118,14 @@ class _AllGather(torch.autograd.Function):
     """``all_gather`` with gradients: backward gives each rank the sum over ranks of the gradients of its part."""
 
     @staticmethod
-    def forward(ctx, x):   # (n, ...) -> world x (n, ...)
+    def forward(ctx, x):   # (n, ...) -> n_ranks x (n, ...)
         out = [torch.empty_like(x) for _ in range(dist.get_world_size())]
         dist.all_gather(out, x.contiguous())
         return tuple(out)
 
     @staticmethod
-    def backward(ctx, *grads):   # world x (n, ...) -> (n, ...)
-        g = torch.stack([t.contiguous() for t in grads])                  # (world, n, ...)
+    def backward(ctx, *grads):   # n_ranks x (n, ...) -> (n, ...)
+        g = torch.stack([t.contiguous() for t in grads])                  # (n_ranks, n, ...)
         dist.all_reduce(g)                                                 # sum over the ranks' losses
         return g[dist.get_rank()]
 
@@ -164,7 +166,7 @@ def gather_batch(x: torch.Tensor, bounds: list[tuple[int, int]], views: int = 2)
     m = max(sizes)
     b = x.shape[0] // views
     pad = [0, 0] * (x.dim() - 1) + [0, views * (m - b)]
-    parts = all_gather(F.pad(x, pad) if m > b else x)                     # world x (V*m, ...)
+    parts = all_gather(F.pad(x, pad) if m > b else x)                     # n_ranks x (V*m, ...)
     out = [p[v * s:(v + 1) * s] for v in range(views) for p, s in zip(parts, sizes)]   # view-major
     return torch.cat(out)                                                 # (V*B, ...)
 
@@ -256,14 +258,14 @@ def failure_file(run_dir: Path, rank: int) -> Path:
     return Path(run_dir) / f"rank{rank}.failed"
 
 
-def clear_failures(run_dir: Path, world: int) -> None:
-    for r in range(world):
+def clear_failures(run_dir: Path, n_ranks: int) -> None:
+    for r in range(n_ranks):
         failure_file(run_dir, r).unlink(missing_ok=True)
 
 
 def record_failure(run_dir: Path, ctx: DistContext, exc: BaseException, where: str) -> None:
     """This rank failed: write its error where the other ranks (and the user) find it."""
-    text = f"rank {ctx.rank} of {ctx.world} failed at {where}: {type(exc).__name__}: {exc}\n"
+    text = f"rank {ctx.rank} of {ctx.n_ranks} failed at {where}: {type(exc).__name__}: {exc}\n"
     text += "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=6))
     try:
         failure_file(run_dir, ctx.rank).write_text(text)
@@ -273,7 +275,7 @@ def record_failure(run_dir: Path, ctx: DistContext, exc: BaseException, where: s
 
 def peer_failure(run_dir: Path, ctx: DistContext, exc: BaseException, where: str, resume_epoch: int) -> RankFailed:
     """The error a surviving rank raises when a collective fails because a peer stopped."""
-    failed = [r for r in range(ctx.world) if r != ctx.rank and failure_file(run_dir, r).exists()]
+    failed = [r for r in range(ctx.n_ranks) if r != ctx.rank and failure_file(run_dir, r).exists()]
     if failed:
         first = failure_file(run_dir, failed[0]).read_text().splitlines()[0]
         who = f"rank {', '.join(map(str, failed))} stopped ({first})"
@@ -326,7 +328,7 @@ class Placement:
         from .device import describe
 
         return {**describe(self.device, self.dtype, self.channels_last), "world_size": 1 if self.ctx is None
-                else self.ctx.world}
+                else self.ctx.n_ranks}
 
     def prepare(self, model: nn.Module) -> nn.Module:
         """Global-batch BatchNorm when distributed, then move to the device (NHWC on CUDA)."""
@@ -355,7 +357,7 @@ class Placement:
         if self.ctx is None:
             return augment(stack(rows), g, view_cfg)                       # (2B|3B, F, 3, H, W)
         n, v = len(rows), 2 if third is None else 3
-        lo, hi = shard_bounds(n, self.ctx.world)[self.ctx.rank]
+        lo, hi = shard_bounds(n, self.ctx.n_ranks)[self.ctx.rank]
         r = torch.rand(v * n, 11, generator=g)                             # the whole batch's draw (VB, 11)
         return augment(stack(rows[lo:hi]), g, view_cfg, params=r[shard_view_index(n, lo, hi, v)])
 
@@ -374,7 +376,7 @@ class Placement:
             h, p = h.float(), p.float()
             z = F.normalize(p, dim=1)
         if self.ctx is not None:
-            bounds = shard_bounds(n_rows, self.ctx.world)
+            bounds = shard_bounds(n_rows, self.ctx.n_ranks)
             lo, hi = bounds[self.ctx.rank]
             v = x.shape[0] // (hi - lo)                                    # 2 views, or 3 (phase view)
             h, p, z = (gather_batch(t, bounds, v) for t in (h, p, z))      # (VB, .) one-process order
@@ -397,14 +399,14 @@ class Placement:
 
     def clear_failures(self, run_dir: Path) -> None:
         if self.ctx is not None and self.ctx.is_main:
-            clear_failures(run_dir, self.ctx.world)
+            clear_failures(run_dir, self.ctx.n_ranks)
 
     def failed(self, run_dir: Path, exc: BaseException, where: str, resume_epoch: int) -> BaseException:
         """The exception to raise for ``exc``: :class:`RankFailed` naming the peer when a collective
         failed, else ``exc`` itself, recorded in ``rank<R>.failed`` for the others."""
         if isinstance(exc, RankFailed):
             return exc
-        peers = [r for r in range(self.ctx.world) if r != self.ctx.rank and failure_file(run_dir, r).exists()]
+        peers = [r for r in range(self.ctx.n_ranks) if r != self.ctx.rank and failure_file(run_dir, r).exists()]
         if peers or _is_comm_error(exc):
             return peer_failure(run_dir, self.ctx, exc, where, resume_epoch)
         record_failure(run_dir, self.ctx, exc, where)

@@ -7,10 +7,11 @@
   batch's labelled windows, so the rare Head class counts as much as Supported). An upper reference
   for what the labels can teach this encoder on this data: PHARL uses the same labels only as
   geometric constraints.
-- ``pharl-gt`` (registered in :mod:`.train`): PHARL trained on SimFall's ground-truth labels
+- ``pharl-gt`` (a PHARL spec in :mod:`.methods`): PHARL trained on SimFall's ground-truth labels
   (``gt_union``): the distance to ``pharl`` is what label noise costs.
 
 The embedding evaluated is always the normalised ``z``; the classifier is discarded after training.
+The specs are rows of :data:`.methods.METHODS`; this module holds the supervised row's loss and head.
 """
 from __future__ import annotations
 
@@ -19,7 +20,6 @@ from torch import nn
 from torch.nn import functional as F
 
 from ..outcomes import CLASSES
-from .train import MethodSpec, register_method
 
 
 def class_weighted_ce(logits: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
@@ -37,15 +37,11 @@ def class_weighted_ce(logits: torch.Tensor, label: torch.Tensor) -> torch.Tensor
     return F.cross_entropy(logits[keep], y, weight=w, reduction="sum") / w[y].sum()
 
 
-def _build_classifier(tcfg, model) -> nn.Module:
+def build_classifier(tcfg, model) -> nn.Module:
     return nn.Linear(int(tcfg.embed_dim), len(CLASSES))          # Supported, Trunk, Head
 
 
-def _supervised(*, p, label, extra, **_):
+def supervised_objective(*, p, label, extra, **_):
     ce = class_weighted_ce(extra(p), label)                                   # extra: (M, D) -> (M, C)
     return ce, {"ce": ce}, {}
 
-
-register_method(MethodSpec("random", trains=False, reference=True))
-register_method(MethodSpec("supervised", stratified=True, needs_labels=True, objective=_supervised,
-                           build_extra=_build_classifier, reference=True))

@@ -19,19 +19,9 @@ Validation (split ``val``) runs every epoch in eval mode, with the bank frozen (
 a fixed sampler order and fixed augmentation generator, and the full ``lambda_phys`` (not the warm-up
 value), so validation losses of different epochs are comparable for checkpoint selection.
 
-Methods are :class:`MethodSpec` entries of :data:`METHODS`; :func:`register_method` adds one (a
-baseline with its own loss passes ``objective`` and, if it trains extra modules, ``build_extra``):
-
-- ``pharl``: L_motion with the Eq. (4) mask + lambda_phys L_physics (exact class, Eq. 6-7) +
-  lambda_var L_var (VICReg hinge on the pre-normalisation projections); stratified sampler.
-- ``pharl-binary``: the same with Head and Trunk grouped as one class in L_physics.
-- ``pharl-window`` / ``pharl-continuation`` / ``pharl-trajectory``: full PHARL trained on one label mode
-  (window-only, continuation-only, trajectory-level "no denoising"): the paper's Table 3 ablations.
-- ``vanilla``: L_motion alone (Eq. 1: no mask), no physics, no L_var; plain sampler.
-- the other §4.3 baselines (``hnm``, ``bt``, ``simsiam``, ``cd``, ``mgc``, ``vanilla-out``) are
-  registered by ``learning/baselines`` (imported at the end of this module). ``bank=False`` methods
-  keep no memory bank; ``phase_view=True`` (SimSiam) adds a third view per anchor, a window of the same
-  trajectory and temporal-phase bucket (``phase.py``), so their objective sees 3B rows.
+Methods are :class:`~.methods.MethodSpec` rows of :data:`.methods.METHODS` (or an ad-hoc spec passed
+as ``method``); the PHARL objective (``objectives.pharl_objective``) runs for a spec without its own
+``objective``. Loading a checkpoint and embedding clips with it is ``inference.py``.
 
 Where it runs (``cfg.train.device``: cpu / cuda / auto, bf16 autocast and channels-last on CUDA) and how a
 step is split over ``torchrun`` ranks (DDP, one process per GPU, rank 0 writing every file) live in
@@ -45,7 +35,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
 import json
 import math
 import sys
@@ -54,7 +43,6 @@ from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -62,115 +50,33 @@ import torch
 from tqdm.auto import tqdm
 
 from ..config import Config
+from ..errors import PharlError
+from ..keys import digest
 from ..paths import atomic_path, read_json, relpath, write_json
 from ..seeding import rng, seed_torch, torch_generator
 from .bank import MemoryBank
-from .device import autocast, cpu_state, resolve_device
+from .device import cpu_state
 from .distributed import Placement, is_main_process
+from .methods import MethodSpec, get_method
 from .model import PHARLEncoder
 from .monitor import DimStd, collapse_report
 from .objectives import Candidates, lambda_phys_at, pharl_objective
 from .phase import phase_buckets, phase_partners
 from .sampler import TrajectoryBatchSampler
-from .views import ViewConfig, augment, to_model_input
+from .views import ViewConfig, augment
 
 
-class RunDirMismatch(RuntimeError):
+class RunDirMismatch(PharlError, RuntimeError):
     """The run directory belongs to another config/method/seed; it is never resumed silently."""
 
 
-class NonFiniteLoss(FloatingPointError):
+class NonFiniteLoss(PharlError, FloatingPointError):
     """A loss term became NaN/inf; the message names the step, the term and the batch's window ids."""
 
 
-# ------------------------------------------------------------------------------------------ methods
-@dataclass(frozen=True)
-class MethodSpec:
-    """What a method switches on (the hook for the baselines of a later issue).
-
-    ``objective`` (optional) replaces the PHARL objective. It is called with keyword arguments ``z``,
-    ``p`` (2B, D) and ``h`` (2B, C) (normalised / pre-normalisation projections / backbone features of
-    view 1 then view 2), ``traj``, ``label``, ``window`` (2B,), ``bank`` (:class:`Candidates`),
-    ``tcfg``, ``lambda_phys``, ``spec``, ``extra`` and ``epoch`` (accept ``**_`` for forward
-    compatibility), and returns ``(total, terms: dict[str, Tensor], stats: dict[str, int])``.
-    ``build_extra(tcfg, model) -> nn.Module`` (optional) builds extra trained modules (e.g. a SimSiam
-    predictor): optimised with the encoder, saved as ``extra`` in every checkpoint. With
-    ``phase_view`` the rows are 3B (view 1, view 2, the phase-bucket partner's view); with
-    ``bank=False`` the bank has no slots. An ``objective`` with a ``validate(spec)`` method is asked to
-    refuse incompatible options when the spec is built (``baselines.common.Baseline.validate``).
-    """
-
-    name: str
-    mask: bool = False          # Eq. (4)/(5) contact denominator mask in L_motion
-    physics: bool = False       # Eq. (7) L_physics
-    binary: bool = False        # physics positives: Head and Trunk grouped (pharl-binary)
-    stratified: bool = False    # physics-stratified sampler
-    var: bool = False           # variance regulariser
-    var_on: str | None = None   # "p": pre-normalisation projections; "z": sqrt(D) * z; None: cfg.train.var_on
-    form: str = "sum"           # InfoNCE form: "sum" (paper) or "out" (SupCon L_out)
-    objective: Callable | None = None
-    build_extra: Callable | None = None
-    labels: str | None = None   # the label column it trains on (None: cfg.train.label_mode)
-    trains: bool = True         # False: the seeded initial weights are the checkpoint (the `random` reference)
-    needs_labels: bool = False  # its own objective reads the physics labels
-    reference: bool = False     # a reference row that bounds the scale, not one of the paper's methods
-    bank: bool = True           # reads the shared memory bank (False: no bank is kept, e.g. SimSiam)
-    phase_view: bool = False    # a third view per anchor from its temporal-phase bucket (phase.py; SimSiam)
-
-    def __post_init__(self):
-        """Incompatible options raise here (an objective with ``validate(spec)`` checks its own)."""
-        if self.form not in ("sum", "out"):
-            raise ValueError(f"method {self.name!r}: form must be 'sum' or 'out', got {self.form!r}")
-        if self.objective is not None and hasattr(self.objective, "validate"):
-            self.objective.validate(self)
-
-    @property
-    def uses_labels(self) -> bool:
-        return self.mask or self.physics or self.stratified or self.needs_labels
-
-    def label_column(self, tcfg) -> str:
-        """The ``windows.csv`` column this method trains on."""
-        return self.labels or tcfg.label_mode
-
-    def describe(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        for k in ("objective", "build_extra"):   # a callable object (a baseline) is described by its repr
-            d[k] = None if d[k] is None else getattr(d[k], "__qualname__", None) or repr(d[k])
-        for k in _LATE_FIELDS:   # fields added later enter only when set, so existing run hashes hold
-            if d[k] == _LATE_FIELDS[k]:
-                del d[k]
-        return d
-
-
-_LATE_FIELDS = {"bank": True, "phase_view": False, "labels": None, "trains": True, "needs_labels": False,
-                "reference": False}
-METHODS: dict[str, MethodSpec] = {}
-
-
-def register_method(spec: MethodSpec) -> MethodSpec:
-    METHODS[spec.name] = spec
-    return spec
-
-
-def get_method(name: str) -> MethodSpec:
-    if name not in METHODS:
-        raise KeyError(f"unknown method {name!r}; registered: {sorted(METHODS)}")
-    return METHODS[name]
-
-
-register_method(MethodSpec("pharl", mask=True, physics=True, binary=False, stratified=True, var=True))
-register_method(MethodSpec("pharl-binary", mask=True, physics=True, binary=True, stratified=True, var=True))
-# Table 3 ablations (paper §4.5): full PHARL trained on one other label source each (pharl-binary above is
-# the fourth); every run is still scored against the fixed targets of pipeline.EVAL_TARGETS
-for _mode in ("window", "continuation", "trajectory"):
-    register_method(MethodSpec(f"pharl-{_mode}", mask=True, physics=True, stratified=True, var=True, labels=_mode))
-register_method(MethodSpec("vanilla"))
-# reference rows that bound the scale (docs/design.md §9): pharl-gt here, random and supervised in .references
-register_method(MethodSpec("pharl-gt", mask=True, physics=True, stratified=True, var=True, labels="gt_union",
-                           reference=True))
-
-
+# ---------------------------------------------------------------------------------------- objective
 def _pharl(*, z, p, traj, label, window, bank, tcfg, lambda_phys, spec, **_):
+    """The PHARL objective of a spec without its own: the spec's switches, the config's tau and weights."""
     return pharl_objective(z, p, traj, label, window, bank, tau=tcfg.tau, tau_p=tcfg.tau_p, mask=spec.mask,
                            physics=spec.physics, binary=spec.binary, var=spec.var, lambda_phys=lambda_phys,
                            lambda_var=tcfg.lambda_var, form=spec.form, var_on=spec.var_on or tcfg.var_on)
@@ -230,10 +136,10 @@ def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFr
         train.pop(k, None)
     w = windows.reset_index(drop=True)
     cols = [c for c in ("window_id", "traj_id", "split", spec.label_column(cfg.train)) if c in w.columns]
-    data_sig = hashlib.sha256(w[cols].astype(str).to_csv(index=False).encode()).hexdigest()[:16]
+    data_sig = digest(w[cols].astype(str).to_csv(index=False), n=16)
     payload = {"train": train, "clips": dataclasses.asdict(cfg.clips), "windows": dataclasses.asdict(cfg.windows),
                "method": spec.describe(), "seed": int(seed), "clips_shape": list(np.shape(clips)), "data": data_sig}
-    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    return digest(json.dumps(payload, sort_keys=True, default=str))
 
 
 def _meta(rows: np.ndarray, data: _Data) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -375,11 +281,12 @@ def make_optimizer(model: PHARLEncoder, tcfg, extra=None) -> torch.optim.AdamW:
         return torch.optim.AdamW(params, lr=tcfg.lr, weight_decay=tcfg.weight_decay, foreach=True)
 
 
-def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int, run_dir: Path, *,
+def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpec, seed: int, run_dir: Path, *,
               stop_after_epoch: int | None = None, progress: bool = True,
               view_cfg: ViewConfig = ViewConfig(), prefetch: bool = False, device: str | None = None) -> dict:
     """Train (or resume, or return the finished result of) one run; see the module docstring.
 
+    ``method``: a name of :data:`.methods.METHODS` or a :class:`~.methods.MethodSpec` (an ad-hoc method).
     ``clips``: (N, F, H, W, 3) uint8 (e.g. ``np.load(..., mmap_mode="r")``); ``windows``: N rows with
     ``split``, ``traj_id`` and the ``cfg.train.label_mode`` column. ``stop_after_epoch`` ends the call
     after that many epochs, as a kill would (used by the resume test). ``prefetch`` prepares the next
@@ -388,7 +295,8 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
     ``cfg.train.device`` (``learning/device.py``). Inside a ``torch.distributed`` process group (torchrun)
     every rank calls this with the same arguments; ``learning/distributed.py`` says how a step is split.
     """
-    spec = get_method(method)
+    spec = method if isinstance(method, MethodSpec) else get_method(method)
+    method = spec.name
     tcfg = cfg.train
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -534,47 +442,3 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str, seed: int,
     if place.is_main:
         write_json(result_path, result)
     return result
-
-
-# ---------------------------------------------------------------------------------------- inference
-def load_encoder(path: Path | str, device: str = "cpu") -> PHARLEncoder:
-    """Rebuild the encoder stored in ``best.pt`` / ``final.pt`` (``weights_only=True``) on ``device``
-    (a checkpoint written on a GPU loads on a CPU machine: tensors are mapped to ``device``)."""
-    dev = resolve_device(device)
-    ck = torch.load(path, map_location=dev, weights_only=True)
-    model = PHARLEncoder(ck["width_mult"], ck["embed_dim"]).to(dev)
-    model.load_state_dict(ck["model"])
-    return model.eval()
-
-
-@torch.no_grad()
-def embed(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True) -> np.ndarray:
-    """Embeddings (N, D) float32 of uint8 clips (N, F, H, W, 3): eval mode, no augmentation.
-
-    ``device`` (default: where ``model`` is): on CUDA the uint8 batch is pinned, copied and normalised
-    on the GPU, channels-last, under bf16 autocast when ``amp``; the unit norm is taken in float32."""
-    from .device import amp_dtype, to_device
-
-    dev = next(model.parameters()).device if device is None else resolve_device(device)
-    was_training = model.training
-    model.eval()
-    out = []
-    if dev.type == "cpu":
-        for i in range(0, len(clips), batch_size):
-            x = to_model_input(np.asarray(clips[i:i + batch_size]))        # (b, F, 3, H, W)
-            out.append(model(x).numpy())                                   # (b, D)
-    else:
-        model.to(dev)
-        dtype = amp_dtype(dev, amp)
-        for i in range(0, len(clips), batch_size):
-            x = to_device(torch.from_numpy(np.ascontiguousarray(clips[i:i + batch_size])), dev)  # (b, F, H, W, 3)
-            with autocast(dev, dtype):
-                p = model.project(x.permute(0, 1, 4, 2, 3))[1]             # (b, D): NHWC frames, uint8 in
-            out.append(torch.nn.functional.normalize(p.float(), dim=1).cpu().numpy())
-    model.train(was_training)
-    if not out:
-        return np.zeros((0, model.embed_dim), np.float32)
-    return np.concatenate(out).astype(np.float32, copy=False)
-
-
-from . import baselines  # noqa: E402,F401  (registers the §4.3 baselines; needs MethodSpec above)

@@ -10,7 +10,6 @@ with the index: ``flagged``); one bad video never stops the batch and finished f
 """
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -18,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from .. import paths
-from ..keys import index_key, stage_key
+from ..keys import digest, index_key, stage_key
 from .blazepose import MODEL_NAME, PoseError, load_pose
 from .grounding import DEFAULT_HFOV_DEG, DEFAULT_SMOOTH_FRAMES, ground_track
 
@@ -30,7 +29,7 @@ SUMMARY_COLUMNS = ["traj_id", "dataset", "video", "n_frames", "n_pose", "pose_sh
 
 
 def settings_key() -> str:
-    return hashlib.sha256(json.dumps(SETTINGS, sort_keys=True).encode()).hexdigest()[:12]
+    return digest(json.dumps(SETTINGS, sort_keys=True))
 
 
 def real_rows(index: pd.DataFrame) -> pd.DataFrame:
@@ -95,9 +94,12 @@ def pose(cfg, index: pd.DataFrame, progress: bool = True, datasets=None) -> Path
     rows = real_rows(index)
     if datasets is not None:
         rows = rows[rows.dataset.isin(list(datasets))]
+    done = {"settings": SETTINGS, "videos": sorted(rows.traj_id.astype(str))}
+    if (out / "pose.json").exists() and paths.read_json(out / "pose.json") == done:
+        return out          # every video of this selection estimated and summarised already
     items = [(r["traj_id"], video_path(r, cfg), r.get("n_frames"), r["dataset"]) for _, r in rows.iterrows()]
     run_videos(items, out, progress)
-    paths.write_json(out / "pose.json", {"settings": SETTINGS, "n_videos": len(items)})
+    paths.write_json(out / "pose.json", done)
     return out
 
 

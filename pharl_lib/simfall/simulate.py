@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import PharlError
 from ..outcomes import LABEL_GROUPS
 from ..physics.contacts import ContactRecorder
 from ..physics.humanoid import DEFAULT_FLOOR, build_humanoid, compose_model_xml, load_model, site_positions
@@ -44,7 +45,7 @@ from .scripts import build_motion
 MAX_SPEED = 30.0   # m/s; faster bodies mean the simulation blew up
 
 
-class SimulationUnstable(RuntimeError):
+class SimulationUnstable(PharlError, RuntimeError):
     """The simulation produced a MuJoCo warning, NaN or exploding velocities; retry with a new seed."""
 
 

@@ -3,7 +3,7 @@
 Each lever changes one thing against a common starting point and trains PHARL (and, for the input
 levers, motion-only ``vanilla``) for seed 0. Every variant is scored on the *selection world*: a SimFall
 draw with its own generator seed (:data:`SELECTION_WORLD_SEED`), used only to choose settings, never for
-the numbers the artifact reports (those come from the evaluation world, ``world.seed``). Measured per
+the numbers the artifact reports (those come from the evaluation world, ``eval_world.seed``). Measured per
 variant: Spearman rho and POA against the pipeline's ``union`` labels and rho against the generator's
 ``gt_union``, the contact and fall probes, the share of windows whose nearest neighbour is in their own
 trajectory, the class means along the severity axis, and the training cost.
@@ -74,11 +74,11 @@ def variant_config(overrides: dict, threads: int | None = None):
     selection world (same size as the training world). ``threads`` sets torch's thread count (not part of
     any key)."""
     base = load_config("cpu")
-    world = _deep_merge(STUDY_BASE, {"world": {"seed": SELECTION_WORLD_SEED,
-                                               "counts": copy.deepcopy(base.simfall.counts)}})
+    start = _deep_merge(STUDY_BASE, {"eval_world": {"seed": SELECTION_WORLD_SEED,
+                                                    "counts": copy.deepcopy(base.simfall.counts)}})
     if threads:
-        world = _deep_merge(world, {"train": {"num_threads": int(threads)}})
-    return load_config("cpu", _deep_merge(world, overrides))
+        start = _deep_merge(start, {"train": {"num_threads": int(threads)}})
+    return load_config("cpu", _deep_merge(start, overrides))
 
 
 def _row(variant: str, lever: str, method: str, m: dict) -> dict:

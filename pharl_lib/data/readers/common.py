@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ...errors import PharlError
 from ...video import VideoError, iter_frames, probe_video
 
 INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height",
@@ -31,7 +32,7 @@ ACTIONS = ("skipped", "repaired", "assumed")
 VIDEO_EXTS = (".avi", ".mp4", ".mov", ".mkv", ".mpg", ".mpeg")
 
 
-class LayoutError(ValueError):
+class LayoutError(PharlError, ValueError):
     """A dataset root matches none of the layouts a reader knows; the message lists those tried."""
 
 

@@ -58,7 +58,7 @@ def _means_table(means: Mapping) -> dict:
 def plot_category_means(means: Mapping, ax=None, name: str | None = None, title: str | None = None):
     """Mean projection score per class along the severity axis, with CI error bars, one line per method.
 
-    ``means`` is one :func:`~pharl_lib.evaluation.metrics.evaluate` ``category_means`` dict
+    ``means`` is one :func:`~pharl_lib.evaluation.protocol.evaluate` ``category_means`` dict
     (``{class: {mean, lo, hi}}``), or ``{method: category_means}``.
     """
     table = _means_table(means)

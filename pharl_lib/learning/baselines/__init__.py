@@ -1,12 +1,12 @@
-"""Paper §4.3 baselines as registered methods of the trainer (``learning.train.METHODS``).
+"""Paper §4.3 baselines: the objectives of the trainer's baseline methods (rows of ``learning.methods.METHODS``).
 
 Every baseline trains PHARL's encoder on the same data, splits, augmented views, trajectory positives
 (the plain trajectory sampler, no physics labels) and, where it has negatives, the same memory bank;
 only the objective (and, for some, a small trained head in ``extra``) differs. One module each, whose
 docstring states what the paper fixes, what this project chose and why:
 
-- ``vanilla``: Eq. (1) multi-positive InfoNCE, sum inside the log; bank (registered in ``train.py``:
-  the PHARL objective with every PHARL switch off);
+- ``vanilla``: Eq. (1) multi-positive InfoNCE, sum inside the log; bank (the PHARL objective with
+  every PHARL switch off);
 - ``vanilla-out``: the same in SupCon's mean-of-logs form (L_out), an ablation of the form;
 - ``hnm``: MoCHi hard-negative mixing on Eq. (1), same-trajectory entries masked before the top-N
   (``hnm.py``); bank;
@@ -19,11 +19,10 @@ docstring states what the paper fixes, what this project chose and why:
 
 Options a baseline cannot honour (e.g. ``MethodSpec("x", objective=SimSiam(), bank=True)``) raise a
 ``ValueError`` listing what the objective accepts (``common.Baseline.validate``); an unknown method
-name raises a ``KeyError`` listing the registered ones (``train.get_method``).
+name raises a ``KeyError`` listing the known ones (``methods.get_method``).
 """
 from __future__ import annotations
 
-from ..train import MethodSpec, register_method
 from .bt import BarlowTwins
 from .cd import ContrastiveDisentangling
 from .common import Baseline, trajectory_partner
@@ -32,17 +31,6 @@ from .mgc import MultiGrainedContrast
 from .simsiam import SimSiam
 
 BASELINES = ("vanilla", "hnm", "bt", "simsiam", "cd", "mgc")
-
-register_method(MethodSpec("vanilla-out", form="out"))
-register_method(MethodSpec("hnm", objective=HNM()))
-register_method(MethodSpec("bt", objective=BarlowTwins(), bank=False))
-_simsiam = SimSiam()
-register_method(MethodSpec("simsiam", objective=_simsiam, build_extra=_simsiam.build_extra, bank=False,
-                           phase_view=True))
-_cd = ContrastiveDisentangling()
-register_method(MethodSpec("cd", objective=_cd, build_extra=_cd.build_extra))
-_mgc = MultiGrainedContrast()
-register_method(MethodSpec("mgc", objective=_mgc, build_extra=_mgc.build_extra))
 
 __all__ = ["BASELINES", "Baseline", "BarlowTwins", "ContrastiveDisentangling", "HNM", "MultiGrainedContrast",
            "SimSiam", "trajectory_partner"]

@@ -50,10 +50,8 @@ class Baseline:
         if spec.form != "sum" and not self.uses_form:
             bad.append(f"form={spec.form!r} ({type(self).__name__} has no multi-positive InfoNCE form to switch)")
         if bad:
-            from ..train import METHODS   # lazy: train imports this package
             raise ValueError(f"method {spec.name!r} ({type(self).__name__}): incompatible options: "
-                             f"{'; '.join(bad)}. Available for {type(self).__name__}: {self.options()}. "
-                             f"Registered methods: {sorted(METHODS)}")
+                             f"{'; '.join(bad)}. Available for {type(self).__name__}: {self.options()}")
 
 
 def trajectory_partner(traj: torch.Tensor, window: torch.Tensor) -> torch.Tensor:

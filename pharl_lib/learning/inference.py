@@ -1,0 +1,54 @@
+"""Inference with a trained encoder: rebuild it from a checkpoint, embed clips (paper §4.2's ``z``).
+
+``load_encoder(path)`` reads ``best.pt`` / ``final.pt`` (plain data, ``weights_only=True``);
+``embed(model, clips)`` maps uint8 clips (N, F, H, W, 3) to L2-normalised embeddings (N, D), in eval
+mode and without augmentation, batch by batch (on CUDA: pinned copies, channels-last, bf16 autocast).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .device import amp_dtype, autocast, resolve_device, to_device
+from .model import PHARLEncoder
+from .views import to_model_input
+
+
+def load_encoder(path: Path | str, device: str = "cpu") -> PHARLEncoder:
+    """Rebuild the encoder stored in ``best.pt`` / ``final.pt`` (``weights_only=True``) on ``device``
+    (a checkpoint written on a GPU loads on a CPU machine: tensors are mapped to ``device``)."""
+    dev = resolve_device(device)
+    ck = torch.load(path, map_location=dev, weights_only=True)
+    model = PHARLEncoder(ck["width_mult"], ck["embed_dim"]).to(dev)
+    model.load_state_dict(ck["model"])
+    return model.eval()
+
+
+@torch.no_grad()
+def embed(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True) -> np.ndarray:
+    """Embeddings (N, D) float32 of uint8 clips (N, F, H, W, 3): eval mode, no augmentation.
+
+    ``device`` (default: where ``model`` is): on CUDA the uint8 batch is pinned, copied and normalised
+    on the GPU, channels-last, under bf16 autocast when ``amp``; the unit norm is taken in float32."""
+    dev = next(model.parameters()).device if device is None else resolve_device(device)
+    was_training = model.training
+    model.eval()
+    out = []
+    if dev.type == "cpu":
+        for i in range(0, len(clips), batch_size):
+            x = to_model_input(np.asarray(clips[i:i + batch_size]))        # (b, F, 3, H, W)
+            out.append(model(x).numpy())                                   # (b, D)
+    else:
+        model.to(dev)
+        dtype = amp_dtype(dev, amp)
+        for i in range(0, len(clips), batch_size):
+            x = to_device(torch.from_numpy(np.ascontiguousarray(clips[i:i + batch_size])), dev)  # (b, F, H, W, 3)
+            with autocast(dev, dtype):
+                p = model.project(x.permute(0, 1, 4, 2, 3))[1]             # (b, D): NHWC frames, uint8 in
+            out.append(torch.nn.functional.normalize(p.float(), dim=1).cpu().numpy())
+    model.train(was_training)
+    if not out:
+        return np.zeros((0, model.embed_dim), np.float32)
+    return np.concatenate(out).astype(np.float32, copy=False)

@@ -1,0 +1,117 @@
+"""Every method the trainer knows, in one table (paper §4.3-§4.5, docs/design.md §9).
+
+A method is a :class:`MethodSpec`: the switches of the PHARL objective, or its own ``objective`` (and
+``build_extra``) from ``objectives``, ``baselines/`` or ``references``. :data:`METHODS` is read-only;
+an ad-hoc method (a test, an experiment) is a ``MethodSpec`` passed to ``train.train_run`` directly.
+
+- ``pharl``: L_motion with the Eq. (4) mask + lambda_phys L_physics (exact class, Eq. 6-7) +
+  lambda_var L_var (VICReg hinge on the pre-normalisation projections); stratified sampler.
+- ``pharl-binary``: the same with Head and Trunk grouped as one class in L_physics.
+- ``pharl-window`` / ``pharl-continuation`` / ``pharl-trajectory``: full PHARL trained on one label mode
+  (window-only, continuation-only, trajectory-level "no denoising"): the paper's Table 3 ablations
+  (every run is still scored against the fixed targets of ``pipeline.EVAL_TARGETS``).
+- ``vanilla``: L_motion alone (Eq. 1: no mask), no physics, no L_var; plain sampler.
+- the §4.3 baselines (``baselines/``): ``vanilla-out`` (Eq. 1 in SupCon's L_out form), ``hnm``, ``bt``,
+  ``simsiam``, ``cd``, ``mgc``. ``bank=False`` methods keep no memory bank; ``phase_view=True`` (SimSiam)
+  adds a third view per anchor from the same trajectory's temporal-phase bucket (``phase.py``).
+- reference rows that bound the scale, never one of the paper's methods (``references``): ``random``,
+  ``supervised``, and ``pharl-gt``: PHARL on SimFall's ground-truth labels (what label noise costs).
+
+A spec's fields enter the run hash (``train.run_hash`` through :meth:`MethodSpec.describe`), so changing
+one, or renaming an objective function, retrains that method.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+from .baselines import HNM, BarlowTwins, ContrastiveDisentangling, MultiGrainedContrast, SimSiam
+from .references import build_classifier, supervised_objective
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """What a method switches on.
+
+    ``objective`` (optional) replaces the PHARL objective. It is called with keyword arguments ``z``,
+    ``p`` (2B, D) and ``h`` (2B, C) (normalised / pre-normalisation projections / backbone features of
+    view 1 then view 2), ``traj``, ``label``, ``window`` (2B,), ``bank`` (:class:`Candidates`),
+    ``tcfg``, ``lambda_phys``, ``spec``, ``extra`` and ``epoch`` (accept ``**_`` for forward
+    compatibility), and returns ``(total, terms: dict[str, Tensor], stats: dict[str, int])``.
+    ``build_extra(tcfg, model) -> nn.Module`` (optional) builds extra trained modules (e.g. a SimSiam
+    predictor): optimised with the encoder, saved as ``extra`` in every checkpoint. With
+    ``phase_view`` the rows are 3B (view 1, view 2, the phase-bucket partner's view); with
+    ``bank=False`` the bank has no slots. An ``objective`` with a ``validate(spec)`` method is asked to
+    refuse incompatible options when the spec is built (``baselines.common.Baseline.validate``).
+    """
+
+    name: str
+    mask: bool = False          # Eq. (4)/(5) contact denominator mask in L_motion
+    physics: bool = False       # Eq. (7) L_physics
+    binary: bool = False        # physics positives: Head and Trunk grouped (pharl-binary)
+    stratified: bool = False    # physics-stratified sampler
+    var: bool = False           # variance regulariser
+    var_on: str | None = None   # "p": pre-normalisation projections; "z": sqrt(D) * z; None: cfg.train.var_on
+    form: str = "sum"           # InfoNCE form: "sum" (paper) or "out" (SupCon L_out)
+    objective: Callable | None = None
+    build_extra: Callable | None = None
+    labels: str | None = None   # the label column it trains on (None: cfg.train.label_mode)
+    trains: bool = True         # False: the seeded initial weights are the checkpoint (the `random` reference)
+    needs_labels: bool = False  # its own objective reads the physics labels
+    reference: bool = False     # a reference row that bounds the scale, not one of the paper's methods
+    bank: bool = True           # reads the shared memory bank (False: no bank is kept, e.g. SimSiam)
+    phase_view: bool = False    # a third view per anchor from its temporal-phase bucket (phase.py; SimSiam)
+
+    def __post_init__(self):
+        """Incompatible options raise here (an objective with ``validate(spec)`` checks its own)."""
+        if self.form not in ("sum", "out"):
+            raise ValueError(f"method {self.name!r}: form must be 'sum' or 'out', got {self.form!r}")
+        if self.objective is not None and hasattr(self.objective, "validate"):
+            self.objective.validate(self)
+
+    @property
+    def uses_labels(self) -> bool:
+        return self.mask or self.physics or self.stratified or self.needs_labels
+
+    def label_column(self, tcfg) -> str:
+        """The ``windows.csv`` column this method trains on."""
+        return self.labels or tcfg.label_mode
+
+    def describe(self) -> dict:
+        """The spec as plain data (callables by qualified name or repr): what keys its runs."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        for k in ("objective", "build_extra"):   # a callable object (a baseline) is described by its repr
+            d[k] = None if d[k] is None else getattr(d[k], "__qualname__", None) or repr(d[k])
+        return d
+
+_PHARL = dict(mask=True, physics=True, stratified=True, var=True)
+_simsiam, _cd, _mgc = SimSiam(), ContrastiveDisentangling(), MultiGrainedContrast()
+
+METHODS: Mapping[str, MethodSpec] = MappingProxyType({spec.name: spec for spec in (
+    # PHARL and its Table 3 ablations (paper §4.5)
+    MethodSpec("pharl", **_PHARL, binary=False),
+    MethodSpec("pharl-binary", **_PHARL, binary=True),
+    *(MethodSpec(f"pharl-{mode}", **_PHARL, labels=mode) for mode in ("window", "continuation", "trajectory")),
+    # §4.3 baselines
+    MethodSpec("vanilla"),
+    MethodSpec("vanilla-out", form="out"),
+    MethodSpec("hnm", objective=HNM()),
+    MethodSpec("bt", objective=BarlowTwins(), bank=False),
+    MethodSpec("simsiam", objective=_simsiam, build_extra=_simsiam.build_extra, bank=False, phase_view=True),
+    MethodSpec("cd", objective=_cd, build_extra=_cd.build_extra),
+    MethodSpec("mgc", objective=_mgc, build_extra=_mgc.build_extra),
+    # reference rows (docs/design.md §9)
+    MethodSpec("pharl-gt", **_PHARL, labels="gt_union", reference=True),
+    MethodSpec("random", trains=False, reference=True),
+    MethodSpec("supervised", stratified=True, needs_labels=True, objective=supervised_objective,
+               build_extra=build_classifier, reference=True),
+)})
+
+
+def get_method(name: str) -> MethodSpec:
+    """The spec of a method of :data:`METHODS`; an unknown name raises ``KeyError`` listing them."""
+    if name not in METHODS:
+        raise KeyError(f"unknown method {name!r}; registered: {sorted(METHODS)}")
+    return METHODS[name]
