@@ -2,8 +2,8 @@
 
 The writers are found statically, from the calls that save into ``figures/``: ``tables.write_table(df,
 NAME)``, ``plots.save_figure(fig, NAME)``, the plot functions' ``name=NAME`` keyword, and the benchmark
-scripts' ``fig.savefig(DIR / "FILE")``, ``paths.write_csv(DIR / "FILE", ...)`` and
-``(DIR / "FILE").write_text(...)``. A name built by an f-string (``f"04_table2_{split}"``) stands for every
+scripts' ``fig.savefig(DIR / "FILE")``, ``paths.write_csv(DIR / "FILE", ...)``,
+``shutil.copyfile(SRC, DIR / "FILE")`` and ``(DIR / "FILE").write_text(...)``. A name built by an f-string (``f"04_table2_{split}"``) stands for every
 file it can produce (``04_table2_*``). The writers are the notebooks, the benchmark scripts and the library
 (``pharl_lib/studies/levers.py`` writes the lever study's table). Reading the code, rather than a
 manifest that a run records, keeps the check free of any run: a file that no code names fails here even
@@ -19,6 +19,7 @@ WRITER_DIRS = ("notebooks", "benchmarks", "pharl_lib")
 NAME_CALLS = {"write_table", "save_figure"}          # (obj, NAME, ...): the name is the second argument
 PATH_CALLS = {"savefig", "write_csv", "to_csv"}      # (DIR / "FILE", ...)
 PATH_METHODS = {"write_text", "write_bytes"}         # (DIR / "FILE").write_text(...)
+COPY_CALLS = {"copyfile", "copy"}                    # shutil.copyfile(SRC, DIR / "FILE")
 
 
 def _pattern(node) -> str | None:
@@ -61,6 +62,8 @@ def writers(sources=None) -> tuple[set[str], set[str], list[str]]:
             target = None
             if fn in PATH_CALLS and node.args:
                 target = node.args[0]
+            elif fn in COPY_CALLS and len(node.args) > 1:
+                target = node.args[1]
             elif fn in PATH_METHODS and isinstance(node.func, ast.Attribute):
                 target = node.func.value
             if isinstance(target, ast.BinOp) and isinstance(target.op, ast.Div) and _useful(p := _pattern(target.right)):
