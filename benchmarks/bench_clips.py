@@ -7,10 +7,13 @@ Two sets of files: videos generated with ``pharl_lib.video.write_video`` (``--vi
 at ``--fps``, ``--size`` WxH, textured moving content so decoding is not trivial), and the real GMDCSA-24
 clips under ``$PHARL_DATA_GMDCSA24`` when it is set (H.264, VFR). For each set and repeat, side by side in
 one run: (a) bare loop = ``cv2.VideoCapture`` + ``read()`` until the end, over every file; (b) the
-clip cache = ``make_windows`` + ``build_clip_cache`` into a fresh folder (decode once, resize at decode,
-scatter into the memory-mapped array). Reported: median frames/s of each (frames = decoded frames of
-the files), their ratio (target >= 0.8; also the median of the per-repeat paired ratios, steadier
-on a shared machine) and the cache's size on disk.
+clip cache = ``make_windows`` + ``build_clip_cache`` into a fresh folder, once with ``clips.crop =
+"full"`` (decode once, resize at decode, scatter into the memory-mapped array) and once with the
+profile's crop (``"person"`` in every profile: decode the whole video, track the person by background
+subtraction, cut and resize each window's crop). Reported per set and crop: median frames/s of each
+(frames = decoded frames of the files), their ratio (target >= 0.8 for the full-frame cache, whose
+bound is the decode; also the median of the per-repeat paired ratios, steadier on a shared machine) and
+the cache's size on disk. The person crop's ratio shows what the person track costs beyond decoding.
 """
 from __future__ import annotations
 
@@ -119,19 +122,24 @@ def main(argv=None):
     cfg = load_config(args.profile)
     w, h = (int(v) for v in args.size.split("x"))
     results = []
+    crops = ["full"] + ([cfg.clips.crop] if cfg.clips.crop != "full" else [])
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         gen = generate(tmp / "videos", args.videos, args.seconds, args.fps, w, h)
-        results.append(run_set("generated", gen, cfg, args.repeats, tmp))
         real = sorted(REAL.glob("Subject */*/*.mp4")) if REAL.is_dir() and not args.no_real else []
-        if real:
-            results.append(run_set("gmdcsa24-real", real, cfg, args.repeats, tmp))
+        for name, files in (("generated", gen), ("gmdcsa24-real", real)):
+            for crop in crops if files else []:
+                ccfg = load_config(args.profile, overrides={"clips": {"crop": crop}})
+                results.append({"crop": crop, **run_set(name, files, ccfg, args.repeats, tmp)})
     print(f"clip cache vs bare cv2 read loop  (profile {cfg.profile}: windows {cfg.windows.length_s}s/"
           f"{cfg.windows.stride_s}s @ {cfg.windows.fps} fps, clips {cfg.clips.width}x{cfg.clips.height}; "
           f"median of {args.repeats})")
     print(pd.DataFrame(results).to_string(index=False))
-    worst = min(r["ratio"] for r in results)
-    print(f"min ratio {worst:.3f} (target >= 0.8): {'OK' if worst >= 0.8 else 'BELOW TARGET'}")
+    worst = min(r["ratio"] for r in results if r["crop"] == "full")
+    print(f"min ratio of the full-frame cache {worst:.3f} (target >= 0.8): {'OK' if worst >= 0.8 else 'BELOW TARGET'}")
+    for r in results:
+        if r["crop"] != "full":
+            print(f"{r['set']}: {r['crop']} crop at {r['ratio']:.3f} of the bare decode (decode, person track, crop)")
 
 
 if __name__ == "__main__":

@@ -1,11 +1,20 @@
-"""SimFall throughput: rendering frames/s, and where generation time goes for a profile.
+"""SimFall throughput: rendering and simulation against their bare bounds, and where generation time goes.
 
-    .venv/bin/python benchmarks/bench_simfall.py                    # rendering only (128x96, every domain)
+    .venv/bin/python benchmarks/bench_simfall.py                    # rendering + simulation (every domain)
     .venv/bin/python benchmarks/bench_simfall.py --profile smoke    # + generate the smoke benchmark, timed
     .venv/bin/python benchmarks/bench_simfall.py --profile cpu --per-domain 2   # measured subset -> estimate
 
 Rendering: the scene of each domain plus the humanoid (pharl_lib.physics.humanoid; a capsule stand-in
-if it is missing), a moving pose, median frames/s over ``--repeats`` runs of ``--frames`` frames.
+if it is missing), a moving pose, median frames/s over ``--repeats`` runs of ``--frames`` frames, and
+beside it, in the same run, the bare bound: ``mjr_render`` + ``mjr_readPixels`` of the same scene into
+the same context at the same size (no scene update, no kinematics, no copy); the ratio of the CPU time
+per frame is printed (target >= 0.8).
+
+Simulation: ``--sim-tasks`` scenarios per domain (the cpu profile's first falls and daily activities,
+seeded as the generator seeds them) through ``pharl_lib.simfall.simulate.simulate``, timed in CPU
+seconds, against the CPU time spent inside ``mj_step`` in a second run of the same scenario (same model,
+same states; measured by timing each ``mj_step`` call): the ratio is the share of the simulation that is
+physics rather than Python control (target >= 0.9).
 Generation runs in a fresh artifacts folder (``--out``, default a temporary one) so nothing is reused.
 With ``--per-domain N`` only N falls + N daily activities per domain are generated and the profile's
 total is extrapolated from the measured seconds per frame (reported as an estimate).
@@ -50,27 +59,101 @@ def scene_model(domain: str, width: int, seed: int):
     return sc, mujoco.MjModel.from_xml_string(xml), body
 
 
+def bare_render(fr: FrameRenderer, frames: int) -> None:
+    """The bound of :meth:`FrameRenderer.render_trajectory`: render + read back the already-updated scene."""
+    for _ in range(frames):
+        mujoco.mjr_render(fr._rect, fr._scn, fr._con)
+        mujoco.mjr_readPixels(fr._buf, None, fr._rect, fr._con)
+
+
 def bench_render(width: int, frames: int, repeats: int) -> float:
-    rates = {}
+    rates, ratios = {}, {}
     for domain in sorted(DOMAINS):
         sc, m, body = scene_model(domain, width, 0)
         d = mujoco.MjData(m)
         q = np.repeat(m.qpos0[None], frames, 0)
         q[:, 0] += sc.area[0] + np.linspace(0, 1.0, frames)     # walk through the room
         q[:, 1] += sc.area[1]
-        runs = []
+        runs, ours_cpu, bare_cpu = [], [], []
         with FrameRenderer(m, sc.width, sc.height, headlight=sc.meta["headlight"]) as fr:
             fr.render_trajectory(d, q[:5])                        # warm-up
-            for _ in range(repeats):
-                t = time.perf_counter()
-                fr.render_trajectory(d, q)
-                runs.append(frames / (time.perf_counter() - t))
+            bare_render(fr, 5)
+            for r in range(repeats):                              # alternate the order to cancel drift
+                for which in ((0, 1) if r % 2 == 0 else (1, 0)):
+                    t, c = time.perf_counter(), time.process_time()
+                    if which == 0:
+                        fr.render_trajectory(d, q)
+                        runs.append(frames / (time.perf_counter() - t))
+                        ours_cpu.append(time.process_time() - c)
+                    else:
+                        bare_render(fr, frames)
+                        bare_cpu.append(time.process_time() - c)
         rates[domain] = statistics.median(runs)
+        ratios[domain] = statistics.median(b / o for b, o in zip(bare_cpu, ours_cpu))
         print(f"render {domain:10s} {sc.width}x{sc.height} ({body}, {m.ngeom} geoms): "
               f"median {rates[domain]:.0f} frames/s over {repeats} x {frames} frames "
-              f"(min {min(runs):.0f}, max {max(runs):.0f})")
+              f"(min {min(runs):.0f}, max {max(runs):.0f}); CPU per frame: ours {1e3 * statistics.median(ours_cpu) / frames:.2f} ms, "
+              f"bare mjr_render + readback {1e3 * statistics.median(bare_cpu) / frames:.2f} ms, "
+              f"ratio bare/ours {ratios[domain]:.2f}")
     allm = statistics.median(rates.values())
-    print(f"render median over domains: {allm:.0f} frames/s (target >= 100)")
+    print(f"render median over domains: {allm:.0f} frames/s (target >= 100); "
+          f"bare mjr_render + readback / ours {statistics.median(ratios.values()):.2f} (median of the paired "
+          f"ratios; target >= 0.8)")
+    return allm
+
+
+def _steps_cpu(fn) -> float:
+    """CPU seconds spent inside ``mujoco.mj_step`` while ``fn()`` runs (each call timed)."""
+    orig, clock, acc = mujoco.mj_step, time.process_time, [0.0]
+
+    def step(m, d):
+        t = clock()
+        orig(m, d)
+        acc[0] += clock() - t
+
+    mujoco.mj_step = step
+    try:
+        fn()
+    finally:
+        mujoco.mj_step = orig
+    return acc[0]
+
+
+def bench_simulate(per_domain: int, repeats: int) -> float:
+    """The generator's simulation against the time inside its ``mj_step`` calls, same scenarios."""
+    from pharl_lib import load_config
+    from pharl_lib.simfall import backend
+    from pharl_lib.simfall import generate as gen
+
+    cfg = load_config("cpu")
+    s = cfg.simfall
+    ratios = {}
+    for domain in sorted(s.counts):
+        n_fall, _ = s.counts[domain]
+        tasks = [t for t in gen.plan_tasks(cfg) if t["domain"] == domain]
+        pick = tasks[:per_domain] + tasks[n_fall:n_fall + per_domain]      # falls and daily activities
+        scen = [gen.sample_task(t, s.seed, s.width, s.duration_s, 0) for t in pick]
+        ours, bare, steps = [], [], 0
+        for r in range(repeats):
+            tot, inside = 0.0, 0.0
+            for scene, scenario in scen:
+                def sim():
+                    return backend.simulate(scenario, scene, sim_dt=s.sim_dt)
+                try:
+                    c = time.process_time()
+                    res = sim()
+                    tot += time.process_time() - c
+                    inside += _steps_cpu(sim)
+                    steps += res.n_steps if r == 0 else 0
+                except backend.SimulationUnstable:
+                    continue
+            ours.append(tot)
+            bare.append(inside)
+        ratios[domain] = statistics.median(b / o for b, o in zip(bare, ours))
+        print(f"simulate {domain:10s} {len(scen)} scenarios, {steps} steps: {steps / statistics.median(ours):.0f} steps "
+              f"per CPU-s, bare mj_step {steps / statistics.median(bare):.0f}; ratio {ratios[domain]:.2f}")
+    allm = statistics.median(ratios.values())
+    print(f"simulate median over domains: simulation / bare mj_step {allm:.2f} (target >= 0.9)")
     return allm
 
 
@@ -126,9 +209,13 @@ def main(argv=None) -> None:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default=None, help="artifacts root for the generation run (default: temporary)")
     ap.add_argument("--no-render", action="store_true")
+    ap.add_argument("--sim-tasks", type=int, default=2, help="falls and daily activities per domain simulated "
+                    "against bare mj_step (0: skip)")
     a = ap.parse_args(argv)
     if not a.no_render:
         bench_render(a.width, a.frames, a.repeats)
+    if a.sim_tasks:
+        bench_simulate(a.sim_tasks, max(1, a.repeats // 2))
     if a.profile:
         bench_generate(a.profile, a.per_domain, a.workers, a.out)
 

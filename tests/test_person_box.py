@@ -99,3 +99,72 @@ def test_window_box_features_see_a_person_lie_down():
     assert col["aspect"][2] > 3 > col["aspect"][0]
     assert col["height_change"][1] < 0 and col["height_change"][0] == 0
     assert col["max_drop"][1] == pytest.approx(55 / 9 / H)   # the top falls 55 px over 9 frame steps
+
+
+def _plain_track_person(frames, k_noise=4.0, min_threshold=12.0, min_area_frac=0.001):
+    """track_person written plainly: np.median for the background and the threshold, one (T, h, w)
+    difference array summed over the channel axis. The library's must give the same output exactly."""
+    import cv2
+
+    import pharl_lib.data.person_box as pb
+
+    T, H, W, _ = frames.shape
+    sc = pb._detect_scale(W)
+    small = frames if sc >= 1.0 else np.stack([cv2.resize(f, (max(1, round(W * sc)), max(1, round(H * sc))),
+                                                          interpolation=cv2.INTER_AREA) for f in frames])
+    h, w = small.shape[1:3]
+    pick = np.unique(np.linspace(0, T - 1, min(T, pb.MEDIAN_FRAMES)).round().astype(int))
+    bg = np.median(small[pick], axis=0).astype(np.int16)
+    diffs = np.abs(small.astype(np.int16) - bg).sum(axis=3)
+    threshold = max(min_threshold, k_noise * float(np.median(diffs[pick])))
+    kernel = np.ones((3, 3), np.uint8) if w >= 96 else None
+    min_area = max(4, int(min_area_frac * h * w))
+    boxes, found, area = np.zeros((T, 4)), np.zeros(T, bool), np.zeros(T)
+    for t in range(T):
+        mask = (diffs[t] > threshold).astype(np.uint8)
+        if kernel is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+        n, _, st, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n <= 1 or st[1:, cv2.CC_STAT_AREA].max() < min_area:
+            continue
+        areas = st[1:, cv2.CC_STAT_AREA]
+        keep = st[1:][areas >= max(min_area, areas.max() / 3.0)]
+        boxes[t] = np.array([keep[:, 0].min(), keep[:, 1].min(), (keep[:, 0] + keep[:, 2]).max(),
+                             (keep[:, 1] + keep[:, 3]).max()], float) / sc
+        found[t] = True
+        area[t] = float(keep[:, 4].sum()) / (sc * sc)
+    if not found.any():
+        boxes[:] = [0.0, 0.0, float(W), float(H)]
+        return {"boxes": boxes, "found": found, "area": area, "threshold": threshold}
+    idx = np.flatnonzero(found)
+    near = idx[np.clip(np.searchsorted(idx, np.arange(T)), 0, len(idx) - 1)]
+    prev = idx[np.clip(np.searchsorted(idx, np.arange(T)) - 1, 0, len(idx) - 1)]
+    src = np.where(found, np.arange(T), np.where(np.abs(prev - np.arange(T)) < np.abs(near - np.arange(T)), prev, near))
+    boxes = boxes[src]
+    boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, W)
+    boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, H)
+    return {"boxes": boxes, "found": found, "area": area, "threshold": threshold}
+
+
+@pytest.mark.parametrize("T,H,W,still", [(40, 96, 128, False), (7, 96, 128, False), (1, 48, 64, False),
+                                          (33, 240, 400, False), (70, 96, 128, True)])
+def test_track_person_is_identical_to_the_plain_computation(T, H, W, still):
+    frames, _ = _video(T=T, H=H, W=W, still=still, seed=T)
+    fast, plain = track_person(frames), _plain_track_person(frames)
+    assert fast.keys() == plain.keys() and fast["threshold"] == plain["threshold"]
+    for k in ("boxes", "found", "area"):
+        np.testing.assert_array_equal(fast[k], plain[k])
+    empty = np.repeat(frames[:1], 5, axis=0)                                   # nobody moves
+    np.testing.assert_array_equal(track_person(empty)["boxes"], _plain_track_person(empty)["boxes"])
+
+
+def test_exact_medians_of_the_person_track():
+    import pharl_lib.data.person_box as pb
+
+    g = rng(0, "medians")
+    for n in (1, 2, 5, 64, 63):
+        x = g.integers(0, 256, (n, 9, 11, 3), dtype=np.uint8)
+        np.testing.assert_array_equal(pb._pixel_median(x), np.median(x, axis=0).astype(np.int16))
+        d = g.integers(0, 766, (n, 9, 11)).astype(np.int16)
+        assert pb._median_nonneg_int(d) == float(np.median(d))
+        assert pb._median_nonneg_int(d.astype(np.int64)) == float(np.median(d))

@@ -108,3 +108,77 @@ def test_estimate_body_recovers_sex_and_stature():
         s_est, sex_est = RT.estimate_body(j)
         assert sex_est == sex and s_est == pytest.approx(st, abs=0.01)
         assert RT.retarget(j, fps=30, floor_percentile=None).sex == sex
+
+
+def _plain_solve(ik, target, weights, q0, iters):
+    """The Levenberg-Marquardt frame fit written plainly (kinematics recomputed at every iteration,
+    np.linalg.solve, np.clip): the reference IKSolver.solve's loop must match bit for bit."""
+    m, d = ik.m, ik.d
+    w = np.sqrt(np.clip(weights, 0, None))
+    tgt = np.where(np.isfinite(target), target, 0.0)
+    q, lam = q0.copy(), ik.lam
+    d.qpos[:] = q
+    mujoco.mj_kinematics(m, d)
+    cost, e = ik._cost(d.site_xpos[ik.sid], tgt, w)
+    for _ in range(iters):
+        if np.max((e * e).sum(1)) < ik.tol ** 2 * np.max(w) ** 2:
+            break
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        for k, s in enumerate(ik.sid):
+            mujoco.mj_jacSite(m, d, ik.jac[3 * k:3 * k + 3], None, int(s))
+        Jw = ik.jac * np.repeat(w, 3)[:, None]
+        A = Jw.T @ Jw
+        g = Jw.T @ e.ravel()
+        diag = np.diag(A).copy()
+        while True:
+            dq = np.linalg.solve(A + lam * (np.eye(m.nv) + np.diag(diag)), g)
+            qn = q.copy()
+            mujoco.mj_integratePos(m, qn, dq, 1.0)
+            qn[ik.h_adr] = np.clip(qn[ik.h_adr], ik.h_lo, ik.h_hi)
+            d.qpos[:] = qn
+            mujoco.mj_kinematics(m, d)
+            cn, en = ik._cost(d.site_xpos[ik.sid], tgt, w)
+            if cn < cost:
+                q, cost, e = qn, cn, en
+                lam = max(lam * 0.3, 1e-6)
+                break
+            lam *= 10.0
+            if lam > 1e4:
+                break
+        if lam > 1e4:
+            break
+    return q
+
+
+def test_ik_solve_is_bit_identical_to_the_plain_loop():
+    _, m = _model()
+    joints = _sites(m, _random_trajectory(m, T=12, seed=4))
+    joints += rng(4, "ik-noise").normal(0, 0.03, joints.shape)          # noisy: never converges early
+    conf = rng(4, "ik-conf").uniform(0, 1, joints.shape[:2])
+    conf[3, :10] = 0.0                                                    # a frame with few joints
+    joints[5, 2] = np.nan
+    ik = RT.IKSolver(m)
+    plain = RT.IKSolver(m)
+    q = q_plain = ik.initial_guess(joints[0], conf[0])
+    for t in range(len(joints)):
+        w = np.where(np.isfinite(joints[t]).all(-1), conf[t], 0.0)
+        q = ik.solve(joints[t], w, q, iters=12)
+        q_plain = _plain_solve(plain, joints[t], w, q_plain, iters=12)
+        np.testing.assert_array_equal(q, q_plain)
+    qs = _random_trajectory(m, T=8, seed=5)                              # reachable targets: the early exit
+    exact = _sites(m, qs)
+    np.testing.assert_array_equal(ik.solve(exact[1], np.ones(17), qs[0], iters=60),
+                                  _plain_solve(plain, exact[1], np.ones(17), qs[0], 60))
+
+
+def test_fast_linear_solve_matches_numpy_and_refuses_a_singular_matrix():
+    g = rng(0, "solve")
+    a = g.normal(size=(39, 39))
+    a = a @ a.T + np.eye(39)
+    b = g.normal(size=39)
+    np.testing.assert_array_equal(RT._solve(a, b), np.linalg.solve(a, b))
+    with pytest.raises(np.linalg.LinAlgError):
+        with np.errstate(invalid="ignore"):
+            RT._solve(np.zeros((3, 3)), np.ones(3))

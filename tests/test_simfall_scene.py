@@ -220,3 +220,64 @@ def test_project_points_matches_rendered_pixels():
     assert depth > 0 and abs(col - (cols.mean() + 0.5)) < 1.5 and abs(row - (rows.mean() + 0.5)) < 1.5
     pts = np.array([[[x, y, 1.0]], [[x + 100.0, y, 1.0]]])
     assert in_view_fraction(m, d, pts, sc.width, sc.height) == 0.5
+
+
+def _plain_camera_noise(frames, g, level, night=False, chunk=64):
+    """The camera model computed plainly, a whole chunk of (T, H, W, 3) frames per numpy expression: the
+    reference :func:`add_camera_noise`'s blocked, channel-planar loop must match bit for bit."""
+    def blur3(x, axis, w):
+        idx = lambda a, b: tuple(slice(a, b) if k == axis else slice(None) for k in range(x.ndim))  # noqa: E731
+        y = x * np.float32(1 - 2 * w)
+        wf = np.float32(w)
+        y[idx(1, None)] += wf * x[idx(None, -1)]
+        y[idx(None, -1)] += wf * x[idx(1, None)]
+        y[idx(0, 1)] += wf * x[idx(0, 1)]
+        y[idx(-1, None)] += wf * x[idx(-1, None)]
+        return y
+
+    single = frames.ndim == 3
+    x_all = frames[None] if single else frames
+    t_all, h, w, _ = x_all.shape
+    level = float(max(level, 0.0))
+    blur = float(g.uniform(0.12, 0.22))
+    if night:
+        gain, sat = float(g.uniform(1.8, 2.6)), float(g.uniform(0.1, 0.35))
+        tint = np.array([0.92, 0.97, 1.08], dtype=np.float32) * np.float32(gain)
+    else:
+        gain = 1.0
+    fixed = g.normal(0.0, 0.25 * level * gain, (h, w, 1)).astype(np.float32)
+    amp = np.float32(level * gain ** 0.5)
+    hh, ww = (h // 2) * 2, (w // 2) * 2
+    out = np.empty_like(x_all)
+    for s in range(0, t_all, chunk):
+        x = x_all[s:s + chunk].astype(np.float32) * np.float32(1.0 / 255.0)
+        t = len(x)
+        x = blur3(blur3(x, 1, blur), 2, blur)
+        if night:
+            grey = (x[..., 0:1] + x[..., 1:2] + x[..., 2:3]) * np.float32(1 / 3)
+            x = ((x - grey) * np.float32(sat) + grey) * tint
+        x = x * (1.0 + g.normal(0.0, 0.01, (t, 1, 1, 1))).astype(np.float32)
+        sigma = np.sqrt(np.clip(x, 0.0, 1.0) + np.float32(0.5)) * amp
+        z = g.standard_normal((t, h, w, 3), dtype=np.float32) * np.float32(0.45)
+        z = z + np.float32(0.8) * g.standard_normal((t, h, w, 1), dtype=np.float32)
+        x = x + sigma * z + fixed
+        if hh and ww:
+            v = x[:, :hh, :ww]
+            y = (v[..., 0:1] + v[..., 1:2] + v[..., 2:3]) * np.float32(1 / 3)
+            c = (v - y).reshape(t, hh // 2, 2, ww // 2, 2, 3)
+            cm = c.mean(axis=(2, 4), keepdims=True)
+            x[:, :hh, :ww] = (y.reshape(t, hh // 2, 2, ww // 2, 2, 1) + cm).reshape(t, hh, ww, 3)
+        out[s:s + chunk] = np.clip(x * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
+    return out[0] if single else out
+
+
+@pytest.mark.parametrize("shape", [(70, 49, 65, 3), (5, 2, 3, 3), (3, 1, 1, 3), (66, 24, 32, 3), (40, 24, 30, 3)])
+def test_camera_noise_is_bit_identical_to_the_plain_computation(shape):
+    frames = rng(0, "noise-frames", *shape).integers(0, 256, shape, dtype=np.uint8)
+    for night in (False, True):
+        for level, chunk in ((0.02, 64), (0.08, 7), (0.0, 64)):
+            fast = add_camera_noise(frames, rng(5, *shape), level, night=night, chunk=chunk)
+            plain = _plain_camera_noise(frames, rng(5, *shape), level, night=night, chunk=chunk)
+            np.testing.assert_array_equal(fast, plain)
+    np.testing.assert_array_equal(add_camera_noise(frames[0], rng(6), 0.03, night=True),
+                                  _plain_camera_noise(frames[0], rng(6), 0.03, night=True))

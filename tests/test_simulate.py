@@ -256,3 +256,24 @@ def test_fidelity_subset_in_two_processes_equals_one(fall, cfg):
 
     assert all(timeless(serial[t]) == timeless(parallel[t]) for t in serial)
     assert serial["a"]["records"] != serial["b"]["records"]     # each trajectory draws its own noise
+
+
+def test_warning_counts_read_and_reset_as_arrays():
+    m = H.load_model(H.compose_model_xml(H.build_humanoid(1.75, 72.5)))
+    datas = [mujoco.MjData(m) for _ in range(3)]
+    datas[0].warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 2
+    datas[2].warning[int(mujoco.mjtWarning.mjWARN_INERTIA)].number = 5
+    plain_total = sum(int(w.number) for d in datas for w in d.warning)
+    plain_bad = sum(int(d.warning[i].number) for d in datas for i in R._BAD_WARNINGS)
+    assert R._warnings(datas) == (plain_total, plain_bad) == (7, 2)
+    R._reset_warnings(datas)
+    assert all(int(w.number) == 0 for d in datas for w in d.warning) and R._warnings(datas) == (0, 0)
+
+    from pharl_lib.physics.contacts import ContactRecorder
+    from pharl_lib.simfall.simulate import _check
+
+    rec = ContactRecorder(m)
+    d = datas[1]
+    assert _check(d, rec) is None
+    d.warning[int(mujoco.mjtWarning.mjWARN_CONTACTFULL)].number = 1
+    assert _check(d, rec).startswith(f"MuJoCo warning(s) [{int(mujoco.mjtWarning.mjWARN_CONTACTFULL)}]")

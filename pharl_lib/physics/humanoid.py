@@ -325,10 +325,19 @@ def contact_normal_forces(model, data, layout: SensorLayout | None = None) -> np
     return data.sensordata[lay.normal].sum(axis=1)
 
 
-def site_positions(model, data) -> np.ndarray:
-    """World positions of the 17 Human3.6M joint sites, shape (17, 3), after mj_kinematics / mj_step."""
-    ids = _site_ids(model)
+def site_positions(model, data, ids: np.ndarray | None = None) -> np.ndarray:
+    """World positions of the 17 Human3.6M joint sites, shape (17, 3), after mj_kinematics / mj_step.
+
+    ``ids``: :func:`h36m_site_ids` of ``model``, when a loop calls this for every frame (the name look-ups
+    are most of its cost)."""
+    if ids is None:
+        ids = _site_ids(model)
     return np.array(data.site_xpos[ids])
+
+
+def h36m_site_ids(model) -> np.ndarray:
+    """Site ids of the 17 Human3.6M joints (:data:`H36M_JOINTS` order) in a :func:`build_humanoid` model."""
+    return _site_ids(model)
 
 
 def _site_ids(model) -> np.ndarray:

@@ -113,6 +113,11 @@ class IKSolver:
         self.h_lo = model.jnt_range[hinge, 0].copy()
         self.h_hi = model.jnt_range[hinge, 1].copy()
         self._eye = np.eye(model.nv)
+        # for solve's loop, made once: per-site (3, nv) views of the Jacobian with plain-int site ids, and
+        # the hinges' qpos addresses as a slice when they are contiguous (they are in build_humanoid's models)
+        self._jac_rows = [(self.jac[3 * k:3 * k + 3], int(s)) for k, s in enumerate(self.sid)]
+        contiguous = len(self.h_adr) and np.array_equal(self.h_adr, np.arange(self.h_adr[0], self.h_adr[0] + len(self.h_adr)))
+        self._h_idx = slice(int(self.h_adr[0]), int(self.h_adr[0]) + len(self.h_adr)) if contiguous else self.h_adr
 
     def sites(self, qpos) -> np.ndarray:
         self.d.qpos[:] = qpos
@@ -172,7 +177,14 @@ class IKSolver:
         return float((e * e).sum()), e
 
     def solve(self, target: np.ndarray, weights: np.ndarray, q0: np.ndarray, iters: int = 20) -> np.ndarray:
-        """Fit one frame: returns qpos. ``target`` (17, 3) with NaN allowed where ``weights`` is 0."""
+        """Fit one frame: returns qpos. ``target`` (17, 3) with NaN allowed where ``weights`` is 0.
+
+        Levenberg-Marquardt on the weighted site errors. The loop does the plain algorithm's arithmetic in the
+        same order, without its redundant work (bit-identical; ``tests/test_retarget.py`` compares it with the
+        plain loop): ``data`` already holds the kinematics of the current pose when an iteration starts (the
+        initial pose or the step just accepted), the damping matrix ``I + diag(A)`` is built once per
+        iteration, and the linear solve and the clamp call numpy's own (g)ufuncs without their Python wrappers.
+        """
         m, d = self.m, self.d
         w = np.sqrt(np.clip(weights, 0, None))
         tgt = np.where(np.isfinite(target), target, 0.0)
@@ -181,28 +193,32 @@ class IKSolver:
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         cost, e = self._cost(d.site_xpos[self.sid], tgt, w)
-        tol2 = self.tol ** 2
+        stop = self.tol ** 2 * np.max(w) ** 2
         jac = self.jac
+        w3, wcol = np.repeat(w, 3)[:, None], w[:, None]
+        sid, h_idx, h_lo, h_hi, eye = self.sid, self._h_idx, self.h_lo, self.h_hi, self._eye
+        diag = slice(None, None, m.nv + 1)
+        jac_site, kinematics, integrate = mujoco.mj_jacSite, mujoco.mj_kinematics, mujoco.mj_integratePos
         for _ in range(iters):
-            if np.max((e * e).sum(1)) < tol2 * np.max(w) ** 2:
+            if (e * e).sum(1).max() < stop:
                 break
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            for k, s in enumerate(self.sid):
-                mujoco.mj_jacSite(m, d, jac[3 * k:3 * k + 3], None, int(s))
-            Jw = jac * np.repeat(w, 3)[:, None]
+            mujoco.mj_comPos(m, d)                       # d holds the kinematics of q
+            for rows, s in self._jac_rows:
+                jac_site(m, d, rows, None, s)
+            Jw = jac * w3
             A = Jw.T @ Jw
             g = Jw.T @ e.ravel()
-            diag = np.diag(A).copy()
+            damp = eye.copy()                            # = eye + np.diag(np.diag(A))
+            damp.flat[diag] += A.diagonal()
             while True:
-                dq = np.linalg.solve(A + lam * (self._eye + np.diag(diag)), g)
+                dq = _solve(A + lam * damp, g)
                 qn = q.copy()
-                mujoco.mj_integratePos(m, qn, dq, 1.0)
-                qn[self.h_adr] = np.clip(qn[self.h_adr], self.h_lo, self.h_hi)
+                integrate(m, qn, dq, 1.0)
+                qn[h_idx] = _clip(qn[h_idx], h_lo, h_hi)
                 d.qpos[:] = qn
-                mujoco.mj_kinematics(m, d)
-                cn, en = self._cost(d.site_xpos[self.sid], tgt, w)
+                kinematics(m, d)
+                en = (tgt - d.site_xpos[sid]) * wcol      # = self._cost
+                cn = float((en * en).sum())
                 if cn < cost:
                     q, cost, e = qn, cn, en
                     lam = max(lam * 0.3, 1e-6)
@@ -213,6 +229,26 @@ class IKSolver:
             if lam > 1e4:
                 break
         return q
+
+
+_clip = getattr(np, "_core", np).umath.clip        # the ufunc np.clip(a, lo, hi) calls
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(a, b)`` for float64 ``a`` (n, n) and ``b`` (n,): the same LAPACK gufunc, called without
+    the wrapper's checks; a non-finite result (a singular ``a``) goes through ``np.linalg.solve``, which raises."""
+    x = _umath_solve1(a, b)                     # float64 in: the gufunc's "dd->d" loop
+    if not np.isfinite(x).all():
+        return np.linalg.solve(a, b)
+    return x
+
+
+try:
+    from numpy.linalg import _umath_linalg as _UL
+    _umath_solve1 = _UL.solve1
+except (ImportError, AttributeError):            # pragma: no cover - another numpy layout
+    def _umath_solve1(a, b):
+        return np.linalg.solve(a, b)
 
 
 def fit_joints(model, joints, conf=None, iters_first: int = 60, iters: int = 12, tol: float = 0.002,

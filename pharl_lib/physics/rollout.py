@@ -123,14 +123,14 @@ _BAD_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.
 
 def _reset_warnings(datas) -> None:
     for d in datas:
-        for w in d.warning:
-            w.number = 0
+        d.warning.number[:] = 0                   # a view of every warning's count (no per-stat objects)
 
 
 def _warnings(datas) -> tuple[int, int]:
     """(all warnings, warnings that mean an unreliable simulation) raised since the last reset."""
-    total = int(sum(int(w.number) for d in datas for w in d.warning))
-    bad = int(sum(int(d.warning[i].number) for d in datas for i in _BAD_WARNINGS))
+    counts = [d.warning.number for d in datas]
+    total = int(sum(int(c.sum()) for c in counts))
+    bad = int(sum(int(c[list(_BAD_WARNINGS)].sum()) for c in counts))
     return total, bad
 
 

@@ -36,7 +36,8 @@ import numpy as np
 from ..errors import PharlError
 from ..outcomes import LABEL_GROUPS
 from ..physics.contacts import ContactRecorder
-from ..physics.humanoid import DEFAULT_FLOOR, build_humanoid, compose_model_xml, load_model, site_positions
+from ..physics.humanoid import (DEFAULT_FLOOR, build_humanoid, compose_model_xml, h36m_site_ids, load_model,
+                                site_positions)
 from .controller import Controller
 from .falls import Fall
 from .scenarios import Scenario
@@ -68,8 +69,8 @@ class SimResult:
 
 def _check(d, rec: ContactRecorder) -> str | None:
     """Why the simulation is unstable (MuJoCo warning, NaN, exploding speed), or None."""
-    if any(int(x.number) for x in d.warning):
-        names = [i for i, x in enumerate(d.warning) if x.number]
+    if d.warning.number.any():                        # one array read, not a Python loop over the stats
+        names = [i for i, n in enumerate(d.warning.number) if n]
         return f"MuJoCo warning(s) {names} (mjtWarning ids) near t={d.time:.3f}s"
     if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
         return f"NaN state at t={d.time:.3f}s"
@@ -135,12 +136,13 @@ def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float 
     qpos = np.zeros((T_frames, m.nq))
     joints = np.zeros((T_frames, 17, 3), dtype=np.float32)
     fall = Fall(sc, ctl, motion, lo, hi) if sc.kind == "fall" and sc.onset_s is not None else None
+    sites = h36m_site_ids(m)
     fi = 0
     for step in range(n_steps + 1):
         if fi < T_frames and step == frame_step[fi]:
             mujoco.mj_kinematics(m, d)
             qpos[fi] = d.qpos
-            joints[fi] = site_positions(m, d)
+            joints[fi] = site_positions(m, d, sites)
             fi += 1
             bad = _check(d, rec)
             if bad:
