@@ -10,6 +10,7 @@ speed against ground truth (:mod:`pharl_lib.pose.validate`). Writes ``figures/po
 with ``--figure``, ``figures/pose_simfall_example.{pdf,png}`` (pelvis and head height of one fall).
 
     nice -n 19 .venv/bin/python benchmarks/pose_simfall.py --per-domain 2 --width 640
+    nice -n 19 .venv/bin/python benchmarks/pose_simfall.py --label-path 40    # notebook 02's label-path tables
 """
 from __future__ import annotations
 
@@ -21,44 +22,22 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pharl_lib import paths, seeding
+from pharl_lib import paths
 from pharl_lib.config import load_config
 from pharl_lib.simfall import generate as gen
 from pharl_lib.motion import J, prepare_motion
 from pharl_lib.pose.blazepose import load_pose
 from pharl_lib.pose.worker import run_jobs
 from pharl_lib.pose.grounding import DEFAULT_HFOV_DEG, ground_track
+from pharl_lib.pose import simfall_check as SC
 from pharl_lib.pose.validate import pose_errors
 
 
 def render_task(task, cfg, width):
-    import mujoco
-
-    from pharl_lib.physics.render import FrameRenderer
-    from pharl_lib.simfall.camera_noise import add_camera_noise
-
-    backend = gen._resolve_backend(gen.DEFAULT_BACKEND)
-    s = cfg.simfall
-    for attempt in range(s.max_retries + 1):
-        try:
-            scene, scen = gen.sample_task(task, s.seed, width, s.duration_s, attempt, backend)
-            res = backend.simulate(scen, scene, sim_dt=s.sim_dt)
-            break
-        except Exception as exc:  # noqa: BLE001 (unstable draw: the generator retries the same way)
-            if attempt == s.max_retries or not gen._is_unstable(exc, backend):
-                raise
-    model = gen._load_model(backend, res.model_xml)
-    data = mujoco.MjData(model)
-    r = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
-    try:
-        frames = r.render_trajectory(data, np.asarray(res.qpos))
-    finally:
-        r.close()
-    frames = add_camera_noise(frames, seeding.rng(s.seed, task["domain"], task["index"], attempt, "noise"),
-                              scene.camera_noise, night=scene.lighting == "night")
-    fovy = float(scene.meta["camera"]["fovy"])
-    hfov = float(np.degrees(2 * np.arctan(np.tan(np.radians(fovy) / 2) * scene.width / scene.height)))
-    return frames, np.asarray(res.joints, float), float(scene.fps), hfov, scen, list(res.contacts)
+    """(frames, joints, fps, true horizontal field of view, scenario kind, contacts) of one re-rendered task
+    (:func:`pharl_lib.pose.simfall_check.render_trajectory`, shared with notebook 02)."""
+    r = SC.render_trajectory(task, cfg, width)
+    return r["frames"], r["joints"], r["fps"], r["camera"]["hfov_deg"], r["kind"], r["records"]
 
 
 def first_impact(records) -> tuple[float, float, str]:
@@ -144,6 +123,29 @@ def resummarize(folder: Path, width: int) -> pd.DataFrame:
     return df
 
 
+def label_path(cfg, n: int, width: int) -> None:
+    """Notebook 02's BlazePose-path tables for ``n`` trajectories, plus the field-of-view study."""
+    from pharl_lib import pipeline
+
+    index = pipeline.benchmark(cfg, progress=False)
+    lab = pipeline.labels(cfg, index, progress=False)
+    ids = SC.pick_subset(index, n, cfg.physics.seed)
+    res = SC.load_results(SC.run_check(cfg, lab, ids, width), ids)
+    win = SC.scored_windows(lab, res, SC.check_dir(cfg, width), cfg)
+    timing = SC.first_contact_errors(res, pipeline.read_contacts(pipeline.contacts_dir(cfg, index), ids), cfg,
+                                     win.traj_id[win.fall.astype(bool)].unique())
+    summ = SC.path_summary(win, timing)
+    print(summ.round(3).to_string(index=False))
+    print(SC.head_rate_line(summ))
+    for path, cm in SC.confusions(win).items():
+        print(f"\n{path}: confusion against gt_union (rows truth, columns label; Supported, Trunk, Head)\n{cm}")
+    print("\ngrounding:\n" + SC.grounding_summary(SC.grounding_rows(res)).round(3).to_string(index=False))
+    print("\nfield of view:\n" + SC.fov_summary(SC.fov_study(cfg, ids, width)).round(3).to_string(index=False))
+    rep = SC.report_lines(res)
+    if len(rep):
+        print("\nreport:\n" + rep.to_string(index=False))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="cpu")
@@ -152,9 +154,15 @@ def main():
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--figure", action="store_true")
     ap.add_argument("--summarize", default=None, help="recompute the errors from a previous run's folder of joints")
+    ap.add_argument("--label-path", type=int, default=0, metavar="N",
+                    help="score the BlazePose label path on N training-world trajectories against the noise model "
+                         "(notebook 02's section; cached under artifacts/pose_simfall/)")
     args = ap.parse_args()
     if args.summarize:
         resummarize(Path(args.summarize), args.width)
+        return
+    if args.label_path:
+        label_path(load_config(args.profile), args.label_path, args.width)
         return
     cfg = load_config(args.profile)
     tasks = gen.plan_tasks(cfg)
@@ -167,7 +175,7 @@ def main():
     tmp = Path(tempfile.mkdtemp(prefix="pose-simfall-"))
     for task in pick:
         t0 = time.perf_counter()
-        frames, gt, fps, hfov_true, scen, res_contacts = render_task(task, cfg, args.width)
+        frames, gt, fps, hfov_true, kind, res_contacts = render_task(task, cfg, args.width)
         t_render = time.perf_counter() - t0
         np.save(tmp / "frames.npy", frames)
         res = run_jobs([{"id": task["traj_id"], "frames": tmp / "frames.npy", "fps": fps,
@@ -188,7 +196,7 @@ def main():
                           "first_group_gt": g_gt, "approach_speed_est": v_est, "approach_speed_gt": v_gt,
                           "approach_speed_err": v_est - v_gt, "first_contact_err_s": t_est - t_gt})
             rows.append({"traj_id": task["traj_id"], "domain": task["domain"], "fall": task["fall"],
-                         "kind": getattr(scen, "kind", ""), "fov": label, "hfov_deg": round(hfov, 1),
+                         "kind": kind, "fov": label, "hfov_deg": round(hfov, 1),
                          "height_px": frames.shape[1], "detection_rate": tr.pose_share,
                          "pose_fps": tr.n_frames / tr.seconds, "render_s": t_render,
                          "up_source": d["up_source"], **e})

@@ -21,6 +21,7 @@
 profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
 datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
 n_subset = 24           # trajectories re-labelled for the noise and sensitivity sweeps
+n_pose_check = 40       # trajectories re-rendered at 640 px for the BlazePose label path (smoke: 2)
 
 # %%
 import pandas as pd
@@ -220,6 +221,66 @@ if HAVE_REAL:
     print({k: v for k, v in diag.items() if not hasattr(v, "shape")})
 
 # %% [markdown]
+# ## The real label path on SimFall: BlazePose against the estimator-noise model
+#
+# Every SimFall label above comes from the ground-truth joints degraded by the estimator-noise model; a real
+# video's come from BlazePose. Here a subset of the training world (every domain, 60 % falls, the rest daily
+# activities) is simulated again and rendered at 640 px, the width of the real datasets' videos, with the
+# generator's camera noise, and goes through the real path: BlazePose, grounding with the default 60° field
+# of view, motion, contacts, labels, on the same windows as the noise-model labels and against the same
+# ground truth (`pharl_lib/pose/simfall_check.py`, cached per trajectory). Head among falls is the share of
+# falls with at least one Head window; the literature reports head impact in 35-37 % of real falls
+# (docs/physics.md §4). The first-contact error is the first simulated trunk or head contact against the
+# generator's, over the falls where both have one. The grounding rows compare the grounded camera with
+# SimFall's: its height, the angle between the estimated and the true up direction (the floor plane's
+# error) and the pelvis height.
+
+# %%
+from pharl_lib.pose import simfall_check as SC
+from pharl_lib.pose.blazepose import PoseUnavailable
+
+n_check = min(n_pose_check, 2) if cfg.profile == "smoke" else n_pose_check   # smoke: a quick look only
+check_ids = SC.pick_subset(sim, n_check, cfg.physics.seed)
+# as for the real clips: in `smoke` (CI) only where the BlazePose environment already exists; elsewhere the
+# pose stage builds it with `make pose-env` on first use
+HAVE_POSE = bool(check_ids) and (backend_available() or cfg.profile != "smoke")
+if HAVE_POSE:
+    try:
+        ldir = SC.run_check(cfg, lab, check_ids, progress=False)
+    except PoseUnavailable as exc:
+        HAVE_POSE = False
+        print(f"BlazePose label path skipped: {exc}")
+else:
+    print("BlazePose label path skipped: no BlazePose environment (build it with `make pose-env`)")
+if HAVE_POSE:
+    pres = SC.load_results(ldir, check_ids)
+    pwin = SC.scored_windows(lab, pres, SC.check_dir(cfg), cfg)
+    ptiming = SC.first_contact_errors(pres, pipeline.read_contacts(cdir, check_ids), cfg,
+                                      pwin.traj_id[pwin.fall.astype(bool)].unique())
+    psum = SC.path_summary(pwin, ptiming)
+    tables.write_table(psum, "02_pose_path_labels", caption="Label paths on the same SimFall windows: the "
+                       "estimator-noise model and BlazePose at 640 px, against the ground-truth union labels.")
+    display(psum.round(3))
+    print(SC.head_rate_line(psum))
+    pgrd = SC.grounding_summary(SC.grounding_rows(pres))
+    tables.write_table(pgrd, "02_pose_path_grounding", caption="Grounding of the BlazePose tracks against "
+                       "SimFall's cameras (medians over trajectories).")
+    display(pgrd.round(3))
+    prep = SC.report_lines(pres)
+    if len(prep):
+        display(prep)
+
+# %%
+if HAVE_POSE:
+    pcm = SC.confusions(pwin)
+    with plots.paper_style():
+        fig, axes = plots.plt.subplots(1, 2, figsize=(5.6, 2.4))
+        for ax, (path, m) in zip(axes, pcm.items()):
+            plots.plot_confusion(m, ax=ax, title=f"{path} vs ground truth", ylabel="ground truth")
+        fig.tight_layout()
+    plots.save_figure(fig, "02_pose_path_confusion"); plots.show(fig)
+
+# %% [markdown]
 # ## Checks
 #
 # The notebook fails here if a table came out empty or with missing values.
@@ -230,3 +291,5 @@ if len(simlab):
     assert set(fid["mode"]) == set(LABEL_MODES) and np.isfinite(fid[["accuracy", "macro_f1", "kappa"]].to_numpy()).all()
     assert sorted(noise.noise_level.unique()) == [0.0, 0.5, 1.0, 2.0] and np.isfinite(noise.macro_f1).all()
     assert set(sens.parameter) == set(grid) and np.isfinite(sens.macro_f1).all()
+if HAVE_POSE:
+    assert len(pwin) and pwin.traj_id.nunique() == len(check_ids) and np.isfinite(psum.macro_f1).all()

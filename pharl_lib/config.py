@@ -42,6 +42,9 @@ AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.v
 NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last"})
 
 
+PROBE_MIN_WINDOWS = 500   # the least evaluation.probe_max_windows: 100 per grouped-CV fold of the probes
+
+
 class ConfigError(PharlError, ValueError):
     """A config value is invalid; the message names the field."""
 
@@ -115,6 +118,10 @@ class PhysicsConfig:
     posture_hold: float = 0.15               # s, weak posture weld while the reference is settled (0 = off)
     posture_floor: float = -0.10             # m, that weld's target puts the lowest geom this far below the floor
     posture_max_speed: float = 0.5           # m/s, the weld acts only while the reference root is slower
+    # m; a head contact counts only where the labeller's input motion (gap-filled, retarget's floor shift
+    # applied) brings the head joint this close to the floor within 0.1 s of the contact (0 = off, every head
+    # contact counts, today's default). docs/pose.md §7 measured it on a selection world.
+    head_clearance_m: float = 0.0
     workers: int = 2
     executor: str = "local"                  # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     seed: int = 0
@@ -169,6 +176,10 @@ class EvalConfig:
     poa_pairs: int = 100000      # the paper's sampled POA estimate; the exact value is also reported
     knn_k: int = 10
     seed: int = 0
+    # The probes are fitted on at most this many train windows: a seeded subsample stratified by class and
+    # fall, every trajectory kept as a CV group (metrics.probe_subsample), so the probes' cost does not grow
+    # with the training world. Above the `cpu` profile's 1,232 train windows; 0 = the whole train split.
+    probe_max_windows: int = 1500
     workers: int = 2             # processes for the paired bootstrap (pipeline.paired_table); not hashed
     # checkpoints embedded and scored; "best" (lowest validation loss) is the one every table reports.
     # Add "final" to score the last epoch's weights too (it doubles the evaluation's cost).
@@ -192,11 +203,16 @@ class Config:
         return dataclasses.asdict(self)
 
     def section_hash(self, *sections: str, extra: Any = None) -> str:
-        """Short stable hash of the named sections (and ``extra``), used to key stage folders."""
-        payload = {s: {k: v for k, v in dataclasses.asdict(getattr(self, s)).items() if k not in NOT_HASHED}
-                   for s in sections}
+        """Short stable hash of the named sections (and ``extra``), used to key stage folders
+        (:func:`hashed_fields` of each)."""
+        payload = {s: hashed_fields(dataclasses.asdict(getattr(self, s))) for s in sections}
         payload["extra"] = extra
         return digest(json.dumps(payload, sort_keys=True, default=str))
+
+
+def hashed_fields(values: dict) -> dict:
+    """A section's ``values`` (as a dict) less the :data:`NOT_HASHED` fields: what stage keys hash."""
+    return {k: v for k, v in values.items() if k not in NOT_HASHED}
 
 
 # Overrides per profile, applied on top of the dataclass defaults (which are the `cpu` values).
@@ -317,6 +333,7 @@ def validate(cfg: Config) -> Config:
     _check(p.horizon_s >= 0, "physics.horizon_s", "must be >= 0")
     _check(p.impulse_threshold >= 0, "physics.impulse_threshold", "must be >= 0")
     _check(p.perturbations >= 0, "physics.perturbations", "must be >= 0")
+    _check(p.head_clearance_m >= 0, "physics.head_clearance_m", "must be >= 0 (0 = off)")
     t = cfg.train
     _check(0 < t.width_mult <= 4, "train.width_mult", "must be in (0, 4]")
     _check(t.epochs >= 1, "train.epochs", "must be >= 1")
@@ -332,6 +349,9 @@ def validate(cfg: Config) -> Config:
     _check(isinstance(t.device, str) and (t.device in ("cpu", "cuda", "auto") or t.device.startswith("cuda:")),
            "train.device", f"{t.device!r} is not cpu, cuda, cuda:N or auto")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
+    _check(cfg.evaluation.probe_max_windows == 0 or cfg.evaluation.probe_max_windows >= PROBE_MIN_WINDOWS,
+           "evaluation.probe_max_windows", f"must be 0 (the whole train split) or >= {PROBE_MIN_WINDOWS} windows, "
+           f"got {cfg.evaluation.probe_max_windows}")
     ck = cfg.evaluation.checkpoints
     _check(isinstance(ck, list) and "best" in ck and set(ck) <= {"best", "final"}, "evaluation.checkpoints",
            f"{ck!r}: a list with 'best' and optionally 'final'")

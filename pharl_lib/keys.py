@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+from typing import TYPE_CHECKING
 
-import pandas as pd
+if TYPE_CHECKING:   # pandas is imported where a table is hashed: the pose environment (pose/worker.py) has none
+    import pandas as pd
 
 
 def digest(*chunks: str | bytes, n: int = 12) -> str:
@@ -25,6 +27,8 @@ def stage_key(*parts) -> str:
 
 def frame_key(df: pd.DataFrame) -> int:
     """Content hash of a table's rows (pandas' row hash summed), order-insensitive within its columns."""
+    import pandas as pd
+
     return pd.util.hash_pandas_object(df, index=False).sum().item()
 
 

@@ -28,6 +28,7 @@ CHANGES = [
     ("train", "var_on", "p", {"train"}),
     ("evaluation", "bootstrap", 10, {"evaluation"}),
     ("evaluation", "knn_k", 5, {"evaluation"}),
+    ("evaluation", "probe_max_windows", 2000, {"evaluation"}),   # re-scores, never retrains
     ("eval_world", "seed", 7, {"evaluation"}),
 ]
 

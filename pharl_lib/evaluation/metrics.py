@@ -69,6 +69,17 @@ PROBE_SETTINGS = dict(C=1.0, solver="lbfgs", max_iter=2000, tol=1e-6)
 PROBE_CS = (0.001, 0.01, 0.1, 1.0, 10.0)
 PROBE_FOLDS = 5
 PROBE_CV_FIT = dict(tol=1e-4, max_iter=500)   # the folds only rank C; the final refit uses PROBE_SETTINGS
+# The probes' solver runs on one BLAS thread: lbfgs on (n, 128) features makes many small BLAS calls, which
+# threads only slow down (up to 10x on a loaded two-core machine; benchmarks/README.md "Evaluation cost").
+# Measured: the cpu profile's evaluation is unchanged bit for bit; on a 4,818-window train split the probe
+# scores move by < 1e-8 (the summation order of threaded BLAS) and every metric and chosen C is unchanged.
+PROBE_BLAS_THREADS = 1
+
+
+def _probe_threads():
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(PROBE_BLAS_THREADS, user_api="blas")
 
 
 class MetricError(PharlError, ValueError):
@@ -253,8 +264,8 @@ def select_probe_C(x, t, groups, Cs=PROBE_CS, folds: int = PROBE_FOLDS) -> tuple
         m = LogisticRegression(**{**PROBE_SETTINGS, **PROBE_CV_FIT}, warm_start=True)
         for C in sorted(aucs):
             m.set_params(C=C)
-            with warnings.catch_warnings():   # large C on separable folds stops at max_iter: enough to rank C
-                warnings.simplefilter("ignore", ConvergenceWarning)
+            with warnings.catch_warnings(), _probe_threads():  # large C on separable folds stops at max_iter:
+                warnings.simplefilter("ignore", ConvergenceWarning)  # enough to rank C
                 m.fit(xa, t[a])
             aucs[C].append(roc_auc_score(t[b], m.decision_function(xb)))
     scores = {C: float(np.mean(v)) for C, v in aucs.items()}
@@ -283,8 +294,42 @@ def fit_linear_probe(x_train, t_train, what: str = "probe", groups=None, C: floa
     mean = x.mean(0)
     scale = x.std(0)
     scale[scale < 1e-12] = 1.0
-    model = LogisticRegression(**{**PROBE_SETTINGS, "C": C}).fit((x - mean) / scale, t)
+    with _probe_threads():
+        model = LogisticRegression(**{**PROBE_SETTINGS, "C": C}).fit((x - mean) / scale, t)
     return LinearProbe(mean, scale, model, C, cv)
+
+
+def probe_subsample(strata, max_windows: int, seed: int) -> np.ndarray:
+    """Sorted row indices of a stratified, seeded subsample of at most ``max_windows`` rows.
+
+    ``strata`` (n,) holds each row's stratum code (the probes use class x fall). With ``max_windows`` 0 or
+    ``n <= max_windows`` every row is kept (``arange(n)``: the fit is the full one). Otherwise each stratum
+    keeps its share of ``max_windows`` (largest remainders, at least one row), drawn uniformly without
+    replacement with ``rng(seed, "probe_subsample")``. Rows are subsampled, not trajectories: every
+    trajectory keeps its windows' group id, so the probes' grouped CV still holds out whole trajectories.
+    """
+    strata = np.asarray(strata)
+    n = strata.shape[0]
+    if max_windows <= 0 or n <= max_windows:
+        return np.arange(n)
+    codes, inv = np.unique(strata, return_inverse=True)
+    if codes.size > max_windows:
+        raise MetricError(f"probe subsample: {codes.size} strata do not fit in {max_windows} windows")
+    sizes = np.bincount(inv, minlength=codes.size)
+    quota = sizes * (max_windows / n)
+    take = np.maximum(np.floor(quota).astype(np.int64), 1)
+    order = np.argsort(-(quota - np.floor(quota)), kind="stable")   # largest remainders first
+    i = 0
+    while take.sum() < max_windows:
+        c = order[i % codes.size]
+        if take[c] < sizes[c]:
+            take[c] += 1
+        i += 1
+    while take.sum() > max_windows:                      # the at-least-one rule overshot: trim the largest
+        take[np.argmax(take)] -= 1
+    gen = rng(seed, "probe_subsample")
+    picked = [gen.choice(np.flatnonzero(inv == c), int(take[c]), replace=False) for c in range(codes.size)]
+    return np.sort(np.concatenate(picked))
 
 
 def _binary_check(t, scores, what):

@@ -17,8 +17,8 @@ from ..outcomes import CLASS_NAMES
 from ..seeding import rng
 from .metrics import (METRIC_LABELS, METRICS, PROBE_CS, PROBE_FOLDS, PROBE_SETTINGS, MetricError, as_bool,
                       as_labels, block_distance_sums, category_means, fit_linear_probe, knn_consistency,
-                      need_two_classes, pcr_from_blocks, poa_macro_sampled, poa_pairwise, roc_auc, severity_axis,
-                      severity_scores, split_metrics)
+                      need_two_classes, pcr_from_blocks, poa_macro_sampled, poa_pairwise, probe_subsample, roc_auc,
+                      severity_axis, severity_scores, split_metrics)
 from .resample import ResampleMetrics, percentile_ci
 
 
@@ -38,9 +38,12 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
              probe_C: float | None = None) -> dict:
     """All seven §4.2 metrics on ``test_split`` (+ bootstrap CIs), category means, k-NN consistency, counts.
 
-    ``emb`` row i is ``windows_df`` row i. The axis and the probes are fitted on ``train_split``.
-    ``cfg_eval`` is an :class:`~pharl_lib.config.EvalConfig`, a whole ``Config`` or a mapping, giving ``bootstrap``,
-    ``poa_pairs``, ``knn_k`` and ``seed`` (used when ``seed`` is None). With ``strict`` (default) an empty
+    ``emb`` row i is ``windows_df`` row i. The axis is fitted on the whole ``train_split``; the probes on at
+    most ``probe_max_windows`` of its windows (:func:`~.metrics.probe_subsample`, strata ``label_col`` class x
+    ``fall_col``, seeded by ``seed``; the whole split when it is smaller or the cap is 0; probes already in
+    ``probes`` are reused as they are). ``cfg_eval`` is an :class:`~pharl_lib.config.EvalConfig`, a whole
+    ``Config`` or a mapping, giving ``bootstrap``, ``poa_pairs``, ``knn_k``, ``probe_max_windows`` and ``seed``
+    (used when ``seed`` is None). With ``strict`` (default) an empty
     or single-class split, or any undefined metric, raises :class:`MetricError`; with ``strict=False`` the
     undefined metrics are NaN and their reasons are listed under ``"undefined"``.
 
@@ -61,6 +64,7 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
     n_boot = int(_cfg(cfg_eval, "bootstrap", 1000))
     n_pairs = int(_cfg(cfg_eval, "poa_pairs", 100000))
     knn_k = int(_cfg(cfg_eval, "knn_k", 10))
+    probe_max = int(_cfg(cfg_eval, "probe_max_windows", 1500))
 
     split = windows_df["split"].astype(str).to_numpy()
     try:
@@ -85,12 +89,14 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
     groups = windows_df[group_col].astype(str).to_numpy()[te]
 
     probes = {} if probes is None else probes          # fitted probes are reused by later calls
-    train_groups = windows_df[group_col].astype(str).to_numpy()[tr]
+    tr_rows = np.flatnonzero(tr)
+    fit_rows = tr_rows[probe_subsample(y_all[tr] * 2 + fall_all[tr], probe_max, seed)]
+    fit_groups = windows_df[group_col].astype(str).to_numpy()[fit_rows]
 
     def probe_scores(target, what, key):
         try:
             if key not in probes:
-                probes[key] = fit_linear_probe(z[tr], target[tr], what, groups=train_groups, C=probe_C)
+                probes[key] = fit_linear_probe(z[fit_rows], target[fit_rows], what, groups=fit_groups, C=probe_C)
             return probes[key].scores(z[te])
         except MetricError as e:
             if strict:
@@ -173,7 +179,7 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
                    "fall_t": fall_t.astype(int).tolist()},
         "settings": {"bootstrap": n_boot, "poa_pairs": n_pairs, "knn_k": knn_k, "ci_level": 0.95,
                      "probe": {**PROBE_SETTINGS, "C": None, "Cs": list(PROBE_CS), "folds": PROBE_FOLDS,
-                               "fixed_C": probe_C,
+                               "fixed_C": probe_C, "max_windows": probe_max, "fit_windows": int(fit_rows.size),
                                **{f"{k[0]}_C": p.C for k, p in probes.items()},
                                **{f"{k[0]}_cv_auc": p.cv_auc for k, p in probes.items()}}},
         "undefined": undefined,

@@ -158,8 +158,9 @@ def gt_contacts(gt_records: Mapping, windows_df: pd.DataFrame, fps_by_traj: Mapp
     return out
 
 
-def _label(w, contacts, gt, fall, threshold, impulse_key, fps, horizon_s):
-    out = L.window_labels(w, contacts, fall, threshold=threshold, impulse_key=impulse_key)
+def _label(w, contacts, gt, fall, threshold, impulse_key, fps, horizon_s, head_clearance=None):
+    out = L.window_labels(w, contacts, fall, threshold=threshold, impulse_key=impulse_key,
+                          head_clearance=head_clearance or None)
     if not all(f"gt_{m}" in out for m in L.MODES):
         out = L.window_labels(out, gt_contacts(gt, w, fps, horizon_s), fall, threshold=0.0, prefix="gt_")
     return out
@@ -177,8 +178,9 @@ def relabel(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_level: flo
     th = (physics_overrides.get("impulse_threshold", cfg.physics.impulse_threshold)
           if threshold is None else threshold)
     hz = physics_overrides.get("horizon_s", cfg.physics.horizon_s)
+    hc = physics_overrides.get("head_clearance_m", cfg.physics.head_clearance_m)
     fps = {t: float(g["fps"]) for t, g in gt_by_traj.items()}
-    return _label(w, contacts, gt, fall, th, impulse_key, fps, hz)
+    return _label(w, contacts, gt, fall, th, impulse_key, fps, hz, hc)
 
 
 def noise_sweep(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, levels=(0.0, 0.5, 1.0, 2.0),
@@ -207,7 +209,8 @@ def sensitivity(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, parameter: s
     if parameter == "impulse_threshold":
         w, contacts, gt, fall = simulate_subset(gt_by_traj, windows_df, cfg, noise_level, cache)
         fps = {t: float(g["fps"]) for t, g in gt_by_traj.items()}
-        labs = [(v, _label(w, contacts, gt, fall, v, "impulse", fps, cfg.physics.horizon_s)) for v in values]
+        labs = [(v, _label(w, contacts, gt, fall, v, "impulse", fps, cfg.physics.horizon_s,
+                           cfg.physics.head_clearance_m)) for v in values]
     else:
         labs = [(v, relabel(gt_by_traj, windows_df, cfg, noise_level=noise_level, cache=cache, **{parameter: v}))
                 for v in values]

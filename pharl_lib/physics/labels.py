@@ -18,6 +18,11 @@ Modes: ``union`` (steps 1-3, full PHARL), ``window`` (in-window only), ``continu
 ``trajectory`` (every window inherits its trajectory's label: the filtered per-group maximum over all
 in-window records of the whole trajectory).
 
+**Head clearance** (optional, ``head_clearance``; off by default): a head record whose ``ref_head_z`` (the
+input motion's lowest head height around the contact, set by ``simulate.annotate_head_clearance``) is above
+the clearance is dropped before steps 1-3: the simulated head reached a floor the observed head stayed
+above. Records without ``ref_head_z`` (or NaN: past the video's end) are kept.
+
 Records carrying ``run`` (K perturbed simulations, ``simulate``) are labelled run by run and combined by
 majority (ties: the nominal run's label when it is among the tied, else the more severe one).
 
@@ -98,6 +103,14 @@ def _as_thresholds(threshold) -> dict[str, float]:
 # --------------------------------------------------------------------------------------------------------
 # evidence: per window, per mode, per group maximum impulse (-inf where there is none)
 # --------------------------------------------------------------------------------------------------------
+def _clear_of_floor(r: dict, head_clearance: float | None) -> bool:
+    """True for a head record the input motion contradicts: its head stayed above ``head_clearance``."""
+    if not head_clearance or r.get("group") != "head":
+        return False
+    z = r.get("ref_head_z")
+    return z is not None and z == z and float(z) > float(head_clearance)
+
+
 def _group_max(recs: Iterable[dict], impulse_key: str) -> dict[str, float]:
     out = {g: -np.inf for g in GROUPS}
     for r in recs:
@@ -118,8 +131,9 @@ def _overlaps(r: dict, s0: float, s1: float) -> bool:
 class _TrajContacts:
     """One trajectory's descriptors, indexed for window lookups."""
 
-    def __init__(self, entry: Any, impulse_key: str):
+    def __init__(self, entry: Any, impulse_key: str, head_clearance: float | None = None):
         records, meta, flags = _unpack(entry)
+        records = [r for r in records if not _clear_of_floor(r, head_clearance)]
         self.present = entry is not None
         self.window = [r for r in records if r.get("source") == "window"]
         self.cont: dict[int, list[dict]] = {}
@@ -163,12 +177,13 @@ class _TrajContacts:
 
 def evidence_table(windows_df: pd.DataFrame, contacts_by_traj: Mapping, fall_by_traj: Mapping | None = None,
                    impulse_key: str = "impulse", fps_by_traj: Mapping | None = None,
-                   max_boundary_gap: int | None = None) -> pd.DataFrame:
+                   max_boundary_gap: int | None = None, head_clearance: float | None = None) -> pd.DataFrame:
     """Per window: ``<mode>_<group>`` = the maximum ``impulse_key`` over that mode's aligned records
     (``-inf`` where none), plus ``fall`` (bool) and ``label_flag`` (str, "" when clean).
 
     ``max_boundary_gap``: largest |boundary_frame - t1| (frames) accepted for boundary completion; by default
     any nearest simulated boundary when the run metadata lists them, else exact matches only.
+    ``head_clearance``: drop the head records the input motion contradicts (module docstring; None = off).
     """
     if impulse_key not in IMPULSE_KEYS:
         raise ValueError(f"impulse_key must be one of {IMPULSE_KEYS}, got {impulse_key!r}")
@@ -182,7 +197,7 @@ def evidence_table(windows_df: pd.DataFrame, contacts_by_traj: Mapping, fall_by_
     for i in range(len(windows_df)):
         tid = trajs[i]
         if tid not in cache:
-            cache[tid] = _TrajContacts(contacts_by_traj.get(tid), impulse_key)
+            cache[tid] = _TrajContacts(contacts_by_traj.get(tid), impulse_key, head_clearance)
         tc = cache[tid]
         notes = []
         if not tc.present:
@@ -222,7 +237,8 @@ def labels_from_evidence(ev: pd.DataFrame, mode: str, threshold=0.0) -> np.ndarr
 
 def window_labels(windows_df: pd.DataFrame, contacts_by_traj: Mapping, fall_by_traj: Mapping | None = None,
                   threshold=0.0, impulse_key: str = "impulse", prefix: str = "",
-                  fps_by_traj: Mapping | None = None, max_boundary_gap: int | None = None) -> pd.DataFrame:
+                  fps_by_traj: Mapping | None = None, max_boundary_gap: int | None = None,
+                  head_clearance: float | None = None) -> pd.DataFrame:
     """A copy of ``windows_df`` with one label column per mode (``union, window, continuation, trajectory``;
     ints 0 Supported / 1 Trunk / 2 Head) and ``label_flag``.
 
@@ -235,12 +251,14 @@ def window_labels(windows_df: pd.DataFrame, contacts_by_traj: Mapping, fall_by_t
     ``label_flag`` lists, ``;``-separated: ``no_contacts`` (trajectory absent: Supported), ``sim_failed:<why>``,
     ``continuation_failed:<frame>``, ``boundary_nearest:<frame>`` (completion used a neighbouring boundary),
     ``no_continuation``. A flagged window still gets labels from the evidence that exists; callers that
-    must not train on it filter on ``label_flag``.
+    must not train on it filter on ``label_flag``. ``head_clearance`` (m, None or 0 = off): the head-clearance
+    filter of the module docstring (``physics.head_clearance_m``).
     """
     by_run = _split_runs(contacts_by_traj)
     out = windows_df.copy()
     if by_run is None:
-        ev = evidence_table(windows_df, contacts_by_traj, fall_by_traj, impulse_key, fps_by_traj, max_boundary_gap)
+        ev = evidence_table(windows_df, contacts_by_traj, fall_by_traj, impulse_key, fps_by_traj, max_boundary_gap,
+                            head_clearance)
         for m in MODES:
             out[prefix + m] = labels_from_evidence(ev, m, threshold)
         out[prefix + "label_flag"] = ev["label_flag"].to_numpy()
@@ -250,7 +268,8 @@ def window_labels(windows_df: pd.DataFrame, contacts_by_traj: Mapping, fall_by_t
     votes = {m: [] for m in MODES}
     flags = None
     for run in sorted(by_run):
-        ev = evidence_table(windows_df, by_run[run], fall_by_traj, impulse_key, fps_by_traj, max_boundary_gap)
+        ev = evidence_table(windows_df, by_run[run], fall_by_traj, impulse_key, fps_by_traj, max_boundary_gap,
+                            head_clearance)
         for m in MODES:
             votes[m].append(labels_from_evidence(ev, m, threshold))
         if flags is None:
@@ -293,13 +312,16 @@ def _majority(v: np.ndarray) -> np.ndarray:
 
 
 def label_window(records: list[dict], start_s: float, end_s: float, t1: int, fall: bool = True,
-                 mode: str = "union", threshold=0.0, impulse_key: str = "impulse") -> int:
+                 mode: str = "union", threshold=0.0, impulse_key: str = "impulse",
+                 head_clearance: float | None = None) -> int:
     """One window's label straight from its records (reference path, used by tests and notebooks)."""
     th = _as_thresholds(threshold)
     if not fall:
         return SUPPORTED
     keep = []
     for r in records:
+        if _clear_of_floor(r, head_clearance):
+            continue
         if r.get("source") == "window" and mode in ("union", "window", "trajectory"):
             if mode == "trajectory" or _overlaps(r, start_s, end_s):
                 keep.append(r)

@@ -32,6 +32,12 @@ For one trajectory, :func:`label_trajectory_contacts`:
    nominal, solref time constant U(0.01, 0.03), PD gains x log-U(0.5, 2)); records then carry ``run``
    (0 = nominal) and ``labels.window_labels`` combines the runs by majority.
 
+With ``physics.head_clearance_m`` > 0 every head record gets ``ref_head_z``: the lowest head-joint height
+(m) of the labeller's input motion (gap-filled, retarget's floor shift applied) over the frames within
+:data:`HEAD_CLEARANCE_TOL_S` of the record's interval (NaN past the video's end);
+``labels.window_labels(head_clearance=...)`` drops head records whose input head stayed higher
+(:func:`annotate_head_clearance`). Off by default: the records are then exactly as before.
+
 All simulation runs through ``mujoco.rollout`` (no per-step Python work; continuations are batched over
 boundaries and threads). **Divergence** (NaN, |qvel| > 500, an automatic reset after a bad acceleration,
 MuJoCo bad-state or buffer-full warnings, the root leaving the scene) is retried once at half the timestep; if it still fails the tracking run or
@@ -57,6 +63,27 @@ def _as_motion(motion) -> motion_mod.Motion:
         return motion_mod.validate_motion(motion["joints"], motion.get("conf", np.ones(np.shape(motion["joints"])[:2])),
                                           motion["fps"], motion.get("source", ""), motion.get("name", "motion"))
     raise TypeError("motion must be a motion.Motion or a dict with joints/conf/fps")
+
+
+HEAD_CLEARANCE_TOL_S = 0.1     # s either side of a head record searched for the input motion's lowest head
+
+
+def annotate_head_clearance(records: list[dict], joints: np.ndarray, fps: float, floor_shift: float = 0.0,
+                            tol_s: float = HEAD_CLEARANCE_TOL_S) -> list[dict]:
+    """Set ``ref_head_z`` on every head record (in place; returns ``records``): the minimum over the frames
+    ``[t_start - tol_s, t_end + tol_s]`` of the input motion's head-joint height ``joints`` (T, 17, 3) less
+    ``floor_shift`` (what :func:`pharl_lib.physics.retarget.retarget` subtracted from the root height); NaN
+    where no such frame has a head (the interval lies past the video's end)."""
+    z = np.asarray(joints, float)[:, motion_mod.J["head"], 2] - float(floor_shift)   # (T,)
+    T = len(z)
+    for r in records:
+        if r.get("group") != "head":
+            continue
+        a = max(0, int(np.floor((float(r["t_start"]) - tol_s) * fps)))
+        b = min(T, int(np.ceil((float(r["t_end"]) + tol_s) * fps)) + 1)
+        seg = z[a:b][np.isfinite(z[a:b])] if a < b else z[:0]
+        r["ref_head_z"] = float(seg.min()) if len(seg) else float("nan")
+    return records
 
 
 def boundary_frames_of(window_bounds_frames) -> list[int]:
@@ -103,6 +130,7 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
     boundaries = boundary_frames_of(window_bounds_frames)
     flags: list[dict] = []
     input_report: list[dict] = []
+    cleaned = None
     if retargeted is None:
         cleaned, input_report = motion_mod.prepare_motion(replace_name(mot, name))
         try:
@@ -140,6 +168,11 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
                 r["run"] = k
             records.append(r)
         runs_meta.append(dict(asdict(p), run=k))
+    clearance = float(getattr(phys, "head_clearance_m", 0.0) or 0.0)
+    if clearance > 0:
+        if cleaned is None:
+            cleaned, _ = motion_mod.prepare_motion(replace_name(mot, name))
+        annotate_head_clearance(records, cleaned.joints, mot.fps, retargeted.floor_shift)
     if K:
         # a divergence in a perturbed run only removes that run's vote; flag only nominal failures
         flags = [f for f in flags if f.get("run", 0) == 0]
@@ -153,6 +186,7 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
         "root_assist": base.root_assist, "weak_assist": base.weak_assist, "weak_floor": base.weak_floor,
         "weak_max_speed": base.weak_max_speed,
         "boundary_velocity": vel_mode, "horizon_s": horizon,
+        **({"head_clearance_m": clearance} if clearance > 0 else {}),
         "boundary_frames": boundaries, "perturbations": K, "runs": runs_meta, "seed": int(phys.seed),
         "solver_warnings": warnings, "fit_error_mean_m": fit, "floor_shift_m": retargeted.floor_shift,
         "input_report": input_report, "sim_steps": steps, "sim_wall_s": wall,

@@ -89,7 +89,9 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     """Embed the training world and the evaluation world with the chosen checkpoints and score
     them against every target in :data:`EVAL_TARGETS` on the test, val and world splits.
 
-    The severity axis and the probes are fitted on the training world's train split. The checkpoints
+    The severity axis is fitted on the training world's whole train split, the probes on at most
+    ``evaluation.probe_max_windows`` of its windows (a stratified, seeded subsample, once per checkpoint and
+    target; protocol.evaluate), so the scoring's cost does not grow with the training world. The checkpoints
     are ``evaluation.checkpoints`` (default the best one). The best checkpoint gets bootstrap intervals
     on test and world; val and the final checkpoint are point values. Embeddings and per-window scores
     (``scores_<ckpt>.npz``, for paired comparisons) go to ``out_dir`` (default: the run folder).

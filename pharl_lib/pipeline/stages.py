@@ -285,7 +285,7 @@ def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True
     cdir = contacts(cfg, index, win, progress)
     fall = dict(zip(index.traj_id, index.fall.astype(bool)))
     lab = window_labels(win, read_contacts(cdir, win.traj_id.unique()), fall,
-                        threshold=cfg.physics.impulse_threshold)
+                        threshold=cfg.physics.impulse_threshold, head_clearance=cfg.physics.head_clearance_m or None)
     if (index.dataset == "simfall").any():
         lab = lab.join(gt_labels(cfg, index, win))
     pose_ds = _pose_datasets(cfg, index)

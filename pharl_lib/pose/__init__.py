@@ -11,4 +11,6 @@
   :mod:`pharl_lib.motion`.
 - :mod:`.stage`: the ``pose`` pipeline stage over a benchmark index, its report, and the per-window
   pose share that flags windows ``no_pose``.
+- :mod:`.simfall_check`: the whole real-video label path run on re-rendered SimFall trajectories and
+  scored, beside the estimator-noise model, against SimFall's ground truth (notebook 02).
 """

@@ -18,6 +18,15 @@
 4. **Adapter**: :func:`pharl_lib.motion.blazepose33_to_h36m` with the visibilities as confidence.
    Frames without a pose, or whose solve fails, are NaN with conf 0; the labeller's
    :func:`pharl_lib.motion.prepare_motion` fills gaps up to 0.25 s and flags longer ones.
+5. **Sanity** (:func:`sanity_flags`): a camera height outside :data:`CAMERA_HEIGHT_RANGE_M` or a standing
+   height (the median top-of-head height above the floor over the standing frames) outside
+   :data:`STANDING_HEIGHT_RANGE_M` adds ``camera_height_implausible`` / ``standing_height_implausible`` to
+   the diagnostics' flags; the pose stage lists them in its ``report.csv``.
+6. **Field of view from the standing height** (optional, ``fov_from_stature``): BlazePose's world landmarks
+   have a fixed, roughly average-adult scale, so the PnP depth is ``f * H_landmarks / h_pixels``; a focal
+   length scaled by :data:`STATURE_PRIOR_M` / the standing height (:func:`hfov_for_stature`) gives the depth
+   of a person of the prior's stature. ``"flagged"`` re-grounds with it only when the default earned a
+   sanity flag, ``"always"`` every time; ``"off"`` (the pose stage's setting) keeps the default.
 """
 from __future__ import annotations
 
@@ -30,6 +39,11 @@ DEFAULT_HFOV_DEG = 60.0
 DEFAULT_SMOOTH_FRAMES = 5
 STANDING_ANGLE_DEG = 20.0
 MIN_VIS = 0.5
+CAMERA_HEIGHT_RANGE_M = (0.5, 4.0)      # plausible mounting heights: a table-top webcam to a ceiling corner
+STANDING_HEIGHT_RANGE_M = (1.2, 2.2)    # plausible statures of a standing adult
+SANITY_FLAGS = ("camera_height_implausible", "standing_height_implausible")
+STATURE_PRIOR_M = 1.70                  # population prior of an adult's stature (SimFall's actors: 1.50-1.95 m)
+FOV_FROM_STATURE = ("off", "flagged", "always")
 B = {n: i for i, n in enumerate(BLAZEPOSE33_JOINTS)}
 FOOT = [B[n] for n in ("l_heel", "r_heel", "l_foot_index", "r_foot_index")]
 ANKLES = [B["l_ankle"], B["r_ankle"]]
@@ -136,15 +150,76 @@ def rotation_from_up(up) -> np.ndarray:
     return np.stack([ex, ey, ez])
 
 
+def standing_height(joints: np.ndarray, standing: np.ndarray) -> float:
+    """Median top-of-head height (m) above the floor of grounded H36M-17 ``joints`` (T, 17, 3) over the
+    ``standing`` (T,) frames; NaN without a standing frame with a head."""
+    from ..motion import J
+
+    z = np.asarray(joints, float)[np.asarray(standing, bool), J["head"], 2]
+    z = z[np.isfinite(z)]
+    return float(np.median(z)) if len(z) else float("nan")
+
+
+def sanity_flags(camera_height_m: float, standing_height_m: float) -> list[str]:
+    """The :data:`SANITY_FLAGS` a grounding earns: a camera height outside :data:`CAMERA_HEIGHT_RANGE_M`, a
+    standing height outside :data:`STANDING_HEIGHT_RANGE_M` (NaN values are not flagged: no standing frame
+    is flagged ``no_standing_frames`` already)."""
+    out = []
+    lo, hi = CAMERA_HEIGHT_RANGE_M
+    if np.isfinite(camera_height_m) and not lo <= camera_height_m <= hi:
+        out.append("camera_height_implausible")
+    lo, hi = STANDING_HEIGHT_RANGE_M
+    if np.isfinite(standing_height_m) and not lo <= standing_height_m <= hi:
+        out.append("standing_height_implausible")
+    return out
+
+
+def hfov_for_stature(hfov_deg: float, standing_height_m: float, stature_m: float = STATURE_PRIOR_M) -> float:
+    """The horizontal field of view (deg) whose focal length is ``hfov_deg``'s times ``stature_m`` /
+    ``standing_height_m``: PnP against landmarks of the measured standing height then places the person
+    at the depth a person of ``stature_m`` would have."""
+    if not (np.isfinite(standing_height_m) and standing_height_m > 0):
+        return float(hfov_deg)
+    k = float(stature_m) / float(standing_height_m)
+    return float(np.degrees(2 * np.arctan(np.tan(np.radians(hfov_deg) / 2) / k)))
+
+
+def sanity_reason(flag: str, diag: dict) -> str:
+    """A report line's reason for one of :data:`SANITY_FLAGS` of a grounding's diagnostics ``diag``."""
+    what, key, (lo, hi) = {"camera_height_implausible": ("camera height", "camera_height_m", CAMERA_HEIGHT_RANGE_M),
+                           "standing_height_implausible": ("standing height", "standing_height_m",
+                                                           STANDING_HEIGHT_RANGE_M)}[flag]
+    return (f"{flag}: grounded {what} {diag[key]:.2f} m outside {lo}-{hi} m "
+            f"(field of view {diag['hfov_deg']:.0f} deg)")
+
+
 def ground_track(track: PoseTrack, hfov_deg: float = DEFAULT_HFOV_DEG, smooth_frames: int = DEFAULT_SMOOTH_FRAMES,
-                 name: str = "pose") -> tuple[Motion, dict]:
+                 name: str = "pose", fov_from_stature: str = "off") -> tuple[Motion, dict]:
     """A :class:`PoseTrack` -> (:class:`pharl_lib.motion.Motion` in the docs/design.md §6 contract, diagnostics).
 
     Diagnostics: ``hfov_deg``, ``focal_px``, ``up_source`` (``foot_plane`` | ``body_axis`` |
-    ``level_camera``), ``camera_tilt_deg`` (angle between up and the camera's -y), ``camera_height_m``,
-    ``n_standing``, ``pose_share``, ``solved_share``, ``flags`` (list), ``root_cam`` (T, 3) and
-    ``landmarks_world`` (T, 33, 3) in the world frame.
+    ``level_camera``), ``up_cam`` (up in camera coordinates, a list of 3), ``camera_tilt_deg`` (angle
+    between up and the camera's -y), ``camera_height_m``, ``standing_height_m`` (:func:`standing_height`),
+    ``n_standing``, ``pose_share``, ``solved_share``, ``flags`` (list, with :func:`sanity_flags`),
+    ``root_cam`` (T, 3) and ``landmarks_world`` (T, 33, 3) in the world frame; ``hfov_source``
+    (``given`` | ``standing_height``, see ``fov_from_stature`` in the module docstring) and, when re-grounded,
+    ``hfov_given_deg`` and ``flags_given`` (the first grounding's flags).
     """
+    if fov_from_stature not in FOV_FROM_STATURE:
+        raise ValueError(f"fov_from_stature must be one of {FOV_FROM_STATURE}, got {fov_from_stature!r}")
+    m, d = _ground(track, hfov_deg, smooth_frames, name)
+    d["hfov_source"] = "given"
+    if fov_from_stature == "always" or (fov_from_stature == "flagged" and set(d["flags"]) & set(SANITY_FLAGS)):
+        h = hfov_for_stature(hfov_deg, d["standing_height_m"])
+        if h != hfov_deg:
+            flags = d["flags"]
+            m, d = _ground(track, h, smooth_frames, name)
+            d.update(hfov_source="standing_height", hfov_given_deg=float(hfov_deg), flags_given=flags)
+    return m, d
+
+
+def _ground(track: PoseTrack, hfov_deg: float, smooth_frames: int, name: str) -> tuple[Motion, dict]:
+    """One grounding with a fixed field of view (:func:`ground_track`)."""
     T = track.n_frames
     K = intrinsics(track.width, track.height, hfov_deg)
     tvec = np.full((T, 3), np.nan)
@@ -176,9 +251,12 @@ def ground_track(track: PoseTrack, hfov_deg: float = DEFAULT_HFOV_DEG, smooth_fr
     joints[~np.isfinite(joints).all(-1)] = np.nan
     conf[~np.isfinite(joints).all(-1)] = 0.0
     m = validate_motion(joints, conf, track.fps, f"pose:{track.model}", name=name)
+    stand_h = standing_height(joints, g["standing"])
+    flags += sanity_flags(-floor, stand_h) if "no_pose" not in flags else []
     diag = {"hfov_deg": float(hfov_deg), "focal_px": float(K[0, 0]), "up_source": g["source"],
+            "up_cam": [float(v) for v in g["up"]],
             "camera_tilt_deg": float(np.degrees(np.arccos(np.clip(-g["up"][1], -1, 1)))),
-            "camera_height_m": float(-floor), "n_standing": int(g["standing"].sum()),
+            "camera_height_m": float(-floor), "standing_height_m": stand_h, "n_standing": int(g["standing"].sum()),
             "pose_share": track.pose_share, "solved_share": float(np.isfinite(tvec).all(1).mean()) if T else 0.0,
             "flags": flags, "root_cam": tvec.astype(np.float32), "landmarks_world": Pw.astype(np.float32),
             "rotation": R}

@@ -2,8 +2,10 @@
 
 ``pose(cfg, index)`` writes ``artifacts/pose/<key>/<traj_id>.npz`` (:mod:`.blazepose`) for each real
 (non-SimFall) trajectory, ``pose.csv`` (per trajectory: frames, pose share, seconds, frames/s) and
-``report.csv`` (unreadable videos: ``skipped``; no person in any frame or a frame count that disagrees
-with the index: ``flagged``); one bad video never stops the batch and finished files are skipped.
+``report.csv`` (unreadable videos: ``skipped``; no person in any frame, a frame count that disagrees
+with the index, or an implausible grounding (:func:`pharl_lib.pose.grounding.sanity_flags`: the camera's
+height or the standing person's): ``flagged``); one bad video never stops the batch and finished files
+are skipped.
 ``motion_from_pose`` grounds a pose file into a docs/design.md §6 motion (:mod:`.grounding`);
 ``window_pose_share`` gives each window the share of its frames with a pose, and windows below
 :data:`MIN_WINDOW_POSE_SHARE` are flagged ``no_pose`` by ``pipeline.labels``.
@@ -73,6 +75,8 @@ def run_videos(items, out_dir: Path, progress: bool = True) -> pd.DataFrame:
         if n_pose == 0:
             report.append({"traj_id": tid, "stage": "pose", "reason": "no person found in any frame",
                            "action": "flagged"})
+        else:
+            report += grounding_report(tid, tr)
         if n_expected is not None and not pd.isna(n_expected) and int(n_expected) != tr.n_frames:
             report.append({"traj_id": tid, "stage": "pose", "reason": f"decoded {tr.n_frames} frames, index says "
                            f"{int(n_expected)}", "action": "flagged"})
@@ -83,6 +87,15 @@ def run_videos(items, out_dir: Path, progress: bool = True) -> pd.DataFrame:
     paths.write_csv(out_dir / "pose.csv", summary)
     paths.write_csv(out_dir / "report.csv", pd.DataFrame(report, columns=REPORT_COLUMNS))
     return summary
+
+
+def grounding_report(traj_id: str, track) -> list[dict]:
+    """Report rows (``flagged``) for the sanity flags of a track's grounding with the stage's settings."""
+    from .grounding import SANITY_FLAGS, sanity_reason
+
+    _, d = ground_track(track, SETTINGS["hfov_deg"], SETTINGS["smooth_frames"], name=traj_id)
+    return [{"traj_id": traj_id, "stage": "pose", "action": "flagged", "reason": sanity_reason(f, d)}
+            for f in d["flags"] if f in SANITY_FLAGS]
 
 
 def pose(cfg, index: pd.DataFrame, progress: bool = True, datasets=None) -> Path:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -25,6 +26,11 @@ import numpy as np
 
 from ..paths import REPO
 from .blazepose import BlazePose, PoseUnavailable, available, save_pose
+
+
+BUILD_COMMAND = "make pose-env"   # builds .venv-pose from envs/pose.lock
+# MediaPipe / TensorFlow Lite start-up lines on the worker's stderr that are not forwarded (kept for errors)
+_NOISE = re.compile(r"[IW]\d{4} |INFO: Created TensorFlow Lite|WARNING: All log messages before absl")
 
 
 def pose_python() -> Path:
@@ -42,11 +48,12 @@ def ensure_pose_env() -> Path:
     if py.exists():
         return py
     if "PHARL_POSE_PYTHON" in os.environ:
-        raise PoseUnavailable(f"PHARL_POSE_PYTHON={py}: no such interpreter")
+        raise PoseUnavailable(f"PHARL_POSE_PYTHON={py}: no such interpreter (unset it to use .venv-pose, "
+                              f"built by `{BUILD_COMMAND}`)")
     print("pose: creating the pose environment (.venv-pose from envs/pose.lock, a few minutes)", file=sys.stderr)
     res = subprocess.run(["make", "-C", str(REPO), "pose-env"], capture_output=True, text=True)
     if res.returncode != 0 or not py.exists():
-        raise PoseUnavailable(f"make pose-env failed (exit {res.returncode}): {res.stderr.strip()[-400:]}")
+        raise PoseUnavailable(f"`{BUILD_COMMAND}` failed (exit {res.returncode}): {res.stderr.strip()[-400:]}")
     return py
 
 
@@ -92,15 +99,20 @@ def run_jobs(jobs: list[dict], progress: bool = True) -> list[dict]:
         env.pop("MPLBACKEND", None)
         proc = subprocess.Popen([str(py), "-m", "pharl_lib.pose.worker", str(jp), str(rp)], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        tail = b""
+        tail, pending = b"", ""
         for chunk in iter(lambda: os.read(proc.stderr.fileno(), 4096), b""):   # progress, live
-            sys.stderr.write(chunk.decode(errors="replace"))
+            pending += chunk.decode(errors="replace")
+            *done, pending = re.split(r"(?<=[\r\n])", pending)           # whole lines (and \r progress updates)
+            sys.stderr.write("".join(seg for seg in done if not _NOISE.match(seg)))
             tail = (tail + chunk)[-2000:]
+        if pending and not _NOISE.match(pending):
+            sys.stderr.write(pending)
         code = proc.wait()
         if code != 0 or not rp.exists():
             last = [ln for ln in tail.decode(errors="replace").replace("\r", "\n").splitlines() if ln.strip()]
             raise PoseUnavailable(f"pose worker ({py}) failed with exit code {code}: "
-                                  f"{' | '.join(last[-3:]) or 'no message'}")
+                                  f"{' | '.join(last[-3:]) or 'no message'} (a broken pose environment: "
+                                  f"remove .venv-pose and run `{BUILD_COMMAND}`)")
         return json.loads(rp.read_text())
 
 
