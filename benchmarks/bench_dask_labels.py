@@ -28,7 +28,7 @@ from pharl_lib import load_config  # noqa: E402
 from pharl_lib.data.windows import make_windows  # noqa: E402
 from pharl_lib.executors import run_jobs  # noqa: E402
 from pharl_lib.motion import save_motion  # noqa: E402
-from pharl_lib.physics.simulate import synthetic_fall  # noqa: E402
+from pharl_lib.physics.labeller import synthetic_fall  # noqa: E402
 from pharl_lib.pipeline import contacts_job  # noqa: E402
 
 DIRECTIONS = ("backward", "forward", "left", "right")

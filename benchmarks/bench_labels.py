@@ -35,7 +35,7 @@ from pharl_lib import motion as M  # noqa: E402
 from pharl_lib.physics import retarget as RT  # noqa: E402
 from pharl_lib.physics import reference as REF  # noqa: E402
 from pharl_lib.physics import rollout as R  # noqa: E402
-from pharl_lib.physics import simulate as S  # noqa: E402
+from pharl_lib.physics import labeller as S  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from synthetic_fall import synthetic_fall  # noqa: E402  (test motion, kept beside the tests)
@@ -98,7 +98,7 @@ def main() -> None:
     wins = windows(len(motions[0].joints), fps, cfg.windows.length_s, cfg.windows.stride_s)
 
     speeds, ratios, cratios, ik_err, ik_share = [], [], [], [], []
-    import pharl_lib.physics.simulate as S_mod
+    import pharl_lib.physics.labeller as S_mod
 
     for _ in range(args.repeats):
         video_s, cpu_s, ik_s = 0.0, 0.0, 0.0

@@ -11,7 +11,7 @@ the same context at the same size (no scene update, no kinematics, no copy); the
 per frame is printed (target >= 0.8).
 
 Simulation: ``--sim-tasks`` scenarios per domain (the cpu profile's first falls and daily activities,
-seeded as the generator seeds them) through ``pharl_lib.simfall.simulate.simulate``, timed in CPU
+seeded as the generator seeds them) through ``pharl_lib.simfall.episode.simulate``, timed in CPU
 seconds, against the CPU time spent inside ``mj_step`` in a second run of the same scenario (same model,
 same states; measured by timing each ``mj_step`` call): the ratio is the share of the simulation that is
 physics rather than Python control (target >= 0.9).

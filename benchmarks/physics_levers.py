@@ -101,7 +101,7 @@ def retarget(mot, ik: dict):
     """What ``label_trajectory_contacts`` does before simulating: clean, then retarget (IK keywords ``ik``)."""
     from pharl_lib import motion as M
     from pharl_lib.physics import retarget as RT
-    from pharl_lib.physics.simulate import replace_name
+    from pharl_lib.physics.labeller import replace_name
 
     cleaned, _ = M.prepare_motion(replace_name(mot, mot.name))
     return RT.retarget(cleaned.joints, cleaned.conf, cleaned.fps, name=mot.name, **ik)
@@ -182,7 +182,7 @@ def main(argv=None) -> None:
     from pharl_lib.physics import retarget as RT
     from pharl_lib.physics import rollout as R
     from pharl_lib.physics.fidelity import agreement
-    from pharl_lib.physics.simulate import label_trajectory_contacts
+    from pharl_lib.physics.labeller import label_trajectory_contacts
 
     falls, adls = (int(x) for x in args.per_domain.split(","))
     base = load_config(args.profile)

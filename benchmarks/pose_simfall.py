@@ -52,7 +52,7 @@ def first_impact(records) -> tuple[float, float, str]:
 def simulated_contacts(motion, n_frames, fps, cfg):
     """The labeller's contacts of a motion, with the run's window boundaries."""
     from pharl_lib.data.windows import make_windows
-    from pharl_lib.physics.simulate import label_trajectory_contacts
+    from pharl_lib.physics.labeller import label_trajectory_contacts
 
     row = {"traj_id": motion.name, "dataset": "simfall", "fps": fps, "n_frames": n_frames, "fall": True,
            "fall_start": None, "fall_end": None, "split": "", "meta": "{}"}

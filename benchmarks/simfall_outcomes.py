@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import pharl_lib  # noqa: E402,F401  (sets MUJOCO_GL)
 from pharl_lib.simfall.scenarios import sample_scenario  # noqa: E402
 from pharl_lib.simfall.scene import minimal_scene  # noqa: E402
-from pharl_lib.simfall.simulate import SimulationUnstable, simulate  # noqa: E402
+from pharl_lib.simfall.episode import SimulationUnstable, simulate  # noqa: E402
 from pharl_lib.outcomes import CLASS_NAMES, LABEL_GROUPS  # noqa: E402
 from pharl_lib.seeding import rng  # noqa: E402
 

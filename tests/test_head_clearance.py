@@ -8,7 +8,7 @@ import pytest
 from pharl_lib.config import ConfigError, load_config
 from pharl_lib.motion import J
 from pharl_lib.physics import labels as L
-from pharl_lib.physics.simulate import annotate_head_clearance
+from pharl_lib.physics.labeller import annotate_head_clearance
 
 FPS = 10.0
 
@@ -78,7 +78,7 @@ def test_a_run_and_a_world_with_other_clearances_are_not_compared():
 
 def test_the_contacts_stage_annotates_only_when_on():
     from pharl_lib.motion import validate_motion
-    from pharl_lib.physics.simulate import label_trajectory_contacts
+    from pharl_lib.physics.labeller import label_trajectory_contacts
     from synthetic_fall import synthetic_fall
 
     f = synthetic_fall(direction="backward", duration_s=3.0)

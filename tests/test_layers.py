@@ -22,8 +22,8 @@ def graph(ig):
 
 
 def test_graph_sees_lazy_and_relative_imports(graph):
-    assert "pharl_lib.physics.humanoid" in graph["pharl_lib.physics.view"]          # from . import humanoid
-    assert "pharl_lib.physics.render" in graph["pharl_lib.physics.view"]            # inside a function
+    assert "pharl_lib.physics.humanoid" in graph["pharl_lib.physics.labeller_view"]          # from . import humanoid
+    assert "pharl_lib.physics.render" in graph["pharl_lib.physics.labeller_view"]            # inside a function
 
 
 def _package(tmp_path, files: dict) -> Path:

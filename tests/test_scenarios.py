@@ -8,7 +8,7 @@ import pytest
 from pharl_lib.simfall.scenarios import (ADL_ACTIVITIES, CAUCA_ADLS, FALL_DIRECTIONS, INITIATIONS, RESPONSES,
                                          sample_scenario)
 from pharl_lib.simfall.scene import minimal_scene
-from pharl_lib.simfall.simulate import SimulationUnstable, simulate
+from pharl_lib.simfall.episode import SimulationUnstable, simulate
 from pharl_lib.physics.humanoid import build_humanoid
 from pharl_lib.seeding import rng
 
@@ -106,7 +106,7 @@ def test_fall_onset_caps_neck_torque_at_muscle_strength(monkeypatch):
     """The real simulation's fall onset caps the neck (and nothing else) at NECK_TORQUE per kg·m, and the
     neck's actuator torque stays within that cap for the rest of the fall."""
     from pharl_lib.simfall import falls as F
-    from pharl_lib.simfall import simulate as S
+    from pharl_lib.simfall import episode as S
 
     seen = {}
 

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1] / PACKAGE
 
 
 def module_name(path: Path, root: Path = ROOT) -> str:
-    """Dotted name of a source file under ``root`` (``pharl_lib/physics/view.py`` -> ``pharl_lib.physics.view``)."""
+    """Dotted name of a source file under ``root`` (``pharl_lib/physics/labeller_view.py`` -> ``pharl_lib.physics.labeller_view``)."""
     parts = list(path.relative_to(root.parent).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
@@ -60,7 +60,7 @@ def module_graph(root: Path = ROOT) -> dict[str, set[str]]:
 
 
 def room(module: str) -> str:
-    """The room of a module: its first component below ``pharl_lib`` (``pharl_lib.physics.view`` -> ``physics``)."""
+    """The room of a module: its first component below ``pharl_lib`` (``pharl_lib.physics.labeller_view`` -> ``physics``)."""
     parts = module.split(".")
     return parts[1] if len(parts) > 1 else parts[0]
 

@@ -94,7 +94,7 @@ def _with(cfg, section: str, **values):
 
 def _subset_job(job):
     """One trajectory of :func:`simulate_subset`: estimator noise -> retarget -> simulate (a worker's job)."""
-    from .simulate import label_trajectory_contacts
+    from .labeller import label_trajectory_contacts
 
     tid, joints, fps, camera_pos, level, motion_seed, spans, cfg = job
     j, conf = motion_mod.add_estimator_noise(joints, fps, camera_pos, level, motion_seed, (tid,))

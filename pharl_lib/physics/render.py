@@ -1,7 +1,7 @@
 """Offscreen rendering of MuJoCo models: fast visual settings, a frame renderer, camera geometry.
 
 Shared by the SimFall generator (:mod:`pharl_lib.simfall.generate`) and the labeller's view of what it
-simulated (:mod:`pharl_lib.physics.view`).
+simulated (:mod:`pharl_lib.physics.labeller_view`).
 
 Rendering runs on ``MUJOCO_GL=egl`` (set by ``import pharl_lib``), which on a machine without a GPU is
 Mesa's software rasteriser: shadows, reflections and multisampling are turned off and the offscreen

@@ -3,7 +3,7 @@
 :class:`SimParams` is one physical setting (the nominal one from ``cfg.physics``, or a perturbed one);
 :func:`build_model` compiles the humanoid for it; ``_Run`` holds one setting's models and
 reference-derived controls and runs the tracking simulation and the window-boundary continuations,
-retrying a diverged rollout once at half the timestep. :mod:`pharl_lib.physics.simulate` drives it.
+retrying a diverged rollout once at half the timestep. :mod:`pharl_lib.physics.labeller` drives it.
 """
 from __future__ import annotations
 

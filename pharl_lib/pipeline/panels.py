@@ -14,7 +14,7 @@ from ..evaluation.metrics import MetricError
 from ..evaluation.protocol import evaluate
 from ..motion import load_motion, mpjpe
 from ..physics.retarget import retarget
-from ..physics.view import render_retargeted
+from ..physics.labeller_view import render_retargeted
 from ..simfall.generate import simfall_root
 from ..video import sample_frames
 from .evaluation_world import eval_world

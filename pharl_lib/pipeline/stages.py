@@ -32,7 +32,7 @@ from ..keys import index_key, stage_key
 from ..motion import MotionError, load_motion, noisy_motion_from_gt, save_motion
 from ..physics.fidelity import gt_contacts
 from ..physics.labels import window_labels
-from ..physics.simulate import label_trajectory_contacts
+from ..physics.labeller import label_trajectory_contacts
 from ..pose import stage as pose_stage
 from ..provenance import provenance
 from ..simfall.generate import load_simfall_index, simfall_root

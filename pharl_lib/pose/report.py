@@ -76,7 +76,7 @@ def onset_table(index: pd.DataFrame, lab: pd.DataFrame, pose_dir, contacts_dir, 
 
 
 def camera_of(diag: dict, width: int, height: int) -> dict:
-    """The grounded camera as ``{"pos", "target", "fovy"}`` for :func:`pharl_lib.physics.view.render_retargeted`."""
+    """The grounded camera as ``{"pos", "target", "fovy"}`` for :func:`pharl_lib.physics.labeller_view.render_retargeted`."""
     R = np.asarray(diag["rotation"])
     pos = np.array([0.0, 0.0, diag["camera_height_m"]])
     fwd = R @ np.array([0.0, 0.0, 1.0])
@@ -101,7 +101,7 @@ def plot_real_fall(video, track, motion, diag, records, windows: pd.DataFrame, o
     from ..video import read_video
     from ..evaluation import plots
     from ..physics.retarget import retarget
-    from ..physics.view import render_retargeted
+    from ..physics.labeller_view import render_retargeted
 
     frames, ts = read_video(video)
     rel = ts - ts[0]

@@ -10,7 +10,7 @@ runs the second path on SimFall trajectories, where the truth is known:
    decodes it like any real video;
 2. BlazePose runs on the video (:func:`pharl_lib.pose.worker.run_jobs`: here or in ``.venv-pose``);
 3. :func:`label_track` grounds the track (:func:`pharl_lib.pose.grounding.ground_track`), simulates the
-   labeller's contacts on the grounded motion (:func:`pharl_lib.physics.simulate.label_trajectory_contacts`)
+   labeller's contacts on the grounded motion (:func:`pharl_lib.physics.labeller.label_trajectory_contacts`)
    with the trajectory's own windows, and labels them; a track without a person gives ``no_pose`` windows
    (Supported) and a report line.
 
@@ -155,7 +155,7 @@ def label_track(track, win: pd.DataFrame, cfg, name: str, hfov_deg: float = G.DE
     :func:`scored_windows`) and a report line; a failed simulation is in ``contacts["flags"]``.
     """
     from ..motion import prepare_motion
-    from ..physics.simulate import label_trajectory_contacts
+    from ..physics.labeller import label_trajectory_contacts
 
     bounds = [(int(a), int(b)) for a, b in zip(win.t0, win.t1)]
     if not track.detected.any():

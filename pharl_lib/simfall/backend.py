@@ -5,6 +5,6 @@ object) with ``sample_scenario``, ``simulate`` and ``SimulationUnstable``. This 
 sampling from :mod:`.scenarios`, simulation from :mod:`.simulate`. Tests pass a stand-in instead.
 """
 from .scenarios import sample_scenario
-from .simulate import SimulationUnstable, simulate
+from .episode import SimulationUnstable, simulate
 
 __all__ = ["sample_scenario", "simulate", "SimulationUnstable"]

@@ -1,6 +1,6 @@
 """Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.simulate` and :mod:`.falls`).
 
-A :class:`Motion` is a list of keyframes (time, pelvis pose in the person's frame, joint targets in
+A :class:`ScriptedMotion` is a list of keyframes (time, pelvis pose in the person's frame, joint targets in
 degrees) interpolated with smoothstep, plus an optional walking overlay (pelvis advances, gait joint
 offsets). :class:`Controller` turns a motion into PD position targets (``data.ctrl``) and the pose of
 the mocap ``support`` body that the pelvis is softly welded to, and changes actuator gains and joint
@@ -63,7 +63,7 @@ def leg_pose(spec, ankle_deg: float, knee_deg: float, pitch_deg: float = 0.0) ->
     return float(x), float(z), j
 
 
-class Motion:
+class ScriptedMotion:
     """Keyframed pelvis path and joint targets, with an optional walking overlay."""
 
     def __init__(self, keys: list[Key], origin=(0.0, 0.0), heading: float = 0.0, walk=None, stature: float = 1.75):

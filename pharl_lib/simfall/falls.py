@@ -3,14 +3,14 @@
 A fall releases the support at its onset, then the initiation acts (slip, trip, push, collapse, or a
 push off a chair or bed); after the reaction latency the protective response acts, or the body goes
 limp. From the onset the neck's torque is capped at :data:`NECK_TORQUE`. :class:`Fall` holds these
-events on the control clock; :func:`pharl_lib.simfall.simulate.simulate` calls it every control update.
+events on the control clock; :func:`pharl_lib.simfall.episode.simulate` calls it every control update.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..physics.humanoid import JOINT_NAMES
-from .controller import JIDX, Controller, Motion
+from .controller import JIDX, Controller, ScriptedMotion
 from .scenarios import Scenario
 
 
@@ -88,7 +88,7 @@ _Q = {k: 7 + v for k, v in JIDX.items()}                                # joint 
 class Fall:
     """Fall events on the control clock: onset (support release + initiation), then the response."""
 
-    def __init__(self, sc: Scenario, ctl: Controller, motion: Motion, lo, hi):
+    def __init__(self, sc: Scenario, ctl: Controller, motion: ScriptedMotion, lo, hi):
         import mujoco
 
         self.sc, self.ctl, self.m, self.d, self.motion = sc, ctl, ctl.m, ctl.d, motion

@@ -28,7 +28,7 @@ def response_pair(cfg, domain: str = "urfd", responses=PAIR_RESPONSES, seed: int
 
     from ..physics.render import FrameRenderer
     from .scenarios import sample_scenario
-    from .simulate import SimulationUnstable, simulate
+    from .episode import SimulationUnstable, simulate
     from .scene import sample_scene
     from ..physics.humanoid import load_model
 

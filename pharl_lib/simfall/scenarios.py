@@ -3,7 +3,7 @@
 A :class:`Scenario` is a JSON-serialisable script: the person (body, clothing), the activity and, for a
 fall, its direction, initiation, protective response and timing. :func:`sample_scenario` draws one for a
 scene; :mod:`pharl_lib.simfall.scripts` turns it into keyframed motion, :mod:`pharl_lib.simfall.falls`
-into fall dynamics, and :func:`pharl_lib.simfall.simulate.simulate` runs it.
+into fall dynamics, and :func:`pharl_lib.simfall.episode.simulate` runs it.
 """
 from __future__ import annotations
 

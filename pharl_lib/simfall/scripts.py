@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..physics.humanoid import ANKLE_HEIGHT
-from .controller import STAND, Key, Motion, leg_pose
+from .controller import STAND, Key, ScriptedMotion, leg_pose
 from .scenarios import Scenario
 
 
@@ -45,7 +45,7 @@ def _sit_pose(spec, seat_z):
     return x, z, j
 
 
-def build_motion(sc: Scenario, spec, scene) -> tuple[Motion, list]:
+def build_motion(sc: Scenario, spec, scene) -> tuple[ScriptedMotion, list]:
     """Scripted pre-fall / daily motion in the person frame."""
     H, hh = spec.stature, spec.hip_height
     warn = []
@@ -154,7 +154,7 @@ def build_motion(sc: Scenario, spec, scene) -> tuple[Motion, list]:
             keys += [_k(sit, t_a + 2.5 * s), _k(lie70, t_a + 3.4 * s), _k(lie, t_a + 4.4 * s)]
     elif act != "stand":
         warn.append(f"unknown activity {act!r}; standing")
-    return Motion(keys, origin=origin, heading=heading, walk=walk, stature=H), warn
+    return ScriptedMotion(keys, origin=origin, heading=heading, walk=walk, stature=H), warn
 
 
 def _k(key: Key, t: float) -> Key:

@@ -12,7 +12,7 @@ from pharl_lib.physics import humanoid as H
 from pharl_lib.physics import labels as L
 from pharl_lib.physics import reference as REF
 from pharl_lib.physics import rollout as R
-from pharl_lib.physics import simulate as S
+from pharl_lib.physics import labeller as S
 from synthetic_fall import synthetic_fall
 
 
@@ -215,7 +215,7 @@ def test_weak_weld_leaves_descent_to_physics(fall):
 
 def test_fidelity_cache_gives_the_same_table_without_simulating(fall, cfg, tmp_path, monkeypatch):
     from pharl_lib.physics import fidelity as F
-    from pharl_lib.physics import simulate as S
+    from pharl_lib.physics import labeller as S
 
     gt = {"f": {"joints": fall["joints"], "fps": 30.0, "camera_pos": fall["camera_pos"], "records": fall["records"],
                 "fall": True}}
@@ -270,7 +270,7 @@ def test_warning_counts_read_and_reset_as_arrays():
     assert all(int(w.number) == 0 for d in datas for w in d.warning) and R._warnings(datas) == (0, 0)
 
     from pharl_lib.physics.contacts import ContactRecorder
-    from pharl_lib.simfall.simulate import _check
+    from pharl_lib.simfall.episode import _check
 
     rec = ContactRecorder(m)
     d = datas[1]
