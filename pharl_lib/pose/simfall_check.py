@@ -32,7 +32,7 @@ import pandas as pd
 
 from .. import paths, seeding
 from ..keys import stage_key
-from ..outcomes import HEAD
+from ..outcomes import HEAD, LABEL_MODES
 from . import grounding as G
 from .blazepose import PoseError, load_pose
 from .report import first_contact
@@ -298,8 +298,7 @@ def scored_windows(lab: pd.DataFrame, results: dict, tracks: Path, cfg) -> pd.Da
     win = lab[lab.traj_id.isin(list(results))].copy()
     contacts = {t: r["contacts"] for t, r in results.items() if "contacts" in r}
     fall = dict(zip(win.traj_id, win.fall.astype(bool)))
-    pl = window_labels(win.drop(columns=[c for c in ("union", "window", "continuation", "trajectory", "label_flag")
-                                         if c in win]), contacts, fall, threshold=cfg.physics.impulse_threshold,
+    pl = window_labels(win.drop(columns=[c for c in (*LABEL_MODES, "label_flag") if c in win]), contacts, fall, threshold=cfg.physics.impulse_threshold,
                       head_clearance=cfg.physics.head_clearance_m or None)
     win["pose_union"] = pl["union"].to_numpy()
     win["pose_share"] = window_pose_share(win, tracks)
