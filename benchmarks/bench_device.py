@@ -10,6 +10,12 @@ peak, as small-image ResNets reach; an assumption, not a measurement), and gives
 time for the profile's epochs over its SimFall training windows.
 
     .venv/bin/python benchmarks/bench_device.py --profile paper [--device cpu|cuda] [--gpu-tflops 25]
+    .venv/bin/python benchmarks/bench_device.py --profile cpu --measure-batch 32 --set train.channels_last=false
+
+The encoder runs as the trainer runs it on that device (``Placement``: layout, precision, and the CPU
+settings of ``device.configure_host``); ``--set`` overrides config fields (e.g. the NCHW path above).
+``--measure-batch`` 2 (the default) is far below the profile's batch on the CPU, where small batches run
+at a fraction of the rate (the `cpu` encoder: 10 GFLOP/s at 2 windows, 54 at its batch of 32).
 """
 from __future__ import annotations
 
@@ -21,12 +27,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import pharl_lib  # noqa: E402,F401  (first: OpenMP's passive wait policy, as the trainer's CLI sets it)
 import torch  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from pharl_lib.config import load_config  # noqa: E402
 from pharl_lib.data.windows import n_clip_frames  # noqa: E402
-from pharl_lib.learning.device import amp_dtype, autocast, resolve_device  # noqa: E402
+from pharl_lib.learning.device import autocast, channels_last_frames, configure_host  # noqa: E402
+from pharl_lib.learning.distributed import Placement  # noqa: E402
 from pharl_lib.learning.model import PHARLEncoder  # noqa: E402
 
 
@@ -44,16 +52,21 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=0, help="CPU threads (0: torch's default)")
     ap.add_argument("--gpu-tflops", type=float, default=25.0, help="assumed sustained GPU rate for the estimate")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="override one config field (repeatable)")
     args = ap.parse_args()
-    cfg = load_config(args.profile)
+    cfg = load_config(args.profile, sets=args.sets)
     if args.threads:
         torch.set_num_threads(args.threads)
-    dev = resolve_device(args.device)
-    dtype = amp_dtype(dev, cfg.train.amp)
     t = cfg.train
+    place = Placement.for_run(t, args.device)   # the trainer's layout and precision on that device
+    dev, dtype = place.device, place.dtype
+    configure_host(t)
     f, h, w = n_clip_frames(cfg.windows), cfg.clips.height, cfg.clips.width
-    model = PHARLEncoder(t.width_mult, t.embed_dim).to(dev).train()
+    model = place.prepare(PHARLEncoder(t.width_mult, t.embed_dim)).train()
     x = torch.randn(2 * args.measure_batch, f, 3, h, w, device=dev)          # (2b, F, 3, H, W) two views
+    if place.channels_last:
+        x = channels_last_frames(x)
     with FlopCounterMode(display=False) as fc:
         step(model, x, dev, dtype)
     flops_meas = fc.get_total_flops()
@@ -79,7 +92,8 @@ def main() -> int:
     print(f"profile {args.profile}: ResNet-18 x{t.width_mult}, batch {t.batch_size} windows x 2 views x {f} frames "
           f"at {w}x{h}; ~{train_windows} training windows/epoch ({steps_epoch} steps), {t.epochs} epochs")
     print(f"FLOPs per training step (forward + backward, encoder): {step_flops / 1e12:.2f} TFLOP")
-    print(f"measured on {dev} ({torch.get_num_threads()} threads, {'bf16' if dtype else 'fp32'}): {sec:.3f} s per "
+    print(f"measured on {dev} ({torch.get_num_threads()} threads, {'bf16' if dtype else 'fp32'}, "
+          f"{'channels-last' if place.channels_last else 'NCHW'}): {sec:.3f} s per "
           f"{args.measure_batch}-window step -> {rate / 1e9:.1f} GFLOP/s")
     cpu_step = step_flops / rate
     print(f"{dev} at that rate: {cpu_step:.1f} s/step, {t.batch_size / cpu_step:.2f} windows/s, "

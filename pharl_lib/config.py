@@ -39,7 +39,8 @@ CLIP_CROPS = ("full", "person")
 AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.views.VIEW_PRESETS
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
-NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last"})
+NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last",
+                        "fill_uninitialized", "malloc_keep_mib"})
 
 
 PROBE_MIN_WINDOWS = 500   # the least evaluation.probe_max_windows: 100 per grouped-CV fold of the probes
@@ -148,10 +149,14 @@ class TrainConfig:
     augment: str = "posture"     # view augmentation preset (AUGMENT_PRESETS; learning.views.VIEW_PRESETS);
                                  # "posture" keeps the body's aspect ratio (the lever study; docs/design.md §9)
     seeds: list = field(default_factory=lambda: [0, 1, 2])
-    num_threads: int = 2
-    device: str = "auto"         # cpu | cuda | cuda:N | auto (cuda when available); pharl_lib/learning/device.py
+    # Where and how fast a run trains, never what it learns (NOT_HASHED; pharl_lib/learning/device.py,
+    # benchmarks/README.md):
+    num_threads: int = 2         # torch threads per process (make runs: 2 processes x 1)
+    device: str = "auto"         # cpu | cuda | cuda:N | auto (cuda when available)
     amp: bool = True             # bf16 autocast on CUDA where supported (never on CPU)
-    channels_last: bool = True   # channels-last convolutions on CUDA (never on CPU)
+    channels_last: bool = True   # NHWC convolutions, on CUDA and on the CPU (float32 round-off vs NCHW)
+    fill_uninitialized: bool = False  # NaN-fill new tensors under deterministic mode (a debugging guard)
+    malloc_keep_mib: int = 32    # glibc keeps freed blocks up to this size: no page faults per step (0 = off)
 
 
 @dataclass
@@ -229,6 +234,10 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
     },
     "cpu": {
         "simfall": {"counts": {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "urfd": [16, 10]}},
+        # NCHW until the committed cpu results are re-made: channels-last is 1.38x the windows/s but agrees with
+        # them only to float32 round-off (benchmarks/README.md, "Training-step profile"); opt in with
+        # --set train.channels_last=true
+        "train": {"channels_last": False},
     },
     "paper": {
         "simfall": {"width": 320, "duration_s": 8.0},
@@ -348,6 +357,9 @@ def validate(cfg: Config) -> Config:
            "train.seeds", f"expected a non-empty list of integers, got {t.seeds!r}")
     _check(isinstance(t.device, str) and (t.device in ("cpu", "cuda", "auto") or t.device.startswith("cuda:")),
            "train.device", f"{t.device!r} is not cpu, cuda, cuda:N or auto")
+    _check(1 <= t.num_threads <= 1024, "train.num_threads", f"must be in [1, 1024] threads, got {t.num_threads}")
+    _check(0 <= t.malloc_keep_mib <= 32, "train.malloc_keep_mib",
+           f"must be in [0, 32] MiB (glibc caps the mmap threshold at 32 MiB; 0 = off), got {t.malloc_keep_mib}")
     _check(cfg.evaluation.bootstrap >= 0, "evaluation.bootstrap", "must be >= 0")
     _check(cfg.evaluation.probe_max_windows == 0 or cfg.evaluation.probe_max_windows >= PROBE_MIN_WINDOWS,
            "evaluation.probe_max_windows", f"must be 0 (the whole train split) or >= {PROBE_MIN_WINDOWS} windows, "

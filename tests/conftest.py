@@ -30,17 +30,18 @@ def shared_data():
 
 @contextmanager
 def torch_globals_restored():
-    """Torch's thread count, deterministic mode and RNG state, put back as they were on exit."""
+    """Torch's thread count, deterministic mode (and its NaN fill) and RNG state, put back as they were on exit."""
     import torch
 
     threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    rng_state = torch.get_rng_state()
+    rng_state, fill = torch.get_rng_state(), torch.utils.deterministic.fill_uninitialized_memory
     try:
         yield
     finally:
         torch.set_num_threads(threads)
         torch.use_deterministic_algorithms(det)
         torch.set_rng_state(rng_state)
+        torch.utils.deterministic.fill_uninitialized_memory = fill
 
 
 @pytest.fixture

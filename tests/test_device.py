@@ -25,7 +25,8 @@ def test_resolve_device_without_gpu(no_gpu):
     with pytest.raises(ValueError, match="unknown device"):
         DV.resolve_device("tpu")
     cpu = torch.device("cpu")
-    assert DV.amp_dtype(cpu, True) is None and not DV.use_channels_last(cpu, True)
+    assert DV.amp_dtype(cpu, True) is None   # the CPU stays float32
+    assert DV.use_channels_last(cpu, True) and not DV.use_channels_last(cpu, False)
 
 
 def test_cli_device_cuda_without_gpu_names_cpu(no_gpu, capsys, artifacts):

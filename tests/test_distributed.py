@@ -27,8 +27,12 @@ pytestmark = pytest.mark.usefixtures("restore_torch_globals")   # tests/conftest
 
 
 def _cfg(epochs: int):
+    # NCHW: these tests measure what splitting a step over ranks changes (summation order). Channels-last,
+    # the CPU default, rounds batch norm's statistics differently again (float32 sums; tests/test_fast_path.py):
+    # PHARL's 2-rank run still matches within the tolerances below, SimSiam's chaotic +-lr steps do not
+    # (val_loss 8.5e-3 apart after 3 steps, where NCHW 1 vs 2 threads alone moves it 1.5e-4).
     t = {"width_mult": 0.0625, "embed_dim": 16, "epochs": epochs, "batch_size": 8, "bank_size": 24,
-         "warmup_epochs": 1, "num_threads": 1, "seeds": [0], "lr": 1e-3, "device": "cpu"}
+         "warmup_epochs": 1, "num_threads": 1, "seeds": [0], "lr": 1e-3, "device": "cpu", "channels_last": False}
     return load_config("smoke", {"windows": {"fps": 2.0}, "clips": {"width": 16, "height": 16}, "train": t})
 
 

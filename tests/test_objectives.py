@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from pharl_lib.learning.objectives import (Candidates, build_relations, lambda_phys_at, motion_loss, pharl_objective,
-                                           physics_loss, variance_loss)
+                                           physics_chance, physics_loss, variance_loss)
 from pharl_lib.seeding import torch_generator
 
 CONTACT = (1, 2)
@@ -221,3 +221,45 @@ def test_variance_on_rescaled_sphere_option():
     assert v_iso < 0.1 and v_col > 0.8
     with pytest.raises(ValueError):
         po(z_iso, z_iso, traj, label, window, None, var_on="q", **kw)
+
+
+def test_physics_chance_is_the_hand_computed_value():
+    """Six anchors of three trajectories and a bank (a Head slot, a Supported slot, an empty slot and a stale
+    copy of anchor 0's window), by hand: Head anchor 0 has Q = 4 batch + 2 bank (the stale copy is out),
+    P = {anchor 2, Head slot}: log(6/2); Head anchor 2: Q = 4 + 3, P = {0, Head slot, the copy}: log(7/3);
+    Trunk anchors 3 and 4: Q = 7, P = 1: log 7 each. Mean = (log 3 + log 7/3 + 2 log 7) / 4 = 3/4 log 7."""
+    traj, label = torch.tensor([0, 0, 1, 1, 2, 2]), torch.tensor([2, 0, 2, 1, 1, 0])
+    window = torch.arange(6)
+    bank = Candidates(torch.nn.functional.normalize(torch.randn(4, 3, generator=torch_generator(0, "c")), dim=1),
+                      traj=torch.tensor([3, 3, -1, 5]), label=torch.tensor([2, 0, -1, 2]),
+                      window=torch.tensor([10, 11, -1, 0]), valid=torch.tensor([True, True, False, True]))
+    out = physics_chance(traj, label, window, bank)
+    assert (out.n_used, out.n_skipped) == (4, 0)
+    assert float(out.loss) == pytest.approx(0.75 * math.log(7), rel=1e-6)
+    assert float(physics_chance(traj, label, window, bank, form="out").loss) == pytest.approx(
+        (math.log(6) + 3 * math.log(7)) / 4, rel=1e-6)
+    binary = physics_chance(traj, label, window, bank, binary=True)   # P: every contact window of another trajectory
+    assert float(binary.loss) == pytest.approx((math.log(6 / 4) + 2 * math.log(7 / 4) + math.log(7 / 5)) / 4, rel=1e-6)
+    # it is L_physics of an embedding without information (every similarity equal), at any temperature
+    z = torch.ones(6, 3) / math.sqrt(3)
+    flat = Candidates(torch.ones(4, 3) / math.sqrt(3), bank.traj, bank.label, bank.window, bank.valid)
+    for tau_p in (0.05, 0.2, 1.0):
+        assert float(physics_loss(z, traj, label, window, flat, tau_p=tau_p).loss) == pytest.approx(
+            float(out.loss), rel=1e-5)
+    # and a lower bound, on average, for embeddings that ignore the class (Jensen): classes shuffled
+    g = torch_generator(0, "shuffle")
+    zr = torch.nn.functional.normalize(torch.randn(6, 3, generator=g), dim=1)
+    vals, chances = [], []
+    for _ in range(200):
+        lab = label[torch.randperm(6, generator=g)]
+        blab = bank.label.clone()
+        blab[bank.valid] = blab[bank.valid][torch.randperm(3, generator=g)]
+        b = Candidates(bank.emb, bank.traj, blab, bank.window, bank.valid)
+        p = physics_loss(zr, traj, lab, window, b)
+        if p.n_used:
+            vals.append(float(p.loss))
+            chances.append(float(physics_chance(traj, lab, window, b).loss))
+    assert sum(vals) / len(vals) >= sum(chances) / len(chances) - 1e-6
+    # no anchor with a positive: 0 and nothing used, as the loss
+    none = physics_chance(torch.tensor([0, 1]), torch.tensor([2, 1]), torch.tensor([0, 1]))
+    assert (none.n_used, none.n_skipped, float(none.loss)) == (0, 2, 0.0)

@@ -124,8 +124,10 @@ def test_plots_write_pdf_and_png(smoke_run, tmp_path, monkeypatch):
     epochs = [r for r in trainer_log if "event" not in r]
     keys = plots.loss_keys(epochs)
     assert {"loss", "motion", "physics", "val_loss", "val_motion", "val_physics"} <= set(keys)
-    labels = [line.get_label() for line in fig.axes[0].lines] + [line.get_label() for line in fig.axes[1].lines]
+    labels = [line.get_label() for ax in fig.axes[:2] for line in ax.lines if line.get_linestyle() != "--"]
     assert labels == [k for k in keys if not k.startswith("val")] + [k for k in keys if k.startswith("val")]
+    chance = [line.get_label() for ax in fig.axes[:2] for line in ax.lines if line.get_linestyle() == "--"]
+    assert chance == ["physics at chance", "val_physics at chance"]   # PHARL logs L_physics' chance value
     trainer_log.append({"event": "resume", "epoch": len(epochs), "step": epochs[-1]["step"]})
     fig = plots.plot_loss_curves(trainer_log, name="loss_trainer")
     assert list(fig.axes[0].lines[0].get_xdata()) == [r["epoch"] for r in epochs]  # the resume line adds no epoch

@@ -9,7 +9,8 @@ import torch
 from pharl_lib.config import load_config
 from pharl_lib.learning.inference import embed, load_encoder
 from pharl_lib.learning.methods import METHODS, MethodSpec, get_method
-from pharl_lib.learning.train import NonFiniteLoss, RunDirMismatch, iter_views, train_run
+from pharl_lib.learning.train import (NonFiniteLoss, RunDirMismatch, _pharl, iter_views, physics_chance_replay,
+                                      train_run)
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import torch_generator
 from pharl_lib.seeding import rng
@@ -187,3 +188,50 @@ def test_method_hook_with_extra_module_trains_and_resumes(tmp_path):
     ea = torch.load(tmp_path / "a" / "final.pt", weights_only=True)["extra"]
     eb = torch.load(tmp_path / "b" / "final.pt", weights_only=True)["extra"]
     assert set(ea) == {"weight", "bias"} and all(torch.equal(ea[k], eb[k]) for k in ea)
+
+
+def test_vanilla_var_is_pharl_without_physics_and_vanilla_with_the_variance_term():
+    """The control row: PHARL - vanilla-var isolates the physics switches, vanilla-var - vanilla the L_var term."""
+    pharl, vanilla, vv = (get_method(m) for m in ("pharl", "vanilla", "vanilla-var"))
+
+    def differ(a, b):
+        da, db = a.describe(), b.describe()
+        return {k for k in da if da[k] != db[k]} - {"name", "reference"}
+
+    assert differ(vv, pharl) == {"mask", "physics", "stratified"}       # the physics switches, nothing else
+    assert differ(vv, vanilla) == {"var"}
+    assert vv.reference and vv.var_on == pharl.var_on and not vv.uses_labels
+    # on one batch: vanilla-var's total is vanilla's plus PHARL's own lambda_var * L_var (same var_on, weight)
+    g = torch_generator(0, "vv")
+    p = torch.randn(8, 16, generator=g)
+    z = torch.nn.functional.normalize(p, dim=1)
+    traj, label, window = torch.tensor([0, 0, 1, 1] * 2), torch.tensor([2, 0, 2, 1] * 2), torch.arange(8) % 4
+    tcfg = _cfg().train
+    out = {m.name: _pharl(z=z, p=p, traj=traj, label=label, window=window, bank=None, tcfg=tcfg, lambda_phys=1.0,
+                          spec=m) for m in (pharl, vanilla, vv)}
+    assert float(out["vanilla-var"][1]["var"]) == float(out["pharl"][1]["var"]) > 0
+    assert float(out["vanilla-var"][0]) == pytest.approx(float(out["vanilla"][0])
+                                                         + tcfg.lambda_var * float(out["pharl"][1]["var"]))
+
+
+def test_physics_chance_is_logged_per_epoch_and_equals_the_replay(tmp_path):
+    """train_run logs the chance value of L_physics beside the term (training and validation), and the
+    metadata-only replay of the run's sampler and bank gives the same numbers; no physics term, no value."""
+    from pharl_lib.evaluation import plots
+
+    cfg = _cfg(epochs=2)
+    clips, windows = _data(tmp_path)
+    res = train_run(cfg, clips, windows, "pharl", 0, tmp_path / "run", progress=False)
+    replay = physics_chance_replay(cfg, windows, "pharl", 0)
+    assert [r["epoch"] for r in replay] == [0, 1]
+    for rec, rep in zip(res["history"], replay):
+        assert rec["physics_chance"] == pytest.approx(rep["physics_chance"], rel=1e-9)
+        assert rec["val_physics_chance"] == pytest.approx(rep["val_physics_chance"], rel=1e-9)
+        assert rec["physics_chance"] > 0 and rec["used_physics"] > 0
+    fig = plots.plot_loss_curves(tmp_path / "run" / "log.jsonl")
+    dashed = {line.get_label() for ax in fig.axes for line in ax.lines if line.get_linestyle() == "--"}
+    assert dashed == {"physics at chance", "val_physics at chance"}
+    plain = train_run(cfg, clips, windows, "vanilla", 0, tmp_path / "vanilla", progress=False)
+    assert "physics_chance" not in plain["history"][0] and physics_chance_replay(cfg, windows, "vanilla", 0) == []
+    fig = plots.plot_loss_curves(tmp_path / "vanilla" / "log.jsonl")   # a log without the value plots as before
+    assert not [line for ax in fig.axes for line in ax.lines if line.get_linestyle() == "--"]

@@ -2,11 +2,12 @@
 
 ``model``       PHARLEncoder (ResNet-18 per frame, torchvision names), load_backbone_weights
 ``views``       two_views / augment / to_model_input (batched, generator-driven)
-``objectives``  build_relations, motion_loss (Eq. 1/5), physics_loss (Eq. 7), variance_loss, lambda_phys_at
+``objectives``  build_relations, motion_loss (Eq. 1/5), physics_loss (Eq. 7), physics_chance, variance_loss,
+                lambda_phys_at
 ``bank``        MemoryBank (FIFO with metadata, frozen mode)
 ``sampler``     TrajectoryBatchSampler (plain / physics-stratified)
 ``methods``     MethodSpec and METHODS, the table of every method and reference; get_method
-``train``       train_run
+``train``       train_run, train_step, physics_chance_replay
 ``inference``   load_encoder, embed
 """
 from .bank import MemoryBank
@@ -14,12 +15,13 @@ from .inference import embed, load_encoder
 from .methods import METHODS, MethodSpec, get_method
 from .model import PHARLEncoder, load_backbone_weights
 from .objectives import (Candidates, build_relations, lambda_phys_at, motion_loss, pharl_objective,
-                         physics_loss, variance_loss)
+                         physics_chance, physics_loss, variance_loss)
 from .sampler import TrajectoryBatchSampler
-from .train import NonFiniteLoss, RunDirMismatch, train_run
+from .train import NonFiniteLoss, RunDirMismatch, physics_chance_replay, train_run, train_step
 from .views import ViewConfig, augment, to_model_input, two_views
 
 __all__ = ["MemoryBank", "PHARLEncoder", "load_backbone_weights", "Candidates", "build_relations",
-           "lambda_phys_at", "motion_loss", "pharl_objective", "physics_loss", "variance_loss",
+           "lambda_phys_at", "motion_loss", "pharl_objective", "physics_chance", "physics_chance_replay",
+           "physics_loss", "train_step", "variance_loss",
            "TrajectoryBatchSampler", "METHODS", "MethodSpec", "NonFiniteLoss", "RunDirMismatch", "embed",
            "get_method", "load_encoder", "train_run", "ViewConfig", "augment", "to_model_input", "two_views"]

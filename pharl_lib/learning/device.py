@@ -1,17 +1,24 @@
-"""Where the encoder runs: device choice, bf16 autocast, channels-last and pinned host batches.
+"""Where the encoder runs: device choice, bf16 autocast, channels-last, pinned host batches, host settings.
 
 ``--device cpu|cuda|cuda:N|auto`` (``cfg.train.device``; ``auto`` = the first CUDA GPU when torch sees
-one, else the CPU). On CUDA, ``cfg.train.amp`` runs the encoder under bf16 autocast where the GPU
-supports bf16 (Ampere and newer; otherwise float32), ``cfg.train.channels_last`` stores the
-convolution inputs and weights NHWC (faster cuDNN kernels under autocast), and host batches are
-pinned so their copy to the GPU overlaps compute. On the CPU none of these apply: the CPU path is the
-float32 path of ``pharl_lib/learning/train.py``, bit-identical for one seed on one machine.
+one, else the CPU). ``cfg.train.channels_last`` stores the convolution inputs and weights NHWC: faster
+cuDNN kernels under autocast on CUDA, and oneDNN's NHWC kernels on the CPU (with them BatchNorm and
+max-pooling vectorise over channels; benchmarks/README.md). On CUDA, ``cfg.train.amp`` runs the encoder
+under bf16 autocast where the GPU supports bf16 (Ampere and newer; otherwise float32), and host batches
+are pinned so their copy to the GPU overlaps compute. The CPU path stays float32 (``amp`` never applies
+there: bf16 would change the numbers beyond round-off).
+
+:func:`configure_host` applies two process-wide CPU settings that change speed and never a number
+(``cfg.train.fill_uninitialized``, ``cfg.train.malloc_keep_mib``); like the thread count and the layout
+they key no run (``config.NOT_HASHED``).
 
 Determinism (what stays bit-identical):
 
-- CPU: same seed, same machine, same thread count -> same weights, losses and embeddings
+- CPU: same seed, same machine, same thread count and layout -> same weights, losses and embeddings
   (``seeding.seed_torch`` turns on ``torch.use_deterministic_algorithms``); a resumed run equals an
-  uninterrupted one bit for bit.
+  uninterrupted one bit for bit. NCHW and channels-last sum convolutions and batch-norm statistics in
+  another order (and precision): the two layouts agree to float32 round-off (tests/test_fast_path.py),
+  not bit for bit.
 - CUDA: sampling, augmentation and bank order are the same as on CPU (they are drawn on the CPU from
   ``(seed, epoch)`` generators), and :func:`configure_determinism` selects deterministic cuDNN
   algorithms and sets ``CUBLAS_WORKSPACE_CONFIG``, so one GPU model with one torch/CUDA version repeats
@@ -82,14 +89,20 @@ def autocast(device: torch.device, dtype: torch.dtype | None):
 
 
 def use_channels_last(device: torch.device, enabled: bool = True) -> bool:
-    """Channels-last helps cuDNN convolutions (tensor cores); on the CPU it only reorders memory."""
-    return bool(enabled) and device.type == "cuda"
+    """Whether the run's convolutions are channels-last: ``enabled`` on CUDA (cuDNN tensor cores) and on
+    the CPU (oneDNN's NHWC kernels, batch norm and max-pooling vectorised over channels)."""
+    return bool(enabled) and device.type in ("cuda", "cpu")
 
 
 def prepare_model(model: torch.nn.Module, device: torch.device, channels_last: bool = False) -> torch.nn.Module:
-    """Move ``model`` to ``device`` (NHWC weights when ``channels_last``)."""
+    """Move ``model`` to ``device``; with ``channels_last`` every ``Conv2d`` weight is stored NHWC (only
+    those: the encoder's 5-d normalisation buffers have no NHWC layout)."""
     model = model.to(device)
-    return model.to(memory_format=torch.channels_last) if channels_last else model
+    if channels_last:
+        for m in model.modules():
+            if isinstance(m, torch.nn.Conv2d):
+                m.to(memory_format=torch.channels_last)
+    return model
 
 
 def to_device(x: torch.Tensor, device: torch.device, channels_last: bool = False) -> torch.Tensor:
@@ -109,6 +122,46 @@ def channels_last_frames(x: torch.Tensor) -> torch.Tensor:
     """(B, F, 3, H, W) clips -> the same values with every frame stored NHWC, so the per-frame view
     (B*F, 3, H, W) the encoder takes is channels-last: (B, F, 3, H, W) -> (B, F, 3, H, W)."""
     return x.permute(0, 1, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)   # storage (B, F, H, W, 3)
+
+
+# glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MALLOC_KEEP_MAX_MIB = 32   # glibc caps M_MMAP_THRESHOLD at 32 MiB on 64-bit systems
+
+
+def malloc_keep(mib: int) -> bool:
+    """Let glibc's malloc serve blocks up to ``mib`` MiB from its heap and never trim freed memory back to
+    the OS, so the tensors of one step reuse the pages of the previous one. With glibc's defaults each
+    step maps fresh pages for its large activations and gradients and takes a page fault per 4 KiB
+    (3,000-12,000 per `cpu` training step, 5-8 % of its time). ``0`` leaves glibc's defaults. Process-wide
+    and not undone (a training process keeps its peak heap). Returns whether the setting took effect
+    (False without glibc, e.g. on macOS)."""
+    if mib <= 0:
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    ok = libc.mallopt(_M_MMAP_THRESHOLD, int(mib) << 20) == 1
+    return bool(ok and libc.mallopt(_M_TRIM_THRESHOLD, 1 << 30) == 1)
+
+
+def configure_host(tcfg) -> dict:
+    """Process-wide CPU settings of a run, none of which changes a number (returns what the log records):
+
+    - ``tcfg.fill_uninitialized``: under ``torch.use_deterministic_algorithms`` (``seeding.seed_torch``)
+      torch fills every new tensor with NaN, a guard against kernels that read memory they never wrote;
+      off (the default) no tensor is filled. The encoder's kernels write every element they return,
+      so the numbers are bit-identical either way (tests/test_fast_path.py); the fill is 5-8 % of the
+      `cpu` step's forward + backward (benchmarks/README.md).
+    - ``tcfg.malloc_keep_mib``: :func:`malloc_keep`.
+    """
+    torch.utils.deterministic.fill_uninitialized_memory = bool(tcfg.fill_uninitialized)
+    keep = malloc_keep(int(tcfg.malloc_keep_mib))
+    return {"fill_uninitialized": bool(tcfg.fill_uninitialized),
+            "malloc_keep_mib": int(tcfg.malloc_keep_mib) if keep else 0}
 
 
 def cpu_state(state):

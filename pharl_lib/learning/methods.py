@@ -16,6 +16,11 @@ an ad-hoc method (a test, an experiment) is a ``MethodSpec`` passed to ``train.t
   adds a third view per anchor from the same trajectory's temporal-phase bucket (``phase.py``).
 - reference rows that bound the scale, never one of the paper's methods (``references``): ``random``,
   ``supervised``, and ``pharl-gt``: PHARL on SimFall's ground-truth labels (what label noise costs).
+- the control row ``vanilla-var`` (``reference=True``, kept apart like the references): ``vanilla`` plus
+  PHARL's variance term, applied exactly as PHARL applies it (``var_on`` and ``lambda_var`` from the
+  config); it differs from ``pharl`` only in the physics switches (mask, physics term, stratified
+  sampler), so ``pharl`` - ``vanilla-var`` is what the physics adds, and ``vanilla-var`` - ``vanilla``
+  is what the variance term adds.
 
 A spec's fields enter the run hash (``train.run_hash`` through :meth:`MethodSpec.describe`), so changing
 one, or renaming an objective function, retrains that method.
@@ -107,6 +112,8 @@ METHODS: Mapping[str, MethodSpec] = MappingProxyType({spec.name: spec for spec i
     MethodSpec("random", trains=False, reference=True),
     MethodSpec("supervised", stratified=True, needs_labels=True, objective=supervised_objective,
                build_extra=build_classifier, reference=True),
+    # control row: PHARL without its physics switches (mask, L_physics, stratified sampler)
+    MethodSpec("vanilla-var", var=True, reference=True),
 )})
 
 

@@ -39,10 +39,12 @@ class BasicBlock(nn.Module):
             self.downsample = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:   # (N, C_in, H, W) -> (N, C_out, H/s, W/s)
-        out = F.relu(self.bn1(self.conv1(x)))
+        # in place: BatchNorm's backward reads its input, never its output, and ReLU's reads its result,
+        # so the values and gradients are those of torchvision's out-of-place block
+        out = F.relu(self.bn1(self.conv1(x)), inplace=True)
         out = self.bn2(self.conv2(out))
         identity = x if self.downsample is None else self.downsample(x)
-        return F.relu(out + identity)
+        return F.relu(out + identity, inplace=True)
 
 
 class ResNet18(nn.Module):
@@ -68,7 +70,9 @@ class ResNet18(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:   # (N, 3, H, W) -> (N, C4)
-        x = self.maxpool(F.relu(self.bn1(self.conv1(x))))
+        # relu(maxpool(.)) == maxpool(relu(.)) exactly, gradients included (ReLU is monotone and both pick
+        # the same element), on a 4x smaller tensor than torchvision's order
+        x = F.relu(self.maxpool(self.bn1(self.conv1(x))), inplace=True)     # (N, C1, H/4, W/4)
         x = self.layer4(self.layer3(self.layer2(self.layer1(x))))
         return x.mean(dim=(2, 3))
 

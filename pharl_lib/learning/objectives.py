@@ -154,6 +154,35 @@ def physics_loss(z, traj, label, window, bank: Candidates | None = None, tau_p: 
     return multi_positive_nce(sim / tau_p, rel.pos_phys, rel.cross, eligible=rel.phys_anchor, form=form)
 
 
+def physics_chance(traj, label, window, bank: Candidates | None = None, binary: bool = False,
+                   form: str = "sum", rel: Relations | None = None) -> TermOut:
+    """The chance value of L_physics (Eq. 7) on one batch: its value when every similarity s_ik of an
+    anchor to its candidates is the same, i.e. for an embedding that carries no information about the
+    physics class (a constant embedding; any class-independent one equals it to first order).
+
+    Then exp(s / tau_p) cancels and anchor i (Trunk/Head with P_i non-empty, the anchors the term averages)
+    contributes ``log |Q_i| - log |P_i|`` (``form="sum"``, the paper's) or ``log |Q_i|`` (``form="out"``),
+    with Q_i the cross-trajectory candidates (P_i is a subset of Q_i): the result depends on the batch's
+    and the bank's metadata only (trajectory, label, window, valid slots), not on any embedding or
+    temperature. Returns a :class:`TermOut` averaged like :func:`physics_loss` (0 and ``n_used = 0``
+    when no anchor has a positive, as the loss is then)."""
+    rel = rel or build_relations(traj, label, window, bank, binary=binary)
+    has_pos = rel.pos_phys.any(dim=1) & rel.phys_anchor                    # (M,) anchors the term uses
+    n_used = int(has_pos.sum())
+    n_skipped = int(rel.phys_anchor.sum()) - n_used
+    if n_used == 0:
+        return TermOut(torch.zeros(()), 0, n_skipped)
+    n_q = (rel.cross[has_pos] | rel.pos_phys[has_pos]).sum(1).double()   # (U,) |Q_i|
+    n_p = rel.pos_phys[has_pos].sum(1).double()                          # (U,) |P_i|
+    if form == "sum":
+        per = torch.log(n_q) - torch.log(n_p)
+    elif form == "out":
+        per = torch.log(n_q)
+    else:
+        raise ValueError(f"unknown InfoNCE form {form!r} (expected 'sum' or 'out')")
+    return TermOut(per.mean().float(), n_used, n_skipped)
+
+
 def variance_loss(x: torch.Tensor, gamma: float = 1.0, eps: float = 1e-4) -> torch.Tensor:
     """VICReg variance hinge: mean_j relu(gamma - sqrt(Var(x_:,j) + eps)); ``x`` (M, D), unbiased Var.
 

@@ -6,8 +6,10 @@
 - ``run.json``: config hash, method, seed, full config, argv (written once; a later call whose config
   hash differs raises :class:`RunDirMismatch` instead of resuming);
 - ``log.jsonl``: a ``start``/``resume`` line, then one line per epoch (each loss term, validation loss
-  and terms, lr, lambda_phys, skipped anchors, time, windows/s, and the collapse monitor ``z_std`` /
-  ``val_z_std``: mean per-dimension std of the normalised embedding, ``monitor.py``);
+  and terms, lr, lambda_phys, skipped anchors, time, windows/s, the collapse monitor ``z_std`` /
+  ``val_z_std``: mean per-dimension std of the normalised embedding, ``monitor.py``, and for a method
+  with L_physics its chance value ``physics_chance`` / ``val_physics_chance`` on the epoch's own batches
+  and bank, ``objectives.physics_chance``; :func:`physics_chance_replay` recomputes it for older runs);
 - ``checkpoint.pt`` (every epoch: model, optimizer, bank, torch RNG state, counters, history), so a
   killed run resumes at the last finished epoch and continues identically (all randomness is derived
   per epoch from ``(seed, epoch)``);
@@ -23,13 +25,14 @@ Methods are :class:`~.methods.MethodSpec` rows of :data:`.methods.METHODS` (or a
 as ``method``); the PHARL objective (``objectives.pharl_objective``) runs for a spec without its own
 ``objective``. Loading a checkpoint and embedding clips with it is ``inference.py``.
 
-Where it runs (``cfg.train.device``: cpu / cuda / auto, bf16 autocast and channels-last on CUDA) and how a
-step is split over ``torchrun`` ranks (DDP, one process per GPU, rank 0 writing every file) live in
-``learning/device.py`` and ``learning/distributed.py``; on one CPU process the numbers are those of the
-plain float32 path.
+Where it runs (``cfg.train.device``: cpu / cuda / auto; bf16 autocast on CUDA; channels-last on CUDA and
+on the CPU; the process-wide CPU settings of ``device.configure_host``) and how a step is split over
+``torchrun`` ranks (DDP, one process per GPU, rank 0 writing every file) live in ``learning/device.py``
+and ``learning/distributed.py``; on the CPU the numbers are float32, equal to the NCHW path's to round-off.
 
-Per step: lambda_phys ramps linearly over ``warmup_epochs`` (the log's ``lambda_phys`` is the value at
-the epoch's last step); the bank's masks are built before the batch is enqueued (after the step).
+Per step (:func:`train_step`): lambda_phys ramps linearly over ``warmup_epochs`` (the log's ``lambda_phys``
+is the value at the epoch's last step); the bank's masks are built before the batch is enqueued (after the
+step).
 """
 from __future__ import annotations
 
@@ -49,18 +52,18 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from ..config import Config
+from ..config import NOT_HASHED, Config
 from ..errors import PharlError
 from ..keys import digest
 from ..paths import atomic_path, read_json, relpath, write_json
 from ..seeding import rng, seed_torch, torch_generator
 from .bank import MemoryBank
-from .device import cpu_state
+from .device import configure_host, cpu_state
 from .distributed import Placement, is_main_process
 from .methods import MethodSpec, get_method
 from .model import PHARLEncoder
 from .monitor import DimStd, collapse_report
-from .objectives import Candidates, lambda_phys_at, pharl_objective
+from .objectives import Candidates, lambda_phys_at, pharl_objective, physics_chance
 from .phase import phase_buckets, phase_partners
 from .sampler import TrajectoryBatchSampler
 from .views import ViewConfig, augment
@@ -95,7 +98,7 @@ class _Data:
 
 def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Data:
     w = windows.reset_index(drop=True)
-    if len(w) != len(clips):
+    if clips is not None and len(w) != len(clips):
         raise ValueError(f"clips has {len(clips)} rows but windows has {len(w)} (row i must be window i)")
     for col in ("split", "traj_id"):
         if col not in w.columns:
@@ -130,10 +133,8 @@ def method_view(cfg: Config, spec: MethodSpec) -> Config:
 def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFrame) -> str:
     """Hash of everything a run's numbers depend on (train/clips/windows config, method, seed, data)."""
     cfg = method_view(cfg, spec)
-    train = dataclasses.asdict(cfg.train)
-    train.pop("seeds", None)
-    for k in ("num_threads", "device", "amp", "channels_last"):   # where it runs, not what it learns
-        train.pop(k, None)
+    # where and how fast it runs (config.NOT_HASHED: threads, device, layout, allocator) is not what it learns
+    train = {k: v for k, v in dataclasses.asdict(cfg.train).items() if k not in NOT_HASHED and k != "seeds"}
     w = windows.reset_index(drop=True)
     cols = [c for c in ("window_id", "traj_id", "split", spec.label_column(cfg.train)) if c in w.columns]
     data_sig = digest(w[cols].astype(str).to_csv(index=False), n=16)
@@ -223,6 +224,75 @@ def _check_finite(total, terms, step: int, epoch: int, rows: np.ndarray, data: _
                                 f"{float(val.detach())}; batch window ids: {ids}")
 
 
+def has_physics_term(spec: MethodSpec) -> bool:
+    """Whether ``spec`` trains the PHARL objective with its physics term (Eq. 7)."""
+    return spec.physics and spec.objective is None
+
+
+def chance_of(spec: MethodSpec, meta, bank: Candidates | None) -> float | None:
+    """The chance value of L_physics (``objectives.physics_chance``) on a batch's ``meta`` = (traj,
+    label, window) against ``bank``, for a spec with the physics term (None otherwise)."""
+    if not has_physics_term(spec):
+        return None
+    return float(physics_chance(*meta, bank=bank, binary=spec.binary, form=spec.form).loss)
+
+
+def train_step(model: PHARLEncoder, opt: torch.optim.Optimizer, bank: MemoryBank, views: torch.Tensor,
+               rows: np.ndarray, data: _Data, spec: MethodSpec, tcfg, lambda_phys: float, *, step: int = 0,
+               epoch: int = 0, extra=None, third: np.ndarray | None = None, place: Placement | None = None):
+    """One optimiser step as the trainer takes it, on views (2B|3B, F, 3, H, W) of batch ``rows``:
+    objective against the bank's snapshot (masks built before the enqueue) -> finite check -> backward
+    -> (rank gradient reduction) -> AdamW step -> enqueue of the batch's detached embeddings.
+
+    Returns ``(total, terms, stats, z, chance)``; ``chance``: :func:`chance_of` for this batch (None
+    for a spec without the physics term)."""
+    cands = bank.candidates() if place is None else place.candidates(bank.candidates())
+    total, terms, stats, z, meta = loss_on_views(model, views, rows, data, cands, spec, tcfg, lambda_phys, extra,
+                                                 epoch, third, place)
+    _check_finite(total, terms, step, epoch, rows, data)
+    chance = chance_of(spec, meta, cands)
+    opt.zero_grad(set_to_none=True)
+    total.backward()
+    if place is not None:
+        place.after_backward(extra)
+    opt.step()
+    bank.enqueue(*(t.detach().cpu() for t in (z, *meta)))                 # after the masks and the step
+    return total, terms, stats, z, chance
+
+
+def physics_chance_replay(cfg: Config, windows: pd.DataFrame, method: str | MethodSpec, seed: int) -> list[dict]:
+    """The chance value of L_physics (``objectives.physics_chance``) a run of ``(method, seed)`` met, per
+    epoch, without clips or a model: its sampler's batches replayed in order, the bank filled with their
+    metadata as the trainer fills it (2 views per window, FIFO of ``train.bank_size`` slots), validation
+    batches against the bank as the epoch left it. Returns one record per epoch, ``{"epoch",
+    "physics_chance", "val_physics_chance"}``, averaged over steps as the log averages ``physics`` and
+    ``val_physics``: the values ``train_run`` logs, for runs cached before it logged them. Empty for a
+    method without the physics term."""
+    spec = method if isinstance(method, MethodSpec) else get_method(method)
+    if not has_physics_term(spec):
+        return []
+    tcfg = cfg.train
+    data = _prepare(cfg, None, windows, spec)
+    sampler = TrajectoryBatchSampler(data.train_rows, data.traj[data.train_rows], data.label[data.train_rows],
+                                     batch_size=tcfg.batch_size, seed=seed, stratified=spec.stratified, key="train")
+    val_batches = (TrajectoryBatchSampler(data.val_rows, data.traj[data.val_rows], data.label[data.val_rows],
+                                          batch_size=tcfg.batch_size, seed=seed, stratified=spec.stratified,
+                                          key="val").batches(0) if len(data.val_rows) else [])
+    bank = MemoryBank(tcfg.bank_size if spec.bank else 0, 1)                # metadata only: 1-d dummy slots
+    out = []
+    for epoch in range(tcfg.epochs):
+        batches, total = sampler.batches(epoch), 0.0
+        for rows in batches:
+            meta = [torch.cat([t, t]) for t in _meta(rows, data)]           # (2B,) each: view 1, view 2
+            total += chance_of(spec, meta, bank.candidates())
+            bank.enqueue(torch.zeros(len(meta[0]), 1), *meta)
+        cands = bank.candidates()
+        val = [chance_of(spec, [torch.cat([t, t]) for t in _meta(rows, data)], cands) for rows in val_batches]
+        out.append({"epoch": epoch, "physics_chance": total / max(1, len(batches)),
+                    "val_physics_chance": float(np.mean(val)) if val else None})
+    return out
+
+
 # ----------------------------------------------------------------------------------------- training
 def _save(obj, path: Path) -> None:
     """Rank 0 writes (atomically, every tensor on the CPU: checkpoints load on any device)."""
@@ -253,10 +323,13 @@ def _validate(model, clips, batches, data, bank: MemoryBank, spec, cfg, seed, vi
     with torch.no_grad(), bank.frozen():
         cands = bank.candidates() if place is None else place.candidates(bank.candidates())
         for rows in batches:
-            total, terms, stats, z, _ = forward_loss(model, clips, rows, data, cands, g, spec, cfg.train,
-                                                     cfg.train.lambda_phys, view_cfg, extra, epoch, third, place)
+            total, terms, stats, z, meta = forward_loss(model, clips, rows, data, cands, g, spec, cfg.train,
+                                                        cfg.train.lambda_phys, view_cfg, extra, epoch, third, place)
             _check_finite(total, terms, -1, epoch, rows, data, where="validation")
             z_std.update(z)
+            chance = chance_of(spec, meta, cands)
+            if chance is not None:
+                sums["val_physics_chance"] += chance
             sums["val_loss"] += float(total)
             for k, v in terms.items():
                 sums[f"val_{k}"] += float(v)
@@ -319,6 +392,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
         return read_json(result_path)
 
     seed_torch(seed, tcfg.num_threads)
+    host = configure_host(tcfg)               # process-wide CPU speed settings (the same numbers either way)
     model = PHARLEncoder(tcfg.width_mult, tcfg.embed_dim)
     if not spec.trains:                       # a reference without training: its initial weights
         for name in ("best.pt", "final.pt"):
@@ -349,11 +423,11 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
         torch.set_rng_state(ck["torch_rng"])
         st = {k: ck[k] for k in st}
         _log(log_path, {"event": "resume", "epoch": st["epoch"], "step": st["step"], "argv": list(sys.argv),
-                        "placement": place.describe()})
+                        "placement": {**place.describe(), **host}})
     else:
         _log(log_path, {"event": "start", "config_hash": chash, "method": method, "seed": int(seed),
                         "spec": spec.describe(), "config": cfg.to_dict(), "argv": list(sys.argv),
-                        "placement": place.describe()})
+                        "placement": {**place.describe(), **host}})
     place.wrap(model)
     place.clear_failures(run_dir)
 
@@ -379,15 +453,11 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
                                           place.make_views):
                 step = st["step"]
                 lam = lambda_phys_at(step, steps_per_epoch, tcfg.lambda_phys, tcfg.warmup_epochs)
-                cands = place.candidates(bank.candidates())
-                total, terms, stats, z, (traj, label, window) = loss_on_views(
-                    model, views, rows, data, cands, spec, tcfg, lam, extra, epoch, third, place)
-                _check_finite(total, terms, step, epoch, rows, data)
-                opt.zero_grad(set_to_none=True)
-                total.backward()
-                place.after_backward(extra)
-                opt.step()
-                bank.enqueue(*(t.detach().cpu() for t in (z, traj, label, window)))   # after the masks and the step
+                total, terms, stats, z, chance = train_step(model, opt, bank, views, rows, data, spec, tcfg, lam,
+                                                            step=step, epoch=epoch, extra=extra, third=third,
+                                                            place=place)
+                if chance is not None:
+                    sums["physics_chance"] += chance
                 z_std.update(z)
                 st["step"] += 1
                 n_win += len(rows)

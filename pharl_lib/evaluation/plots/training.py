@@ -14,6 +14,7 @@ from .style import finish, paper_style, plt
 
 _NOT_LOSS = {"epoch", "step", "iter", "lr", "time", "time_s", "seconds", "seed", "lambda_phys", "bank_fill",
              "windows_per_s"}
+CHANCE = "_chance"   # ``<term>_chance``: the term's chance value (the trainer's physics_chance), a reference line
 
 
 def read_jsonl(path) -> list:
@@ -45,7 +46,7 @@ def loss_keys(records: Sequence[Mapping]) -> list:
                 seen.append(k)
     keys = []
     for k in seen:
-        if k in _NOT_LOSS:
+        if k in _NOT_LOSS or k.endswith(CHANCE):
             continue
         if "loss" in k.lower() or f"val_{k}" in seen or (k.startswith("val_") and k[4:] in keys):
             keys.append(k)
@@ -59,7 +60,9 @@ def plot_loss_curves(log, keys: Iterable[str] | None = None, x: str = "epoch", a
 
     ``log`` is a path or a list of records. Event lines (``{"event": ...}``) and records without ``x`` are
     skipped; several records per ``x`` are averaged. Keys: ``keys``, or :func:`loss_keys`; ``val*`` keys go
-    to the right panel. Missing values are gaps.
+    to the right panel. Missing values are gaps. A key ``k`` whose chance value ``k_chance`` is logged
+    (``physics_chance`` / ``val_physics_chance``: ``learning.objectives.physics_chance``) gets it as a
+    dashed line in its colour, labelled ``k at chance``; a log without it plots as before.
     """
     recs = read_jsonl(log) if isinstance(log, (str, Path)) else list(log)
     recs = [r for r in recs if isinstance(r, Mapping) and x in r and "event" not in r]
@@ -79,13 +82,19 @@ def plot_loss_curves(log, keys: Iterable[str] | None = None, x: str = "epoch", a
         with paper_style():
             fig, axes = plt.subplots(1, 2, figsize=(6.2, 2.2))
     fig = axes[0].figure
+    logged = {k for r in recs for k in r}
+
+    def draw(ax, k, main):
+        (line,) = ax.plot(xs, series(k), marker="o", markersize=2.5, label=k, linewidth=1.6 if k == main else 1.0)
+        if k + CHANCE in logged:
+            ax.plot(xs, series(k + CHANCE), linestyle="--", linewidth=0.9, color=line.get_color(),
+                    label=f"{k} at chance")
+
     with paper_style():
         for k in train_keys:
-            axes[0].plot(xs, series(k), marker="o", markersize=2.5, label=k,
-                         linewidth=1.6 if k == "loss" else 1.0)
+            draw(axes[0], k, "loss")
         for k in val_keys:
-            axes[1].plot(xs, series(k), marker="o", markersize=2.5, label=k,
-                         linewidth=1.6 if k == "val_loss" else 1.0)
+            draw(axes[1], k, "val_loss")
         axes[0].set_title("training loss terms")
         axes[1].set_title("validation loss")
         for a in axes:
