@@ -190,12 +190,12 @@ class Worker:
         return res
 
     def infer(self) -> dict:
-        from pharl_lib.learning.inference import embed
+        from pharl_lib.learning.inference import embed_clips
 
         times = []
         for _ in range(3):
             t0 = time.perf_counter()
-            embed(self.model, self.clips, batch_size=2 * self.tcfg.batch_size)
+            embed_clips(self.model, self.clips, batch_size=2 * self.tcfg.batch_size)
             times.append(time.perf_counter() - t0)
         return {"windows_per_s": len(self.clips) / statistics.median(times)}
 

@@ -191,7 +191,7 @@ def embed_video(path, run: dict) -> pd.DataFrame:
     from .data.clips import fill_video_clips, fill_video_crops
     from .data.windows import n_clip_frames, nearest_frames
     from .evaluation.metrics import severity_scores
-    from .learning.inference import embed
+    from .learning.inference import embed_clips
 
     cfg = run["cfg"]
     win = video_windows(path, cfg.windows)
@@ -206,7 +206,7 @@ def embed_video(path, run: dict) -> pd.DataFrame:
                                     float(cfg.clips.crop_min_frac))
         rel = track["timestamps"] - track["timestamps"][0]
         person = np.array([track["found"][nearest_frames(rel, s + np.arange(F) / fps)].mean() for s in starts])
-    z = embed(run["model"], arr)
+    z = embed_clips(run["model"], arr)
     out = pd.DataFrame({"video": Path(path).name, "window": rows, "start_s": win.start_s.to_numpy(),
                         "end_s": win.end_s.to_numpy(), "score": severity_scores(z, run["axis"]), "person": person})
     return pd.concat([out, pd.DataFrame(z, columns=[f"e{i}" for i in range(z.shape[1])])], axis=1)

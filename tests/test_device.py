@@ -8,7 +8,7 @@ from pharl_lib.__main__ import main
 from pharl_lib.learning import device as DV
 from pharl_lib.learning.distributed import SyncBatchNorm2d, convert_sync_batchnorm
 from pharl_lib.learning.model import PHARLEncoder
-from pharl_lib.learning.inference import embed, load_encoder
+from pharl_lib.learning.inference import embed_clips, load_encoder
 
 
 @pytest.fixture
@@ -52,8 +52,8 @@ def test_cpu_state_and_checkpoint_round_trip(tmp_path):
     back = load_encoder(tmp_path / "final.pt", "cpu")
     clips = np.random.default_rng(0).integers(0, 256, (3, 2, 16, 16, 3), dtype=np.uint8)
     m.eval()
-    assert np.array_equal(embed(back, clips), embed(m, clips))
-    assert np.array_equal(embed(back, clips, device="cpu"), embed(m, clips))
+    assert np.array_equal(embed_clips(back, clips), embed_clips(m, clips))
+    assert np.array_equal(embed_clips(back, clips, device="cpu"), embed_clips(m, clips))
 
 
 def test_sync_batchnorm_outside_a_group_is_batchnorm():

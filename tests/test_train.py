@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from pharl_lib.config import load_config
-from pharl_lib.learning.inference import embed, load_encoder
+from pharl_lib.learning.inference import embed_clips, load_encoder
 from pharl_lib.learning.methods import METHODS, MethodSpec, get_method
 from pharl_lib.learning.train import (NonFiniteLoss, RunDirMismatch, _pharl, iter_views, physics_chance_replay,
                                       train_run)
@@ -118,10 +118,10 @@ def test_checkpoints_load_weights_only_and_embed(tmp_path, method):
     assert {"optimizer", "bank", "torch_rng", "epoch"} <= set(ck)
     assert res["best"] == "best.pt" and res["best_epoch"] == 0
     model = load_encoder(tmp_path / "run" / res["best"])
-    z = embed(model, clips, batch_size=5)
+    z = embed_clips(model, clips, batch_size=5)
     assert z.shape == (len(clips), 16) and z.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(z, axis=1), 1.0, atol=1e-5)
-    np.testing.assert_array_equal(z, embed(model, clips, batch_size=32))   # no augmentation, eval mode
+    np.testing.assert_array_equal(z, embed_clips(model, clips, batch_size=32))   # no augmentation, eval mode
 
 
 def test_config_hash_mismatch_is_refused(tmp_path):

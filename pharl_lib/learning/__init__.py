@@ -8,10 +8,10 @@
 ``sampler``     TrajectoryBatchSampler (plain / physics-stratified)
 ``methods``     MethodSpec and METHODS, the table of every method and reference; get_method
 ``train``       train_run, train_step, physics_chance_replay
-``inference``   load_encoder, embed
+``inference``   load_encoder, embed_clips
 """
 from .bank import MemoryBank
-from .inference import embed, load_encoder
+from .inference import embed_clips, load_encoder
 from .methods import METHODS, MethodSpec, get_method
 from .model import PHARLEncoder, load_backbone_weights
 from .objectives import (Candidates, build_relations, lambda_phys_at, motion_loss, pharl_objective,
@@ -23,5 +23,5 @@ from .views import ViewConfig, augment, to_model_input, two_views
 __all__ = ["MemoryBank", "PHARLEncoder", "load_backbone_weights", "Candidates", "build_relations",
            "lambda_phys_at", "motion_loss", "pharl_objective", "physics_chance", "physics_chance_replay",
            "physics_loss", "train_step", "variance_loss",
-           "TrajectoryBatchSampler", "METHODS", "MethodSpec", "NonFiniteLoss", "RunDirMismatch", "embed",
+           "TrajectoryBatchSampler", "METHODS", "MethodSpec", "NonFiniteLoss", "RunDirMismatch", "embed_clips",
            "get_method", "load_encoder", "train_run", "ViewConfig", "augment", "to_model_input", "two_views"]

@@ -1,7 +1,7 @@
 """Inference with a trained encoder: rebuild it from a checkpoint, embed clips (paper §4.2's ``z``).
 
 ``load_encoder(path)`` reads ``best.pt`` / ``final.pt`` (plain data, ``weights_only=True``);
-``embed(model, clips)`` maps uint8 clips (N, F, H, W, 3) to L2-normalised embeddings (N, D), in eval
+``embed_clips(model, clips)`` maps uint8 clips (N, F, H, W, 3) to L2-normalised embeddings (N, D), in eval
 mode and without augmentation, batch by batch (on CUDA: pinned copies, channels-last, bf16 autocast).
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ def load_encoder(path: Path | str, device: str = "cpu") -> PHARLEncoder:
 
 
 @torch.no_grad()
-def embed(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True) -> np.ndarray:
+def embed_clips(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True) -> np.ndarray:
     """Embeddings (N, D) float32 of uint8 clips (N, F, H, W, 3): eval mode, no augmentation.
 
     ``device`` (default: where ``model`` is): on CUDA the uint8 batch is pinned, copied and normalised

@@ -20,7 +20,7 @@ from ..evaluation.metrics import MetricError, same_trajectory_nn_rate
 from ..evaluation.protocol import evaluate
 from ..keys import frame_key, index_key, stage_key
 from ..learning.distributed import is_main_process
-from ..learning.inference import embed, load_encoder
+from ..learning.inference import embed_clips, load_encoder
 from ..learning.methods import get_method
 from ..learning.train import method_view, train_run
 from ..learning.views import VIEW_PRESETS
@@ -106,8 +106,8 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     point = dataclasses.replace(cfg.evaluation, bootstrap=0)
     for ckpt in cfg.evaluation.checkpoints:
         model = load_encoder(rdir / f"{ckpt}.pt", cfg.train.device)
-        emb = embed(model, clip_arr)                                          # (N, D)
-        wemb = embed(model, wclips)                                           # (N_world, D)
+        emb = embed_clips(model, clip_arr)                                          # (N, D)
+        wemb = embed_clips(model, wclips)                                           # (N_world, D)
         np.save(out_dir / f"embeddings_{ckpt}.npy", emb)
         np.save(out_dir / f"eval_world_embeddings_{ckpt}.npy", wemb)
         z = np.concatenate([emb, wemb])
