@@ -33,7 +33,7 @@ from pharl_lib.pose import simfall_check as SC
 from pharl_lib.pose.validate import pose_errors
 
 
-def render_task(task, cfg, width):
+def rerender(task, cfg, width):
     """(frames, joints, fps, true horizontal field of view, scenario kind, contacts) of one re-rendered task
     (:func:`pharl_lib.pose.simfall_check.render_trajectory`, shared with notebook 02)."""
     r = SC.render_trajectory(task, cfg, width)
@@ -175,7 +175,7 @@ def main():
     tmp = Path(tempfile.mkdtemp(prefix="pose-simfall-"))
     for task in pick:
         t0 = time.perf_counter()
-        frames, gt, fps, hfov_true, kind, res_contacts = render_task(task, cfg, args.width)
+        frames, gt, fps, hfov_true, kind, res_contacts = rerender(task, cfg, args.width)
         t_render = time.perf_counter() - t0
         np.save(tmp / "frames.npy", frames)
         res = run_jobs([{"id": task["traj_id"], "frames": tmp / "frames.npy", "fps": fps,

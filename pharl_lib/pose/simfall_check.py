@@ -108,29 +108,15 @@ def render_trajectory(task: dict, cfg, width: int = DEFAULT_WIDTH) -> dict:
     Returns ``frames`` uint8 (T, H, W, 3), ``joints`` (T, 17, 3) of the re-simulation, ``fps``, ``records``
     (its contacts), ``stature`` (m), ``kind`` and ``camera`` (:func:`camera_truth` at this size).
     """
-    import mujoco
-
-    from ..physics.render import FrameRenderer
     from ..simfall import generate as gen
     from ..simfall.camera_noise import add_camera_noise
 
-    backend = gen._resolve_backend(gen.DEFAULT_BACKEND)
     s = cfg.simfall
-    for attempt in range(s.max_retries + 1):
-        try:
-            scene, scen = gen.sample_task(task, s.seed, width, s.duration_s, attempt, backend)
-            res = backend.simulate(scen, scene, sim_dt=s.sim_dt)
-            break
-        except Exception as exc:  # noqa: BLE001 (an unstable draw: retried as the generator retries it)
-            if attempt == s.max_retries or not gen._is_unstable(exc, backend):
-                raise
-    model = gen._load_model(backend, res.model_xml)
-    data = mujoco.MjData(model)
-    r = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
-    try:
-        frames = r.render_trajectory(data, np.asarray(res.qpos))
-    finally:
-        r.close()
+    scene, scen, res, attempt, report, _ = gen.simulate_task(task, s.seed, width, s.duration_s, s.sim_dt,
+                                                             s.max_retries)
+    if res is None:
+        raise RuntimeError(f"{task['traj_id']}: every simulation attempt failed ({report[-1]['reason']})")
+    frames, _, _ = gen.render_task(res, scene)
     frames = add_camera_noise(frames, seeding.rng(s.seed, task["domain"], task["index"], attempt, "noise"),
                               scene.camera_noise, night=scene.lighting == "night")
     cam = scene.meta["camera"]

@@ -186,15 +186,56 @@ def sample_task(task: dict, seed: int, width: int, duration_s: float, attempt: i
     return scene, scenario
 
 
+def simulate_task(task: dict, seed: int, width: int, duration_s: float, sim_dt: float, max_retries: int,
+                  backend=DEFAULT_BACKEND):
+    """Sample and simulate one task, retrying an unstable simulation with ``attempt + 1``.
+
+    Returns ``(scene, scenario, result, attempt, report, sim_s)``: ``result`` is None when every attempt
+    failed; ``report`` lists the failed attempts; ``sim_s`` is the successful simulation's seconds.
+    """
+    backend = _resolve_backend(backend)
+    report: list[dict] = []
+    for attempt in range(max_retries + 1):
+        try:
+            scene, scenario = sample_task(task, seed, width, duration_s, attempt, backend)
+            t0 = time.perf_counter()
+            result = backend.simulate(scenario, scene, sim_dt=sim_dt)
+        except Exception as exc:  # noqa: BLE001  (recorded, never stops the batch)
+            unstable = _is_unstable(exc, backend)
+            last = attempt == max_retries or not unstable
+            report.append({"traj_id": task["traj_id"], "attempt": attempt, "reason": f"{type(exc).__name__}: {exc}",
+                           "action": ("retry" if not last else "dropped") if unstable else "failed"})
+            if last:
+                return None, None, None, attempt, report, 0.0
+            continue
+        return scene, scenario, result, attempt, report, time.perf_counter() - t0
+
+
+def render_task(result, scene, backend=DEFAULT_BACKEND):
+    """``(frames uint8 (T, H, W, 3), model, data)``: a simulated task rendered from the scene's camera,
+    without camera noise (``data`` holds the camera pose for projections)."""
+    import mujoco  # noqa: PLC0415
+
+    from pharl_lib.physics.render import FrameRenderer
+
+    model = _load_model(_resolve_backend(backend), result.model_xml)
+    data = mujoco.MjData(model)
+    renderer = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
+    try:
+        frames = renderer.render_trajectory(data, np.asarray(result.qpos, dtype=np.float64))
+    finally:
+        renderer.close()
+    return frames, model, data
+
+
 def make_trajectory(task: dict, ctx: dict) -> dict:
     """Simulate, render and write one trajectory (retrying unstable simulations); returns row, timing, report.
 
     ``ctx``: root, seed, width, sim_dt, duration_s, max_retries, backend (module name or object).
     """
-    from pharl_lib.physics.render import FrameRenderer, in_view_fraction
+    from pharl_lib.physics.render import in_view_fraction
     from pharl_lib.simfall.camera_noise import add_camera_noise  # noqa: PLC0415
     from pharl_lib.video import write_video  # noqa: PLC0415
-    import mujoco  # noqa: PLC0415
 
     root = Path(ctx["root"])
     tid, domain, index, fall = task["traj_id"], task["domain"], task["index"], task["fall"]
@@ -202,36 +243,17 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
     if cached is not None:
         return cached
     backend = _resolve_backend(ctx["backend"])
-    seed, max_retries = int(ctx["seed"]), int(ctx["max_retries"])
-    report: list[dict] = []
+    seed = int(ctx["seed"])
     t_start = time.perf_counter()
-    for attempt in range(max_retries + 1):
-        try:
-            scene, scenario = sample_task(task, seed, ctx["width"], ctx["duration_s"], attempt, backend)
-            t0 = time.perf_counter()
-            result = backend.simulate(scenario, scene, sim_dt=ctx["sim_dt"])
-            sim_s = time.perf_counter() - t0
-        except Exception as exc:  # noqa: BLE001  (recorded, never stops the batch)
-            unstable = _is_unstable(exc, backend)
-            last = attempt == max_retries or not unstable
-            report.append({"traj_id": tid, "attempt": attempt, "reason": f"{type(exc).__name__}: {exc}",
-                           "action": ("retry" if not last else "dropped") if unstable else "failed"})
-            if last:
-                return {"status": "failed", "row": None, "timing": None, "report": report}
-            continue
-        break
+    scene, scenario, result, attempt, report, sim_s = simulate_task(
+        task, seed, ctx["width"], ctx["duration_s"], ctx["sim_dt"], int(ctx["max_retries"]), backend)
+    if result is None:
+        return {"status": "failed", "row": None, "timing": None, "report": report}
 
     try:
         # ---- render
         t0 = time.perf_counter()
-        qpos = np.asarray(result.qpos, dtype=np.float64)
-        model = _load_model(backend, result.model_xml)
-        data = mujoco.MjData(model)
-        renderer = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
-        try:
-            frames = renderer.render_trajectory(data, qpos)
-        finally:
-            renderer.close()
+        frames, model, data = render_task(result, scene, backend)
         render_s = time.perf_counter() - t0
         joints = np.asarray(result.joints, dtype=np.float32)
         # share of frames with pelvis, head and both ankles inside the image (data holds the camera pose)
