@@ -276,8 +276,7 @@ def labels_key(contacts_folder: Path) -> str:
 def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True) -> pd.DataFrame:
     """``windows.csv`` with every label mode (docs/design.md §8), and ``gt_<mode>`` for SimFall windows."""
     index = benchmark(cfg, progress) if index is None else index
-    cdir_key = contacts_dir(cfg, index)
-    out_dir = paths.stage_dir("labels", labels_key(cdir_key))
+    out_dir = paths.stage_dir("labels", labels_key(contacts_dir(cfg, index)))
     dst = out_dir / "windows.csv"
     if dst.exists():
         return read_windows(dst)
