@@ -31,12 +31,16 @@ DEFAULT_PROFILE = "cpu"
 DATASETS = ("simfall", "le2i", "urfd", "caucafall", "gmdcsa24")
 # SimFall domains mirror the capture conditions of the four real datasets (docs/datasets.md).
 SIMFALL_DOMAINS = ("caucafall", "gmdcsa24", "le2i", "urfd")
+# The paper's Table 1: [falls, no-falls] per domain, 550 trajectories (split 438 / 56 / 56 by trajectory)
+PAPER_COUNTS = {"caucafall": [50, 50], "gmdcsa24": [79, 81], "le2i": [130, 60], "urfd": [60, 40]}
 
 
 # a run trains on a pipeline label mode, or on SimFall's ground truth (the `pharl-gt` reference)
 TRAIN_LABEL_COLUMNS = LABEL_MODES + tuple(f"gt_{m}" for m in LABEL_MODES)
 CLIP_CROPS = ("full", "person")
 AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.views.VIEW_PRESETS
+LR_SCHEDULES = ("constant", "cosine")                 # learning.train.lr_at
+LOSS_FORMS = ("sum", "out")                           # objectives.multi_positive_nce
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
 NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last",
@@ -143,6 +147,11 @@ class TrainConfig:
     lambda_phys: float = 1.0
     lambda_var: float = 1.0
     warmup_epochs: int = 1       # lambda_phys ramps up linearly over these epochs
+    lr_schedule: str = "constant"  # "constant" (lr throughout) | "cosine" (linear warm-up, then cosine decay to 0)
+    lr_warmup_frac: float = 0.0  # share of all steps the lr ramps up linearly over (either schedule)
+    traj_pos_dt_s: float = 0.0   # trajectory positives: windows within this many s of the anchor (0 = every
+                                 # window of the trajectory, Eq. 1/5 read literally; > 0 a documented deviation)
+    phys_form: str = "sum"       # L_physics form: "sum" (sum inside the log, Eq. 7) | "out" (SupCon's L_out)
     bank_size: int = 1024
     label_mode: str = "union"
     var_on: str = "z"            # where L_var acts: "z" sqrt(D) * z (the lever study), "p" pre-normalisation projections
@@ -348,7 +357,16 @@ def validate(cfg: Config) -> Config:
     _check(t.epochs >= 1, "train.epochs", "must be >= 1")
     _check(t.batch_size >= 4, "train.batch_size", "must be >= 4")
     _check(t.lr > 0, "train.lr", "must be > 0")
-    _check(t.tau > 0 and t.tau_p > 0, "train.tau", "temperatures must be > 0")
+    _check(t.tau > 0, "train.tau", "must be > 0")
+    _check(t.tau_p > 0, "train.tau_p", "must be > 0")
+    _check(t.lambda_phys >= 0, "train.lambda_phys", "must be >= 0")
+    _check(t.lambda_var >= 0, "train.lambda_var", "must be >= 0")
+    _check(t.warmup_epochs >= 0, "train.warmup_epochs", "must be >= 0")
+    _check(t.lr_schedule in LR_SCHEDULES, "train.lr_schedule", f"{t.lr_schedule!r} is not one of {LR_SCHEDULES}")
+    _check(0 <= t.lr_warmup_frac < 1, "train.lr_warmup_frac", f"must be in [0, 1), got {t.lr_warmup_frac}")
+    _check(t.traj_pos_dt_s >= 0, "train.traj_pos_dt_s", f"must be >= 0 s (0 = every window of the trajectory), "
+           f"got {t.traj_pos_dt_s}")
+    _check(t.phys_form in LOSS_FORMS, "train.phys_form", f"{t.phys_form!r} is not one of {LOSS_FORMS}")
     _check(t.label_mode in TRAIN_LABEL_COLUMNS, "train.label_mode",
            f"{t.label_mode!r} is not one of {TRAIN_LABEL_COLUMNS}")
     _check(t.var_on in ("p", "z"), "train.var_on", f"{t.var_on!r} is not 'p' or 'z'")

@@ -7,7 +7,10 @@ Notation (M anchors in the batch, K bank slots, N = M + K candidate columns, D e
 - A_i (``cand``): batch entries other than i itself, plus valid bank slots that are not a stale copy of
   anchor i's own window (same window id). Invalid (empty) slots are in no set at all.
 - P_i^traj (``pos_traj``): candidates of the same trajectory (the other view of the same window, and
-  other windows of the trajectory, in the batch or in the bank).
+  other windows of the trajectory, in the batch or in the bank). With a positive window ``dt_pos`` (a
+  documented deviation, ``train.traj_pos_dt_s``) only those whose start lies within ``dt_pos`` seconds of
+  the anchor's are positives; the trajectory's farther windows stay in A_i as negatives, so a fall's
+  standing and lying windows are no longer pulled together.
 - M_i (``contact_mask``, Eq. 4): candidates k in A_i with C_i = 1, C_k = 1, traj(k) != traj(i), where
   C = 1[label in {Trunk, Head}]. Eq. (5) takes the motion denominator over A_i \\ M_i.
 - P_i^phys (``pos_phys``, Eq. 6): candidates of another trajectory with the same exact class as a
@@ -72,11 +75,14 @@ def is_contact(label: torch.Tensor) -> torch.Tensor:
 
 
 def build_relations(traj: torch.Tensor, label: torch.Tensor, window: torch.Tensor,
-                    bank: Candidates | None = None, binary: bool = False) -> Relations:
+                    bank: Candidates | None = None, binary: bool = False,
+                    times: torch.Tensor | None = None, dt_pos: float = 0.0) -> Relations:
     """Relation masks for anchors (M,) against candidates batch (M) + bank (K).
 
     ``traj``, ``label``, ``window``: (M,) long codes of the anchors. Built from metadata only, so call
     it before the batch is enqueued into the bank (the batch is never compared with its own copy).
+    ``times`` (R,) float: each window code's start time in s (``window`` indexes it); with ``dt_pos > 0``
+    a trajectory positive must start within ``dt_pos`` s of its anchor.
     """
     m = traj.shape[0]
     if bank is None:
@@ -91,6 +97,13 @@ def build_relations(traj: torch.Tensor, label: torch.Tensor, window: torch.Tenso
     cand = not_self & c_valid.view(1, -1) & ~stale                         # A_i
     same_traj = traj.view(m, 1) == c_traj.view(1, -1)                      # (M, N)
     pos_traj = cand & same_traj
+    if dt_pos > 0:
+        if times is None:
+            raise ValueError("dt_pos > 0 needs the windows' start times (times)")
+        times = times.to(window.device)
+        c_window = torch.cat([window, bank.window]).clamp(min=0)           # (N,) empty slots are not in cand
+        near = (times[window].view(m, 1) - times[c_window].view(1, -1)).abs() <= dt_pos + 1e-6   # (M, N)
+        pos_traj = pos_traj & near
     cross = cand & ~same_traj                                              # Q_i
     a_contact = is_contact(label)                                          # (M,)
     k_contact = is_contact(c_label)                                        # (N,)
@@ -211,22 +224,25 @@ def lambda_phys_at(step: int, steps_per_epoch: int, lambda_phys: float, warmup_e
 
 def pharl_objective(z: torch.Tensor, p: torch.Tensor, traj, label, window, bank: Candidates | None, *,
                     tau: float, tau_p: float, mask: bool, physics: bool, binary: bool, var: bool,
-                    lambda_phys: float, lambda_var: float, form: str = "sum", var_on: str = "p"):
+                    lambda_phys: float, lambda_var: float, form: str = "sum", var_on: str = "p",
+                    phys_form: str | None = None, times: torch.Tensor | None = None, dt_pos: float = 0.0):
     """Eq. (3): L = L_motion + lambda_phys L_physics + lambda_var L_var.
 
     ``z`` (M, D) normalised, ``p`` (M, D) pre-normalisation projections. L_var is the VICReg variance
     hinge on ``p`` (``var_on="p"``, default) or on ``sqrt(D) * z`` (``var_on="z"``: on the sphere the
     per-dimension std of an isotropic embedding is ~1/sqrt(D), so the rescaled hinge is ~0 there and
-    grows with collapse, and it cannot be satisfied by inflating the norm of ``p``). Returns
+    grows with collapse, and it cannot be satisfied by inflating the norm of ``p``). ``form`` is the
+    InfoNCE form of both terms, ``phys_form`` (if given) that of L_physics alone; ``times`` / ``dt_pos``
+    limit the trajectory positives in time (:func:`build_relations`). Returns
     ``(total, terms, stats)``: ``terms`` maps "motion"/"physics"/"var" to scalar tensors (zeros for
     disabled terms); ``stats`` counts used/skipped anchors per term.
     """
-    rel = build_relations(traj, label, window, bank, binary=binary)
+    rel = build_relations(traj, label, window, bank, binary=binary, times=times, dt_pos=dt_pos)
     sim = similarity(z, bank)                                              # (M, N)
     mot = motion_loss(z, traj, label, window, bank, tau=tau, mask=mask, form=form, rel=rel, sim=sim)
     zero = z.sum() * 0.0
-    phy = physics_loss(z, traj, label, window, bank, tau_p=tau_p, binary=binary, form=form, rel=rel,
-                       sim=sim) if physics else TermOut(zero, 0, 0)
+    phy = physics_loss(z, traj, label, window, bank, tau_p=tau_p, binary=binary, form=phys_form or form,
+                       rel=rel, sim=sim) if physics else TermOut(zero, 0, 0)
     if not var:
         l_var = zero
     elif var_on == "p":

@@ -78,11 +78,30 @@ class NonFiniteLoss(PharlError, FloatingPointError):
 
 
 # ---------------------------------------------------------------------------------------- objective
-def _pharl(*, z, p, traj, label, window, bank, tcfg, lambda_phys, spec, **_):
+def _pharl(*, z, p, traj, label, window, bank, tcfg, lambda_phys, spec, times=None, **_):
     """The PHARL objective of a spec without its own: the spec's switches, the config's tau and weights."""
     return pharl_objective(z, p, traj, label, window, bank, tau=tcfg.tau, tau_p=tcfg.tau_p, mask=spec.mask,
                            physics=spec.physics, binary=spec.binary, var=spec.var, lambda_phys=lambda_phys,
-                           lambda_var=tcfg.lambda_var, form=spec.form, var_on=spec.var_on or tcfg.var_on)
+                           lambda_var=tcfg.lambda_var, form=spec.form, var_on=spec.var_on or tcfg.var_on,
+                           phys_form=physics_form(spec, tcfg), times=times, dt_pos=tcfg.traj_pos_dt_s)
+
+
+def physics_form(spec: MethodSpec, tcfg) -> str:
+    """The InfoNCE form of L_physics: a spec in SupCon's L_out form keeps it, else ``train.phys_form``."""
+    return "out" if spec.form == "out" else tcfg.phys_form
+
+
+def lr_at(step: int, total_steps: int, tcfg) -> float:
+    """The learning rate of optimiser step ``step`` (0-based) of ``total_steps``: a linear warm-up over
+    ``lr_warmup_frac`` of the steps to ``lr``, then ``lr`` (``lr_schedule="constant"``) or a cosine decay
+    towards 0 at the last step (``"cosine"``)."""
+    warm = int(round(tcfg.lr_warmup_frac * total_steps))
+    if step < warm:
+        return tcfg.lr * (step + 1) / warm
+    if tcfg.lr_schedule == "constant":
+        return float(tcfg.lr)
+    progress = (step - warm) / max(1, total_steps - warm)
+    return float(tcfg.lr) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
 # --------------------------------------------------------------------------------------------- data
@@ -94,6 +113,7 @@ class _Data:
     train_rows: np.ndarray
     val_rows: np.ndarray
     phase: np.ndarray | None = None   # (N,) temporal-phase bucket (phase_view methods only)
+    times: torch.Tensor | None = None  # (N,) float window start in s (the objective's time-limited positives)
 
 
 def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Data:
@@ -117,16 +137,27 @@ def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Da
     if len(train_rows) == 0:
         raise ValueError("windows has no 'train' split rows")
     phase = phase_buckets(w) if spec.phase_view else None
-    return _Data(traj.astype(np.int64), label, wid, train_rows, val_rows, phase)
+    if cfg.train.traj_pos_dt_s > 0 and "start_s" not in w.columns:
+        raise ValueError(f"train.traj_pos_dt_s = {cfg.train.traj_pos_dt_s} needs the windows' 'start_s' column")
+    times = torch.tensor(w["start_s"].to_numpy(np.float64)) if "start_s" in w.columns else None   # (N,) copy
+    return _Data(traj.astype(np.int64), label, wid, train_rows, val_rows, phase, times)
 
 
 def method_view(cfg: Config, spec: MethodSpec) -> Config:
     """``cfg`` with the train settings ``spec`` never reads set to their defaults, so they key no run of it
     (a method without the variance term does not retrain when ``train.var_on`` changes)."""
-    if spec.var or cfg.train.var_on == "p":
+    unread = {}
+    if not spec.var:
+        unread["var_on"] = "p"
+    if not has_physics_term(spec):
+        unread["phys_form"] = "sum"
+    if spec.objective is not None:            # its own objective: no Eq. 1/5 trajectory positives
+        unread["traj_pos_dt_s"] = 0.0
+    if all(getattr(cfg.train, k) == v for k, v in unread.items()):
         return cfg
     out = copy.deepcopy(cfg)
-    out.train.var_on = "p"
+    for k, v in unread.items():
+        setattr(out.train, k, v)
     return out
 
 
@@ -202,7 +233,8 @@ def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, da
         traj, label, window = place.to_device(traj, label, window)
     objective = spec.objective or _pharl
     total, terms, stats = objective(z=z, p=p, h=h, traj=traj, label=label, window=window, bank=bank, tcfg=tcfg,
-                                    lambda_phys=lambda_phys, spec=spec, extra=extra, epoch=epoch)
+                                    lambda_phys=lambda_phys, spec=spec, extra=extra, epoch=epoch,
+                                    times=data.times)
     return total, terms, stats, z, (traj, label, window)
 
 
@@ -229,12 +261,12 @@ def has_physics_term(spec: MethodSpec) -> bool:
     return spec.physics and spec.objective is None
 
 
-def chance_of(spec: MethodSpec, meta, bank: Candidates | None) -> float | None:
+def chance_of(spec: MethodSpec, meta, bank: Candidates | None, tcfg) -> float | None:
     """The chance value of L_physics (``objectives.physics_chance``) on a batch's ``meta`` = (traj,
     label, window) against ``bank``, for a spec with the physics term (None otherwise)."""
     if not has_physics_term(spec):
         return None
-    return float(physics_chance(*meta, bank=bank, binary=spec.binary, form=spec.form).loss)
+    return float(physics_chance(*meta, bank=bank, binary=spec.binary, form=physics_form(spec, tcfg)).loss)
 
 
 def train_step(model: PHARLEncoder, opt: torch.optim.Optimizer, bank: MemoryBank, views: torch.Tensor,
@@ -250,7 +282,7 @@ def train_step(model: PHARLEncoder, opt: torch.optim.Optimizer, bank: MemoryBank
     total, terms, stats, z, meta = loss_on_views(model, views, rows, data, cands, spec, tcfg, lambda_phys, extra,
                                                  epoch, third, place)
     _check_finite(total, terms, step, epoch, rows, data)
-    chance = chance_of(spec, meta, cands)
+    chance = chance_of(spec, meta, cands, tcfg)
     opt.zero_grad(set_to_none=True)
     total.backward()
     if place is not None:
@@ -284,10 +316,10 @@ def physics_chance_replay(cfg: Config, windows: pd.DataFrame, method: str | Meth
         batches, total = sampler.batches(epoch), 0.0
         for rows in batches:
             meta = [torch.cat([t, t]) for t in _meta(rows, data)]           # (2B,) each: view 1, view 2
-            total += chance_of(spec, meta, bank.candidates())
+            total += chance_of(spec, meta, bank.candidates(), tcfg)
             bank.enqueue(torch.zeros(len(meta[0]), 1), *meta)
         cands = bank.candidates()
-        val = [chance_of(spec, [torch.cat([t, t]) for t in _meta(rows, data)], cands) for rows in val_batches]
+        val = [chance_of(spec, [torch.cat([t, t]) for t in _meta(rows, data)], cands, tcfg) for rows in val_batches]
         out.append({"epoch": epoch, "physics_chance": total / max(1, len(batches)),
                     "val_physics_chance": float(np.mean(val)) if val else None})
     return out
@@ -327,7 +359,7 @@ def _validate(model, clips, batches, data, bank: MemoryBank, spec, cfg, seed, vi
                                                         cfg.train.lambda_phys, view_cfg, extra, epoch, third, place)
             _check_finite(total, terms, -1, epoch, rows, data, where="validation")
             z_std.update(z)
-            chance = chance_of(spec, meta, cands)
+            chance = chance_of(spec, meta, cands, cfg.train)
             if chance is not None:
                 sums["val_physics_chance"] += chance
             sums["val_loss"] += float(total)
@@ -453,6 +485,8 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
                                           place.make_views):
                 step = st["step"]
                 lam = lambda_phys_at(step, steps_per_epoch, tcfg.lambda_phys, tcfg.warmup_epochs)
+                for group in opt.param_groups:
+                    group["lr"] = lr_at(step, tcfg.epochs * steps_per_epoch, tcfg)
                 total, terms, stats, z, chance = train_step(model, opt, bank, views, rows, data, spec, tcfg, lam,
                                                             step=step, epoch=epoch, extra=extra, third=third,
                                                             place=place)

@@ -1,0 +1,152 @@
+"""The learning study: what makes the encoders beat their own initial weights (docs/design.md §9).
+
+Every row trains one method (seed 0) on the paper-size training world (:data:`PAPER_COUNTS`, 550
+trajectories split 438 / 56 / 56) with one lever moved from a common starting point (:data:`STUDY_BASE`),
+and scores it on the *selection world*: a 300-trajectory SimFall draw with its own generator seed
+(:data:`~.levers.SELECTION_WORLD_SEED`), used to choose settings and never for a reported number (those
+come from the evaluation world, ``eval_world.seed``). Both checkpoints are scored, so every row also
+shows what the checkpoint rule costs: ``best`` (minimum validation loss, the paper's) against ``final``
+(the last epoch's weights).
+
+Measured per row: Spearman rho against the pipeline's ``union`` labels (with its bootstrap interval) and
+against the generator's ``gt_union``, POA, the best epoch, the last epoch's L_physics beside its chance
+value, and the training seconds. A row whose run fails is kept in the table as ``failed`` with its
+reason; the other rows go on.
+
+``python -m pharl_lib.studies.learning`` runs the missing rows (cached like every run) and writes
+``figures/03_learning_study.{csv,md,tex}``; notebook 03 shows the table.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+import traceback
+
+import numpy as np
+import pandas as pd
+
+from .. import pipeline
+from ..config import PAPER_COUNTS, load_config
+from .levers import SELECTION_WORLD_SEED, _deep_merge
+
+# The study's starting point, pinned so its runs keep their keys when the `cpu` profile moves on: the
+# paper's counts, two epochs (about the old profile's steps, 308), the lr and warm-ups the old profile had.
+STUDY_BASE = {
+    "simfall": {"counts": copy.deepcopy(PAPER_COUNTS)},
+    "train": {"epochs": 2, "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0, "warmup_epochs": 1,
+              "lambda_phys": 1.0, "tau_p": 0.2, "phys_form": "sum", "traj_pos_dt_s": 0.0,
+              "channels_last": True},      # NHWC: 1.38x the windows/s (benchmarks/README.md), keys nothing
+    "evaluation": {"checkpoints": ["best", "final"]},
+}
+COSINE = {"train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1}}
+BASELINE_ROWS = ("random", "supervised", "pharl", "vanilla", "vanilla-var")
+
+# (variant, lever, overrides on the starting point, methods). Stage 1 moves the optimiser; stage 2 moves
+# one physics or positives lever on top of the cosine schedule.
+ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
+    ("start: lr 1e-4 constant, 2 epochs", "start", {}, BASELINE_ROWS),
+    ("lr 1e-3, 10% warm-up, cosine", "lr schedule", COSINE, ("supervised", "pharl", "vanilla", "vanilla-var")),
+    ("lr 3e-4, 10% warm-up, cosine", "lr schedule", _deep_merge(COSINE, {"train": {"lr": 3e-4}}),
+     ("supervised", "pharl")),
+    ("cosine 1e-3, trajectory positives within 1 s", "trajectory positives",
+     _deep_merge(COSINE, {"train": {"traj_pos_dt_s": 1.0}}), ("pharl", "vanilla", "vanilla-var")),
+    ("cosine 1e-3, no lambda_phys warm-up", "lambda_phys warm-up",
+     _deep_merge(COSINE, {"train": {"warmup_epochs": 0}}), ("pharl",)),
+    ("cosine 1e-3, lambda_phys 2", "lambda_phys", _deep_merge(COSINE, {"train": {"lambda_phys": 2.0}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1", "tau_p", _deep_merge(COSINE, {"train": {"tau_p": 0.1}}), ("pharl",)),
+    ("cosine 1e-3, L_physics as SupCon L_out", "physics form",
+     _deep_merge(COSINE, {"train": {"phys_form": "out"}}), ("pharl",)),
+    ("cosine 1e-3, 4 epochs", "steps", _deep_merge(COSINE, {"train": {"epochs": 4}}), ("supervised", "pharl")),
+]
+
+COLUMNS = ["stage", "lever", "variant", "method", "status", "rho", "rho_lo", "rho_hi", "rho_gt", "poa",
+           "rho_final", "rho_gt_final", "best_epoch", "epochs", "phys_last", "phys_chance", "train_s", "reason"]
+
+
+def row_config(overrides: dict, threads: int | None = None):
+    """The `cpu` profile with :data:`STUDY_BASE`, the selection world and ``overrides`` (validated: a lever
+    out of its range raises :class:`~pharl_lib.config.ConfigError` naming the field). ``threads`` sets torch's
+    thread count (no key reads it)."""
+    start = _deep_merge(STUDY_BASE, {"eval_world": {"seed": SELECTION_WORLD_SEED,
+                                                    "counts": copy.deepcopy(load_config("cpu").eval_world.counts)}})
+    if threads:
+        start = _deep_merge(start, {"train": {"num_threads": int(threads)}})
+    return load_config("cpu", _deep_merge(start, overrides))
+
+
+def _metric(m: dict, ckpt: str, target: str, key: str = "spearman_rho") -> float:
+    return m.get(ckpt, {}).get(target, {}).get("world", {}).get("metrics", {}).get(key, float("nan"))
+
+
+def summarise(m: dict) -> dict:
+    """The study's columns from a run's ``metrics.json``."""
+    u = m["best"]["union"]["world"]
+    hist = m["train"].get("history", [])
+    last = hist[-1] if hist else {}
+    return {"rho": u["metrics"]["spearman_rho"], "rho_lo": u["ci"]["spearman_rho"]["lo"],
+            "rho_hi": u["ci"]["spearman_rho"]["hi"], "rho_gt": _metric(m, "best", "gt_union"),
+            "poa": u["metrics"]["poa_macro"], "rho_final": _metric(m, "final", "union"),
+            "rho_gt_final": _metric(m, "final", "gt_union"), "best_epoch": m["train"].get("best_epoch", -1),
+            "epochs": m["train"].get("epochs", 0), "phys_last": last.get("physics", np.nan) if "physics_chance"
+            in last else np.nan, "phys_chance": last.get("physics_chance", np.nan),
+            "train_s": pipeline.train_seconds(m)}
+
+
+def jobs(only: str | None = None) -> list[tuple[int, str, str, dict, str]]:
+    """``(stage, lever, variant, overrides, method)`` of every row, the optimiser stage first."""
+    out = [(1 if lever in ("start", "lr schedule") else 2, lever, v, ov, m)
+           for v, lever, ov, ms in ROWS for m in ms if not only or only in v]
+    return sorted(out, key=lambda j: j[0])
+
+
+def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: int | None = None,
+              collect: bool = False, rows=None, progress: bool = False) -> pd.DataFrame:
+    """Train and score every row (cached); one row per (variant, method), failed runs kept as ``failed``.
+
+    ``part = (k, n)`` runs every n-th job from the k-th (n single-thread processes share the machine);
+    ``collect`` trains nothing and marks unfinished rows ``not run``; ``rows`` replaces :func:`jobs`
+    (``(stage, lever, variant, overrides, method)`` tuples)."""
+    out = []
+    for j, (stage, lever, variant, overrides, method) in enumerate(jobs(only) if rows is None else rows):
+        if j % part[1] != part[0]:
+            continue
+        row = {"stage": stage, "lever": lever, "variant": variant, "method": method}
+        t0 = time.time()
+        try:
+            cfg = row_config(overrides, threads)
+            if collect and not pipeline.is_evaluated(cfg, method, 0):
+                out.append({**row, "status": "not run"})
+                continue
+            out.append({**row, "status": "done", **summarise(pipeline.train(cfg, method, 0, progress=progress))})
+        except Exception as err:                  # a failed row is reported, the study goes on
+            reason = f"{type(err).__name__}: {err}".splitlines()[0][:300]
+            out.append({**row, "status": "failed", "reason": reason})
+            traceback.print_exc()
+        r = out[-1]
+        print(f"{variant:46s} {method:11s} {r['status']:7s} rho {r.get('rho', np.nan):+.3f} "
+              f"gt {r.get('rho_gt', np.nan):+.3f} final {r.get('rho_final', np.nan):+.3f} "
+              f"({time.time() - t0:.0f} s)", flush=True)
+    return pd.DataFrame(out, columns=COLUMNS)
+
+
+def main(argv=None) -> int:
+    from ..evaluation.tables import write_table
+
+    ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.learning", description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=None, help="run only variants whose name contains this text")
+    ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
+    ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished rows")
+    args = ap.parse_args(argv)
+    k, n = (int(x) for x in args.part.split("/"))
+    df = run_study(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
+    if args.only is None and n == 1:
+        write_table(df.drop(columns=["stage"]), "03_learning_study",
+                    best={"rho": "max", "rho_gt": "max", "poa": "max", "rho_final": "max"}, digits=3, groups=None)
+    print(df.drop(columns=["reason"]).round(3).to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

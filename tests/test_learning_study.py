@@ -1,0 +1,33 @@
+"""The learning study keeps going past a bad row: a lever out of range or a failed run is a ``failed`` row
+with its reason, and the other rows are kept."""
+from pharl_lib import pipeline
+from pharl_lib.config import PAPER_COUNTS
+from pharl_lib.studies import learning
+
+
+def test_rows_are_the_paper_size_world_scored_on_the_selection_world():
+    cfg = learning.row_config({})
+    assert cfg.simfall.counts == PAPER_COUNTS and sum(map(sum, PAPER_COUNTS.values())) == 550
+    assert cfg.eval_world.seed == learning.SELECTION_WORLD_SEED != cfg.simfall.seed
+    assert cfg.evaluation.checkpoints == ["best", "final"]
+    assert [j[0] for j in learning.jobs()] == sorted(j[0] for j in learning.jobs())
+    for _, _, _, overrides, _ in learning.jobs():      # every lever value in the table is in range
+        learning.row_config(overrides)
+
+
+def test_a_failed_row_is_marked_with_its_reason_and_the_others_are_kept(monkeypatch):
+    def boom(cfg, method, seed, progress=False):
+        raise RuntimeError(f"disk full while training {method}")
+
+    monkeypatch.setattr(pipeline, "train", boom)
+    monkeypatch.setattr(pipeline, "is_evaluated", lambda cfg, method, seed: False)
+    rows = [(2, "lr", "negative lr", {"train": {"lr": -1.0}}, "pharl"),
+            (2, "dt", "negative dt", {"train": {"traj_pos_dt_s": -1.0}}, "vanilla"),
+            (2, "form", "unknown form", {"train": {"phys_form": "max"}}, "pharl"),
+            (1, "start", "start", {}, "supervised")]
+    df = learning.run_study(rows=rows)
+    assert list(df.status) == ["failed"] * 4 and list(df.method) == ["pharl", "vanilla", "pharl", "supervised"]
+    assert "train.lr" in df.reason[0] and "train.traj_pos_dt_s" in df.reason[1] and "train.phys_form" in df.reason[2]
+    assert "disk full while training supervised" in df.reason[3]
+    collected = learning.run_study(rows=rows[3:] * 2, collect=True)
+    assert list(collected.status) == ["not run", "not run"]
