@@ -18,6 +18,13 @@ With ``clips.crop = "person"`` each window is cut around the person instead of s
 (:func:`fill_video_crops`, :mod:`pharl_lib.data.person_box`): the video is decoded whole, the person is
 tracked by background subtraction, and each window's crop box goes to ``clips_windows.csv``
 (``crop_x0 .. crop_y1``, source pixels) and each video's per-frame boxes to ``boxes/<traj_id>.npz``.
+A video where the track never finds the person (an empty room, a uniform frame) is no error: its boxes
+are the whole frame and so are its windows' crops. ``clips_windows.csv`` then also holds
+``person_found`` (the share of a window's clip frames where the track found the person) and
+``clip_flag`` (``"no_person"`` where it found the person in none of them; the crop is then the whole
+frame, or, when the person is found elsewhere in the video, the nearest detection's box);
+``clips.json`` counts ``windows_without_person`` and ``videos_without_person`` (videos with no
+detection at all, each also a ``whole_frame`` row of ``clips_report.csv``).
 """
 from __future__ import annotations
 
@@ -99,7 +106,8 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     window's frames to one crop box and resize to ``size`` = (width, height), into ``out[rows[w], j]``.
 
     Returns ``(crop_boxes (W, 4) in source pixels, track)`` where ``track`` is
-    :func:`~pharl_lib.data.person_box.track_person`'s output plus the decoded ``timestamps``.
+    :func:`~pharl_lib.data.person_box.track_person`'s output plus the decoded ``timestamps``. When the
+    track finds the person in no frame, every crop is the whole frame (a plain resize, no margin).
     """
     from .person_box import crop_resize, track_person, window_crop_box
     from .windows import nearest_frames
@@ -116,13 +124,27 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     rel = ts - ts[0]
     H0, W0 = frames.shape[1:3]
     crops = np.zeros((len(rows), 4))
+    nobody = not track["found"].any()          # boxes are the whole frame: so is every crop
     for w, (r, s0) in enumerate(zip(rows, starts)):
         idx = nearest_frames(rel, s0 + np.arange(F) / fps)               # (F,) decoded frame per sample
-        crops[w] = window_crop_box(track["boxes"][idx], (W0, H0), size[0] / size[1], margin, min_frac)
+        crops[w] = ([0.0, 0.0, float(W0), float(H0)] if nobody else
+                    window_crop_box(track["boxes"][idx], (W0, H0), size[0] / size[1], margin, min_frac))
         for j, k in enumerate(idx):
             out[r, j] = crop_resize(frames[k], crops[w], size)
     track["timestamps"] = ts
     return crops, track
+
+
+def window_person_share(track: dict, starts: np.ndarray, F: int, fps: float) -> np.ndarray:
+    """Per window (start ``starts[w]`` s after the first frame): the share of its ``F`` clip frames
+    (sampled at ``fps``) where ``track`` (:func:`fill_video_crops`'s, with ``timestamps``) found the person."""
+    from .windows import nearest_frames
+
+    ts = np.asarray(track["timestamps"], float)
+    found = np.asarray(track["found"], bool)
+    rel = ts - ts[0]
+    return np.array([found[nearest_frames(rel, s0 + np.arange(F) / fps)].mean() for s0 in np.asarray(starts, float)],
+                    dtype=float).reshape(-1)
 
 
 def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, video_path_fn) -> Path:
@@ -176,6 +198,7 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
     boxes_dir = out_dir / "boxes"
     crop_path = out_dir / ".clips.partial_crops.npy"
     crops = np.load(crop_path) if resume and crop_path.exists() else np.full((N, 4), np.nan)
+    person = np.full(N, np.nan)        # share of each window's clip frames with the person found (crop != "full")
     last_ckpt = time.monotonic()
     for tid in tqdm(pending, desc="clips", unit="video", disable=None):
         rows = np.asarray(groups[tid], dtype=np.int64)
@@ -197,6 +220,7 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
                                                       *crop_args[1:])
                 boxes_dir.mkdir(exist_ok=True)
                 np.savez(boxes_dir / f"{tid}.npz", **track)
+                person[rows] = window_person_share(track, starts, F, fps)
             status[rows] = 1
         except Exception as exc:  # noqa: BLE001 (any decoder failure: record, go on)
             reason = str(exc).split(": ", 1)[-1] if isinstance(exc, VideoError) else f"{type(exc).__name__}: {exc}"
@@ -218,19 +242,48 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
     ok = status == 1
     wout = windows.copy()
     wout["clip_ok"] = ok
+    info = {}
     if crop != "full":
         for j, c in enumerate(("crop_x0", "crop_y0", "crop_x1", "crop_y1")):
             wout[c] = crops[:, j]
+        _fill_person_share(person, ok, windows, boxes_dir, F, fps)   # videos done before a resume
+        no_person = ok & (person == 0)
+        wout["person_found"] = person.round(4)
+        wout["clip_flag"] = np.where(no_person, "no_person", "")
+        nobody = [tid for tid, rows in groups.items() if ok[rows].all() and (person[rows] == 0).all()
+                  and not _found_any(boxes_dir / f"{tid}.npz")]
+        for tid in nobody:     # the person is in no frame of the video: every crop is the whole frame
+            row = by_traj[tid]
+            report.append({"dataset": row["dataset"], "file": str(row["video"]), "traj_id": tid,
+                           "reason": "no person found in any frame: its windows' crops are the whole frame "
+                                     "(clip_flag no_person)", "action": "whole_frame"})
+        info = {"windows_without_person": int(no_person.sum()), "videos_without_person": len(nobody)}
     write_csv(out_dir / "clips_windows.csv", wout)
     write_csv(out_dir / "clips_report.csv",
               pd.DataFrame(report, columns=["dataset", "file", "traj_id", "reason", "action"]))
     os.replace(partial, final)
     write_json(info_path, {"key": key, "shape": list(shape), "F": F, "fps": fps, "n_ok": int(ok.sum()),
-                           "n_failed": int((~ok).sum()), "bytes": int(final.stat().st_size)})
+                           "n_failed": int((~ok).sum()), "bytes": int(final.stat().st_size), **info})
     for p in (status_path, pkey_path, report_path, crop_path):
         if p.exists():
             p.unlink()
     return final
+
+
+def _found_any(path: Path) -> bool:
+    with np.load(path) as z:
+        return bool(z["found"].any())
+
+
+def _fill_person_share(person: np.ndarray, ok: np.ndarray, windows: pd.DataFrame, boxes_dir: Path, F: int,
+                       fps: float) -> None:
+    """``person`` of the ok windows still NaN (their video was cut before a resume), from ``boxes/``."""
+    todo = ok & np.isnan(person)
+    for tid, rows in windows[todo].groupby("traj_id", sort=False).indices.items():
+        rows = np.flatnonzero(todo)[rows]
+        with np.load(boxes_dir / f"{tid}.npz") as z:
+            track = {"timestamps": z["timestamps"], "found": z["found"]}
+        person[rows] = window_person_share(track, windows.loc[rows, "start_s"].to_numpy(float), F, fps)
 
 
 def load_clips(path) -> np.memmap:

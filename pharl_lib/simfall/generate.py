@@ -9,6 +9,8 @@ Output under ``paths.stage_dir("simfall", cfg.section_hash("simfall"))``::
     index.csv                 docs/design.md §5 columns + head_contact (one row per written trajectory,
                               sorted by traj_id)
     report.csv                traj_id, attempt, reason, action: every unstable / failed attempt
+    failures.csv              the same columns, one row per trajectory that could not be generated (its
+                              last attempt); only when some failed
     timing.csv                per trajectory seconds spent in simulation, rendering (+ noise) and encoding
 
 Trajectory ids are ``simfall-<domain>-NNNN`` (falls first, then daily activities); synthetic subjects
@@ -18,8 +20,12 @@ domain, scenario kind / activity / direction / initiation / response, lighting, 
 
 Each trajectory is seeded by ``seeding.rng(cfg.simfall.seed, domain, index, attempt)``; an unstable
 simulation (``SimulationUnstable``) is retried with ``attempt + 1`` up to ``cfg.simfall.max_retries``
-times; when no trajectory at all could be generated the generator stops with
-:class:`~pharl_lib.guards.EmptyStageInput` naming ``report.csv`` (some failures only warn).
+times. Any other error inside one trajectory's work (sampling, simulation, rendering, writing, or the
+task itself) fails that trajectory only: it is listed in ``failures.csv``, its partial files are
+removed, the index holds the others, and one warning names them. When no trajectory at all could be
+generated the generator stops with :class:`~pharl_lib.guards.EmptyStageInput` naming the world (its
+folder and ``simfall.seed``), the first failure (traj id and reason) and ``report.csv``, and writes no
+``index.csv`` (so the next call tries again).
 The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
 Every file is written atomically and the contacts JSON last, so a trajectory whose three files exist is
 complete and a re-run skips it (resume). Work is spread over ``cfg.simfall.workers`` spawned processes,
@@ -44,7 +50,7 @@ from tqdm.auto import tqdm
 import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
 from pharl_lib import paths, seeding
 from pharl_lib.executors import run_jobs
-from pharl_lib.guards import check_main_guard, require
+from pharl_lib.guards import EmptyStageInput, check_main_guard, require, shown
 from pharl_lib.simfall.scene import aim_camera, focus_point, sample_scene
 
 DATASET = "simfall"
@@ -336,7 +342,11 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
     try:
         if not isinstance(backend, str) or (workers == 1 and executor == "local"):
             for t in todo:
-                results.append(make_trajectory(t, ctx))
+                try:
+                    res = make_trajectory(t, ctx)
+                except Exception as exc:  # noqa: BLE001  (one trajectory's error never stops the world)
+                    res = _failed(t["traj_id"], f"{type(exc).__name__}: {exc}")
+                results.append(res)
                 bar.update(1)
         else:
             if executor == "local":   # spawned local processes re-import the calling script
@@ -346,14 +356,13 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
             # recorded as failed.
             for i, res, exc in run_jobs(partial(make_trajectory, ctx=ctx), todo, executor, workers):
                 if exc is not None:
-                    res = {"status": "failed", "row": None, "timing": None,
-                           "report": [{"traj_id": todo[i]["traj_id"], "attempt": -1,
-                                       "reason": f"worker: {type(exc).__name__}: {exc}", "action": "failed"}]}
+                    res = _failed(todo[i]["traj_id"], f"worker: {type(exc).__name__}: {exc}")
                 results.append(res)
                 bar.update(1)
     finally:
         bar.close()
 
+    results = _settle_failures(root, tasks, results)
     rows = [r["row"] for r in results if r["row"] is not None]
     index = pd.DataFrame(rows, columns=INDEX_COLUMNS).sort_values("traj_id").reset_index(drop=True)
     index = _typed_index(index)
@@ -361,16 +370,58 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
     report = report.sort_values(["traj_id", "attempt"]).reset_index(drop=True)
     timing = pd.DataFrame([r["timing"] for r in results if r["timing"] is not None], columns=TIMING_COLUMNS)
     timing = timing.sort_values("traj_id").reset_index(drop=True)
+    failures = _failure_rows(results)
     paths.write_csv(root / "report.csv", report)
     paths.write_csv(root / "timing.csv", timing)
+    if len(failures):
+        paths.write_csv(root / "failures.csv", failures)
+    elif (root / "failures.csv").exists():     # a resumed world whose failures are now generated
+        (root / "failures.csv").unlink()
+    require("simfall", len(tasks), "simfall.counts asks for no trajectories")
+    if not len(index):
+        (root / "index.csv").unlink(missing_ok=True)    # no index: the next call generates again
+        first = failures.iloc[0]
+        reason = " ".join(str(first["reason"]).split())
+        raise EmptyStageInput(
+            f"simfall: none of the {len(tasks)} trajectories could be generated; see the world {shown(root)} "
+            f"(simfall.seed = {int(s.seed)}): the first failure is {first['traj_id']} ({reason}); every attempt "
+            f"is listed in {shown(root / 'report.csv')}")
     paths.write_csv(root / "index.csv", index)
-    failed = [r["report"][-1]["traj_id"] for r in results if r["status"] == "failed"]
-    require("simfall", len(index), f"none of the {len(tasks)} trajectories could be generated" if tasks
-            else "simfall.counts asks for no trajectories", root / "report.csv" if tasks else None)
-    if failed:
+    if len(failures):
+        failed = failures["traj_id"].tolist()
         warnings.warn(f"simfall: {len(failed)} trajectories could not be generated ({', '.join(failed[:5])}"
-                      f"{', ...' if len(failed) > 5 else ''}); see {paths.relpath(root / 'report.csv')}")
+                      f"{', ...' if len(failed) > 5 else ''}); the index holds the other {len(index)}; see "
+                      f"{paths.relpath(root / 'failures.csv')}")
     return index
+
+
+def _failed(tid: str, reason: str) -> dict:
+    """The result of a trajectory whose task raised (outside the attempts :func:`make_trajectory` records)."""
+    return {"status": "failed", "row": None, "timing": None,
+            "report": [{"traj_id": tid, "attempt": -1, "reason": reason, "action": "failed"}]}
+
+
+def _settle_failures(root: Path, tasks: list[dict], results: list[dict]) -> list[dict]:
+    """Results in task order; a failed trajectory whose files are complete after all (its worker died after
+    the last write) is read back as cached, and the partial files of every other failed one are removed."""
+    by_tid = {}
+    for r in results:
+        tid = r["row"]["traj_id"] if r["row"] is not None else r["report"][-1]["traj_id"]
+        if r["status"] == "failed":
+            cached = _cached(root, tid)
+            if cached is not None:
+                r = cached
+            else:
+                for f in _files(root, tid).values():
+                    f.unlink(missing_ok=True)
+        by_tid[tid] = r
+    return [by_tid[t["traj_id"]] for t in tasks if t["traj_id"] in by_tid]
+
+
+def _failure_rows(results: list[dict]) -> pd.DataFrame:
+    """One row per failed trajectory (task order): its last recorded attempt, reason and action."""
+    rows = [r["report"][-1] for r in results if r["status"] == "failed"]
+    return pd.DataFrame(rows, columns=REPORT_COLUMNS).reset_index(drop=True)
 
 
 def _typed_index(df: pd.DataFrame) -> pd.DataFrame:
