@@ -56,7 +56,7 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 
 # every training run the notebooks read, in two single-thread processes side by side (one per core); the
 # notebooks then find them cached. Seed-major, so the first seeds of every method finish first.
-RUN_METHODS ?= pharl,vanilla,supervised,pharl-gt,random,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
+RUN_METHODS ?= pharl,vanilla,supervised,pharl-gt,random,vanilla-var,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
 RUN_SEEDS ?= 0,1,2
 RUN_PARTS ?= 2
 # seconds per notebook cell in make paper (a cell that trains a missing run can be long)

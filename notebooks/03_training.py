@@ -13,7 +13,8 @@
 # $\mathcal{L}_{motion}$ alone (`vanilla`, the paper's physics-free baseline), and scores both only post
 # hoc with the seven metrics of §4.2. Three reference rows bound the scale: `random` (the untrained
 # encoder), `supervised` (cross-entropy on the physics labels) and `pharl-gt` (PHARL on SimFall's
-# ground-truth labels).
+# ground-truth labels). One control row, `vanilla-var`, is `vanilla` plus PHARL's variance term: PHARL −
+# `vanilla-var` is what the physics adds, `vanilla-var` − `vanilla` what the variance term adds.
 #
 # Every run is scored against one fixed target, the pipeline's `union` labels (and, on SimFall, the
 # generator's `gt_union`), on two test sets: the in-split test trajectories, and an **evaluation world**,
@@ -26,6 +27,7 @@ profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
 datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
 methods = "pharl,vanilla"                     # the compared methods
 references = "random,supervised,pharl-gt"     # reference rows, kept apart in every table
+controls = "vanilla-var"                      # control rows, kept apart below the references
 seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
 
 # %%
@@ -37,12 +39,14 @@ from pharl_lib.provenance import run_note
 
 cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
 run_note(cfg);
+from pharl_lib.evaluation import gate as learning_gate
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.evaluation.protocol import probe_sensitivity
 from pharl_lib.outcomes import CLASS_NAMES
 
 method_list = [m for m in methods.split(",") if m]
 ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
+control_list = [m for m in controls.split(",") if m]
 seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
 
 # %% [markdown]
@@ -117,13 +121,34 @@ if lever_csv.exists():
 # after a kill counts each epoch once; `make runs` fills this cache with two single-thread processes.
 
 # %%
-all_methods = method_list + ref_list
+all_methods = method_list + ref_list + control_list
 results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in all_methods}
 cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
                       "train s": round(pipeline.train_seconds(r)),
                       "evaluate s": round(r["seconds"]["evaluate"])}
                      for m, rs in results.items() for s, r in rs.items()])
 cost.groupby("method", sort=False)[["train s", "evaluate s"]].median()
+
+# %% [markdown]
+# ## The learning gate: does training beat the initial weights?
+#
+# Each trained encoder − `random` (the same encoder, untrained), then PHARL − `vanilla` and PHARL −
+# `vanilla-var`: Δρ and ΔPOA with the 95 % interval of the paired trajectory bootstrap, on the evaluation
+# world, against the pipeline's labels and SimFall's ground truth. It comes first because `supervised`
+# is trained on the very labels it is scored against: if it does not beat its own initial weights, the
+# training is not moving the severity axis, and nothing downstream is worth reading. The `cpu` run stops
+# in the checks below unless `supervised` − `random` Δρ (`union`) lies above 0.
+
+# %%
+gate_a, gate_b = learning_gate.pairs(all_methods)
+gate_rows = pipeline.paired_table(cfg, gate_a, gate_b, seeds, splits=("world",))
+gate_t = learning_gate.gate_table(gate_rows)
+tables.write_table(gate_t, "03_learning_gate", best={}, md_labels=learning_gate.MD_LABELS,
+                   column_labels=learning_gate.TEX_LABELS,
+                   caption="Learning gate: each method - random, and PHARL - vanilla / vanilla-var, on the evaluation world (paired trajectory bootstrap, 95% interval).")
+gate_ok, gate_msg = learning_gate.verdict(gate_rows)
+display(Markdown(tables.render_markdown(gate_t, best={}, digits=3, column_labels=learning_gate.MD_LABELS)
+                 + f"\n\n{gate_msg}"))
 
 # %% [markdown]
 # ## Loss terms per epoch
@@ -143,7 +168,7 @@ plots.show(plots.plot_loss_curves(pipeline.run_dir(cfg, method_list[0], seeds[0]
 # %%
 for split, title in (("world", "evaluation world"), ("test", "in-split test set")):
     t = tables.seed_table(results, split)
-    tables.write_table(t, f"03_comparison_{split}", midrule_before=[len(method_list)],
+    tables.write_table(t, f"03_comparison_{split}", midrule_before=[len(method_list), len(method_list) + len(ref_list)],
                        caption=f"PHARL, motion-only and the references on the {title} (union labels; mean ± sd over seeds).")
     display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t)))
 
@@ -181,7 +206,7 @@ if cfg.clips.crop == "person":
 # %%
 if "gt_union" in results[method_list[0]][seeds[0]]["best"]:
     t = tables.seed_table(results, "world", "gt_union")
-    tables.write_table(t, "03_comparison_world_gt", midrule_before=[len(method_list)],
+    tables.write_table(t, "03_comparison_world_gt", midrule_before=[len(method_list), len(method_list) + len(ref_list)],
                        caption="On the evaluation world against SimFall's ground-truth labels (mean ± sd over seeds).")
     display(Markdown(tables.render_markdown(t)))
 
@@ -189,14 +214,22 @@ if "gt_union" in results[method_list[0]][seeds[0]]["best"]:
 # ## PHARL against motion-only: the paired difference
 #
 # Δ = PHARL − `vanilla` (seed means), with the 95 % interval of a bootstrap over the test set's
-# trajectories (one draw shared by all six runs, so the difference is paired on the same windows).
-# `p_le_0` is the share of resamples in which PHARL is not ahead.
+# trajectories (one draw shared by every run, so the difference is paired on the same windows).
+# `p_le_0` is the share of resamples in which PHARL is not ahead. Beside it, PHARL − `vanilla-var`, the
+# control: the same comparison with the variance term on both sides, so what is left is the physics.
 
 # %%
-paired = pipeline.paired_table(cfg, "pharl", ["vanilla"], seeds)
+versus = [m for m in ("vanilla", *control_list) if m in all_methods]
+paired_all = pipeline.paired_table(cfg, "pharl", versus, seeds)
+paired = paired_all[paired_all.other == "vanilla"].reset_index(drop=True)
 tables.write_table(paired.rename(columns={"a_mean": "pharl", "b_mean": "vanilla"}), "03_paired_pharl_vs_vanilla", best={},
                    caption="PHARL - vanilla, paired trajectory bootstrap (95% interval).")
-paired[paired.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])].drop(columns="other").round(3)
+paired_ctl = paired_all[paired_all.other.isin(control_list)].reset_index(drop=True)
+if len(paired_ctl):
+    tables.write_table(paired_ctl.rename(columns={"a_mean": "pharl", "b_mean": "control"}), "03_paired_pharl_vs_vanilla_var",
+                       best={}, caption="PHARL - vanilla-var (the control: vanilla plus PHARL's variance term), paired trajectory bootstrap (95% interval).")
+key = paired_all[paired_all.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])]
+key.pivot_table(index=["split", "target", "metric"], columns="other", values=["delta", "lo", "hi"], sort=False).round(3)
 
 # %% [markdown]
 # ## Category means along the severity axis, per seed
@@ -248,7 +281,8 @@ mem.round(3)
 # %% [markdown]
 # ## Checks
 #
-# The notebook fails here if a table came out empty or with missing values.
+# The notebook fails here if a table came out empty or with missing values, and in the `cpu` profile if
+# the learning gate failed: `supervised` − `random` Δρ against `union` on the evaluation world must lie above 0.
 
 # %%
 for split in ("world", "test"):
@@ -256,4 +290,9 @@ for split in ("world", "test"):
     assert list(t.method) == all_methods, (split, list(t.method))
     assert np.isfinite(t[["spearman_rho", "poa_macro", "kendall_tau"]].to_numpy()).all(), split
 assert len(paired) and np.isfinite(paired.delta).all()
+assert set(paired_ctl.other) == set(control_list) and np.isfinite(paired_ctl.delta).all()
+assert len(gate_t) == len(gate_a) * gate_rows.target.nunique(), len(gate_t)
 assert len(order) == len(all_methods) * len(seeds)
+print(gate_msg)
+if cfg.profile == "cpu":     # smoke runs are too small to decide; the gate is shown above, not asserted
+    assert gate_ok, gate_msg

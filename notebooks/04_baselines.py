@@ -23,6 +23,9 @@
 # | `mgc` | window-local embeddings aligned with a trajectory-global representation |
 # | `pharl` | trajectory InfoNCE + physics positives + variance term (Eq. 3-7) |
 #
+# `vanilla-var` (`vanilla` plus PHARL's variance term) is a control row, not one of the paper's baselines:
+# PHARL − `vanilla-var` is what the physics adds. It is kept apart, below the reference rows.
+#
 # All are scored post hoc, against the pipeline's `union` labels (and SimFall's ground truth `gt_union`),
 # on the evaluation world and on the in-split test set, like notebook 03. Runs are cached under
 # `artifacts/runs/`: `python -m pharl_lib train --method hnm,bt --seed 0,1,2 --part 0/2 --threads 1` (and
@@ -33,6 +36,7 @@ profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
 datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
 methods = "vanilla,hnm,bt,simsiam,cd,mgc,pharl"   # the paper's Table 2 rows, PHARL last
 references = "random,supervised,pharl-gt"        # bounds, kept in their own block
+controls = "vanilla-var"                          # control rows, kept apart from both
 seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
 
 # %%
@@ -53,6 +57,7 @@ cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",")
 run_note(cfg);
 method_list = [m for m in methods.split(",") if m]
 ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
+control_list = [m for m in controls.split(",") if m]
 seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
 baselines = [m for m in method_list if m != "pharl"]
 
@@ -63,7 +68,7 @@ baselines = [m for m in method_list if m != "pharl"]
 # when filled by the command above):
 
 # %%
-results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in method_list + ref_list}
+results = {m: {s: pipeline.train(cfg, m, s, progress=False) for s in seeds} for m in method_list + ref_list + control_list}
 cost = pd.DataFrame([{"method": m, "seed": s, "best epoch": r["train"].get("best_epoch"),
                       "train s": pipeline.train_seconds(r),
                       "evaluate s": r["seconds"]["evaluate"]}
@@ -94,20 +99,26 @@ collapse.round(4)
 # ## Table 2 on the evaluation world and on the in-split test set
 #
 # Mean ± sd over seeds, best checkpoint, `union` labels. Bold is the best method and underlined the
-# second, as in the paper; the reference rows below the rule are bounds, not ranked competitors.
+# second, as in the paper; the reference rows below the rule are bounds, not ranked competitors, and the
+# control row is shown on its own.
 
 # %%
 table2 = {}
 for split, title in (("world", "evaluation world"), ("test", "in-split test set")):
     t = tables.seed_table({m: results[m] for m in method_list}, split)
     refs = tables.seed_table({m: results[m] for m in ref_list}, split)
+    ctl = tables.seed_table({m: results[m] for m in control_list}, split)
     tables.write_table(t, f"04_table2_{split}",
                        caption=f"Table 2 on the {title} (union labels; mean ± sd over {len(seeds)} seeds).")
     tables.write_table(refs, f"04_references_{split}", best={},
                        caption=f"Reference rows on the {title} (union labels; mean ± sd over seeds).")
+    if len(ctl):
+        tables.write_table(ctl, f"04_controls_{split}", best={},
+                           caption=f"Control rows on the {title} (union labels; mean ± sd over seeds).")
     table2[split] = t
     display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t) + "\n\n*references*\n\n"
-                     + tables.render_markdown(refs, best={})))
+                     + tables.render_markdown(refs, best={})
+                     + ("\n\n*control*\n\n" + tables.render_markdown(ctl, best={}) if len(ctl) else "")))
 
 # %% [markdown]
 # Against SimFall's ground-truth labels on the evaluation world: what each encoder learned about the
@@ -125,19 +136,26 @@ if "gt_union" in results["pharl"][seeds[0]]["best"]:
 #
 # Δ = PHARL − baseline (seed means), with the 95 % interval of a bootstrap over the test set's
 # trajectories, one draw shared by every run of both methods (`pipeline.paired_table`). An interval that
-# excludes 0 is a decisive difference at this scale.
+# excludes 0 is a decisive difference at this scale. PHARL − `vanilla-var`, the control, is computed in
+# the same bootstrap and kept in its own table and rows.
 
 # %%
-paired = pipeline.paired_table(cfg, "pharl", baselines, seeds)
+paired_all = pipeline.paired_table(cfg, "pharl", baselines + control_list, seeds)
+paired = paired_all[paired_all.other.isin(baselines)].reset_index(drop=True)
+paired_ctl = paired_all[paired_all.other.isin(control_list)].reset_index(drop=True)
 tables.write_table(paired.rename(columns={"a_mean": "pharl", "b_mean": "baseline"}), "04_paired_pharl_vs_baselines",
                    best={}, caption="PHARL - baseline, paired trajectory bootstrap (95% interval).")
+if len(paired_ctl):
+    tables.write_table(paired_ctl.rename(columns={"a_mean": "pharl", "b_mean": "control"}), "04_paired_pharl_vs_controls",
+                       best={}, caption="PHARL - control (vanilla-var: vanilla plus PHARL's variance term), paired trajectory bootstrap (95% interval).")
 plots.show(plots.plot_paired_deltas(paired, ("spearman_rho", "poa_macro", "contact_auc", "fall_auc"),
                                     name="04_paired_deltas", title="PHARL − baseline (union labels)"))
 
 # %%
-key = paired[(paired.target == "union") & paired.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])]
-verdict = key.assign(decisive=np.where(key.lo > 0, "PHARL ahead", np.where(key.hi < 0, "baseline ahead", "—")))
-verdict.pivot_table(index=["split", "other"], columns="metric", values="decisive", aggfunc="first")
+key = paired_all[(paired_all.target == "union") & paired_all.metric.isin(["spearman_rho", "poa_macro", "contact_auc", "fall_auc"])]
+verdict = key.assign(row=np.where(key.other.isin(control_list), "control", "baseline"),
+                     decisive=np.where(key.lo > 0, "PHARL ahead", np.where(key.hi < 0, "other ahead", "—")))
+verdict.pivot_table(index=["split", "row", "other"], columns="metric", values="decisive", aggfunc="first")
 
 # %% [markdown]
 # ## The paper's Table 2, beside ours
@@ -164,4 +182,5 @@ for split, t in table2.items():
     assert list(t.method) == method_list, (split, list(t.method))
     assert np.isfinite(t[["spearman_rho", "poa_macro", "kendall_tau"]].to_numpy()).all(), split
 assert set(paired.other) == set(baselines) and np.isfinite(paired.delta).all()
+assert set(paired_ctl.other) == set(control_list) and np.isfinite(paired_ctl.delta).all()
 print(f"notebook wall time {time.time() - t_start:.0f} s")
