@@ -8,7 +8,7 @@ import pytest
 
 from pharl_lib.config import load_config
 from pharl_lib.data.clips import build_clip_cache, load_clips
-from pharl_lib.data.person_box import crop_resize
+from pharl_lib.data.person_box import crop_resize, window_crop_box
 from pharl_lib.data.readers.common import scan_video, video_row
 from pharl_lib.data.windows import make_windows
 from pharl_lib.errors import PharlError
@@ -59,17 +59,18 @@ def test_a_video_without_a_person_gets_whole_frame_crops_flagged_and_counted(tmp
     assert st["clip_ok"].all()                                    # nothing failed, nothing raised
     nobody = st["traj_id"].isin(["uniform", "empty-room"]).to_numpy()
     assert nobody.sum() >= 4 and (~nobody).sum() >= 2
-    # the person track found nobody: the boxes and every crop are the whole frame
+    # the person track found nobody: the boxes are the whole frame, every crop that frame grown by the margin
     for tid in ("uniform", "empty-room"):
         z = np.load(out_dir / "boxes" / f"{tid}.npz")
         assert not z["found"].any() and np.allclose(z["boxes"], [0, 0, VW, VH])
     crops = st[["crop_x0", "crop_y0", "crop_x1", "crop_y1"]].to_numpy(float)
-    assert np.allclose(crops[nobody], [0, 0, VW, VH])
-    # ... so the clip frames are the whole decoded frame, resized (no margin, no padding)
+    whole = window_crop_box(np.array([[0, 0, VW, VH]], float), (VW, VH), cfg.clips.width / cfg.clips.height,
+                            cfg.clips.crop_margin, cfg.clips.crop_min_frac)
+    assert np.allclose(crops[nobody], whole) and (whole[:2] <= 0).all() and (whole[2:] >= [VW, VH]).all()
+    # ... so the clip frames hold the whole decoded frame
     frames, _ = read_video(tmp_path / "empty-room.mp4")
     i = int(np.flatnonzero(st["traj_id"] == "empty-room")[0])
-    assert np.array_equal(arr[i, 0], crop_resize(frames[0], np.array([0, 0, VW, VH], float),
-                                                 (cfg.clips.width, cfg.clips.height)))
+    assert np.array_equal(arr[i, 0], crop_resize(frames[0], whole, (cfg.clips.width, cfg.clips.height)))
     # flagged per window, counted in clips.json, one whole_frame row per video in clips_report.csv
     assert (st.loc[nobody, "clip_flag"] == "no_person").all() and (st.loc[nobody, "person_found"] == 0).all()
     assert (st.loc[~nobody, "clip_flag"] == "").all() and (st.loc[~nobody, "person_found"] > 0.5).all()

@@ -19,10 +19,11 @@ With ``clips.crop = "person"`` each window is cut around the person instead of s
 tracked by background subtraction, and each window's crop box goes to ``clips_windows.csv``
 (``crop_x0 .. crop_y1``, source pixels) and each video's per-frame boxes to ``boxes/<traj_id>.npz``.
 A video where the track never finds the person (an empty room, a uniform frame) is no error: its boxes
-are the whole frame and so are its windows' crops. ``clips_windows.csv`` then also holds
+are the whole frame, and its windows' crops that frame grown by the margin (edge pixels repeat; kept so
+that clips stay byte-identical to earlier caches). ``clips_windows.csv`` then also holds
 ``person_found`` (the share of a window's clip frames where the track found the person) and
-``clip_flag`` (``"no_person"`` where it found the person in none of them; the crop is then the whole
-frame, or, when the person is found elsewhere in the video, the nearest detection's box);
+``clip_flag`` (``"no_person"`` where it found the person in none of them; the crop is then around the
+whole frame, or, when the person is found elsewhere in the video, the nearest detection's box);
 ``clips.json`` counts ``windows_without_person`` and ``videos_without_person`` (videos with no
 detection at all, each also a ``whole_frame`` row of ``clips_report.csv``).
 """
@@ -107,7 +108,8 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
 
     Returns ``(crop_boxes (W, 4) in source pixels, track)`` where ``track`` is
     :func:`~pharl_lib.data.person_box.track_person`'s output plus the decoded ``timestamps``. When the
-    track finds the person in no frame, every crop is the whole frame (a plain resize, no margin).
+    track finds the person in no frame, its boxes are the whole frame and every crop is that box grown by
+    ``margin`` (a crop larger than the frame is centred on it, edge pixels repeat).
     """
     from .person_box import crop_resize, track_person, window_crop_box
     from .windows import nearest_frames
@@ -124,11 +126,9 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     rel = ts - ts[0]
     H0, W0 = frames.shape[1:3]
     crops = np.zeros((len(rows), 4))
-    nobody = not track["found"].any()          # boxes are the whole frame: so is every crop
     for w, (r, s0) in enumerate(zip(rows, starts)):
         idx = nearest_frames(rel, s0 + np.arange(F) / fps)               # (F,) decoded frame per sample
-        crops[w] = ([0.0, 0.0, float(W0), float(H0)] if nobody else
-                    window_crop_box(track["boxes"][idx], (W0, H0), size[0] / size[1], margin, min_frac))
+        crops[w] = window_crop_box(track["boxes"][idx], (W0, H0), size[0] / size[1], margin, min_frac)
         for j, k in enumerate(idx):
             out[r, j] = crop_resize(frames[k], crops[w], size)
     track["timestamps"] = ts
