@@ -10,7 +10,7 @@ DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-.PHONY: help env pose-env test unit nbval smoke paper runs identical levers lab sync lock pose-lock clean
+.PHONY: help env pose-env test unit nbval smoke paper runs identical levers learning lab sync lock pose-lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
@@ -95,6 +95,9 @@ identical: env  ## re-run every notebook into a scratch folder and compare its C
 
 levers: env  ## re-run the lever study that set the cpu profile (figures/03_lever_study.*; about ten training runs)
 	$(PY) -m pharl_lib.studies.levers
+
+learning: env  ## re-run the learning study that set the cpu profile's schedule (figures/03_learning_study.*; 33 runs)
+	$(PY) -m pharl_lib.studies.learning
 
 lab: env  ## open JupyterLab on the notebooks (jupytext saves each .ipynb and its .py pair together)
 	$(VENV)/bin/jupyter lab notebooks

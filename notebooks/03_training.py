@@ -114,10 +114,30 @@ if lever_csv.exists():
                    "ordered", "var_hinge_last", "train_s"]].round(3))
 
 # %% [markdown]
+# ## What makes the encoders learn: the learning study
+#
+# On the paper-size training world (550 trajectories, 438 / 56 / 56), one lever at a time from the old
+# `cpu` schedule (lr 1e-4, constant, 2 epochs), scored on the 300-trajectory selection world (seed 2000),
+# seed 0 and, for the rows that decided, seed 1. `rho_final` scores the last epoch's weights beside the
+# minimum-validation-loss checkpoint (`rho`); `phys_last` / `phys_chance` are the physics term's last-epoch
+# value and its chance value for the same batches. What it chose for `cpu`: lr 1e-3 with a 10 % warm-up and
+# cosine decay, tau_p 0.1, the last epoch's weights, two epochs. A longer run or a heavier physics weight did
+# not help the contrastive methods; `supervised` gains from every one of these. Time-limited trajectory
+# positives (a documented deviation) took `vanilla` below zero and were not adopted. `make learning` re-runs
+# it (`pharl_lib/studies/learning.py`).
+
+# %%
+study_csv = paths.figures_dir() / "03_learning_study.csv"
+if study_csv.exists():
+    study = pd.read_csv(study_csv)
+    display(study[["lever", "variant", "method", "seed", "status", "rho", "rho_gt", "rho_final", "rho_gt_final",
+                   "best_epoch", "phys_last", "phys_chance", "train_s"]].round(3))
+
+# %% [markdown]
 # ## Train every method and reference, three seeds
 #
-# AdamW at 1e-4 for the profile's epochs; the checkpoint with the lowest validation loss is the one
-# scored. `random` is not trained. Training seconds are the sum of the epochs' times, so a run resumed
+# AdamW at the profile's lr and schedule for its epochs; the `cpu` profile scores the last epoch's weights,
+# the `paper` profile the checkpoint with the lowest validation loss. `random` is not trained. Training seconds are the sum of the epochs' times, so a run resumed
 # after a kill counts each epoch once; `make runs` fills this cache with two single-thread processes.
 
 # %%

@@ -41,6 +41,7 @@ CLIP_CROPS = ("full", "person")
 AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.views.VIEW_PRESETS
 LR_SCHEDULES = ("constant", "cosine")                 # learning.train.lr_at
 LOSS_FORMS = ("sum", "out")                           # objectives.multi_positive_nce
+CHECKPOINT_RULES = ("min_val_loss", "last_epoch")      # learning.train.train_run: which epoch is best.pt
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
 NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last",
@@ -58,9 +59,8 @@ class ConfigError(PharlError, ValueError):
 class SimFallConfig:
     """Built-in synthetic fall benchmark generated with MuJoCo."""
 
-    # domain -> [n_fall, n_no_fall]; the `paper` profile equals the paper's Table 1.
-    counts: dict = field(default_factory=lambda: {
-        "caucafall": [50, 50], "gmdcsa24": [79, 81], "le2i": [130, 60], "urfd": [60, 40]})
+    # domain -> [n_fall, n_no_fall]; the `cpu` and `paper` profiles use the paper's Table 1 (PAPER_COUNTS)
+    counts: dict = field(default_factory=lambda: copy.deepcopy(PAPER_COUNTS))
     width: int = 128            # rendered video width (px); height follows the domain's aspect ratio
     duration_s: float = 6.0     # nominal trajectory length (s); scenarios vary around it
     sim_dt: float = 0.002       # MuJoCo timestep (s)
@@ -138,7 +138,7 @@ class TrainConfig:
 
     width_mult: float = 0.25     # ResNet-18 channel multiplier (1.0 = standard ResNet-18)
     embed_dim: int = 128
-    epochs: int = 5              # cpu: 5 (the lever study's cost levers; docs/design.md §9)
+    epochs: int = 2              # cpu: 2 on the 550-trajectory world, 308 steps (the learning study; docs/design.md §9)
     batch_size: int = 32
     lr: float = 1e-4
     weight_decay: float = 1e-4
@@ -152,6 +152,7 @@ class TrainConfig:
     traj_pos_dt_s: float = 0.0   # trajectory positives: windows within this many s of the anchor (0 = every
                                  # window of the trajectory, Eq. 1/5 read literally; > 0 a documented deviation)
     phys_form: str = "sum"       # L_physics form: "sum" (sum inside the log, Eq. 7) | "out" (SupCon's L_out)
+    checkpoint: str = "min_val_loss"  # the weights scored as "best": "min_val_loss" (the paper's) | "last_epoch"
     bank_size: int = 1024
     label_mode: str = "union"
     var_on: str = "z"            # where L_var acts: "z" sqrt(D) * z (the lever study), "p" pre-normalisation projections
@@ -229,7 +230,7 @@ def hashed_fields(values: dict) -> dict:
     return {k: v for k, v in values.items() if k not in NOT_HASHED}
 
 
-# Overrides per profile, applied on top of the dataclass defaults (which are the `cpu` values).
+# Overrides per profile, applied on top of the dataclass defaults (the `cpu` values but for its training levers).
 _PROFILE_OVERRIDES: dict[str, dict] = {
     "smoke": {
         "simfall": {"counts": {"caucafall": [2, 2], "gmdcsa24": [2, 2], "le2i": [2, 2], "urfd": [2, 2]},
@@ -241,12 +242,12 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
         "evaluation": {"bootstrap": 50, "poa_pairs": 2000},
         "eval_world": {"counts": {"caucafall": [1, 1], "gmdcsa24": [1, 1], "le2i": [2, 1], "urfd": [1, 1]}},
     },
+    # The learning study's choices (pharl_lib/studies/learning.py, selection world; docs/design.md §9). They
+    # sit here, not in the defaults, so the `paper` profile keeps the paper's lr 1e-4, tau_p 0.2 and
+    # minimum-validation-loss checkpoint.
     "cpu": {
-        "simfall": {"counts": {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "urfd": [16, 10]}},
-        # NCHW until the committed cpu results are re-made: channels-last is 1.38x the windows/s but agrees with
-        # them only to float32 round-off (benchmarks/README.md, "Training-step profile"); opt in with
-        # --set train.channels_last=true
-        "train": {"channels_last": False},
+        "train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1, "tau_p": 0.1,
+                  "checkpoint": "last_epoch"},
     },
     "paper": {
         "simfall": {"width": 320, "duration_s": 8.0},
@@ -367,6 +368,7 @@ def validate(cfg: Config) -> Config:
     _check(t.traj_pos_dt_s >= 0, "train.traj_pos_dt_s", f"must be >= 0 s (0 = every window of the trajectory), "
            f"got {t.traj_pos_dt_s}")
     _check(t.phys_form in LOSS_FORMS, "train.phys_form", f"{t.phys_form!r} is not one of {LOSS_FORMS}")
+    _check(t.checkpoint in CHECKPOINT_RULES, "train.checkpoint", f"{t.checkpoint!r} is not one of {CHECKPOINT_RULES}")
     _check(t.label_mode in TRAIN_LABEL_COLUMNS, "train.label_mode",
            f"{t.label_mode!r} is not one of {TRAIN_LABEL_COLUMNS}")
     _check(t.var_on in ("p", "z"), "train.var_on", f"{t.var_on!r} is not 'p' or 'z'")

@@ -53,15 +53,21 @@ def test_worker_count_does_not_change_stage_keys(monkeypatch):
     assert a.section_hash("simfall", "physics") == b.section_hash("simfall", "physics")
 
 
-def test_the_lever_studys_cpu_row_is_the_cpu_profile(monkeypatch):
-    """The profile was set from the lever study: its CPU variant trains exactly what the `cpu` profile trains
-    (only the world it is scored on differs), and the starting point keeps the keys the study was run under."""
-    from pharl_lib.studies import levers
+def test_the_studies_set_the_cpu_profile(monkeypatch):
+    """The `cpu` profile's input came from the lever study and its training world and schedule from the
+    learning study: the lever study's CPU variant sees exactly the `cpu` profile's inputs, the learning study's
+    tau_p row with the last epoch's weights trains exactly what the `cpu` profile trains (only the world they
+    are scored on differs), and each study's starting point keeps the keys it was run under."""
+    from pharl_lib.studies import learning, levers
 
     monkeypatch.delenv("PHARL_PROFILE", raising=False)
     cpu, row = load_config("cpu"), levers.variant_config(levers.CPU)
-    for section in ("simfall", "windows", "clips", "motion", "physics", "train"):
+    for section in ("windows", "clips", "motion", "physics"):
         assert cpu.section_hash(section) == row.section_hash(section), section
-    assert row.eval_world.seed == levers.SELECTION_WORLD_SEED != cpu.eval_world.seed
+    chosen = learning.row_config(levers._deep_merge(learning.TAU_P, {"train": {"checkpoint": "last_epoch"}}))
+    for section in ("simfall", "windows", "clips", "motion", "physics", "train"):
+        assert cpu.section_hash(section) == chosen.section_hash(section), section
+    assert row.eval_world.seed == chosen.eval_world.seed == levers.SELECTION_WORLD_SEED != cpu.eval_world.seed
+    assert sum(map(sum, row.simfall.counts.values())) == 140
     base = levers.variant_config({})
     assert (base.train.augment, base.windows.fps, base.train.epochs) == ("default", 8.0, 10)

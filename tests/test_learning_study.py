@@ -11,7 +11,7 @@ def test_rows_are_the_paper_size_world_scored_on_the_selection_world():
     assert cfg.eval_world.seed == learning.SELECTION_WORLD_SEED != cfg.simfall.seed
     assert cfg.evaluation.checkpoints == ["best", "final"]
     assert [j[0] for j in learning.jobs()] == sorted(j[0] for j in learning.jobs())
-    for _, _, _, overrides, _ in learning.jobs():      # every lever value in the table is in range
+    for _, _, _, overrides, _, _ in learning.jobs():      # every lever value in the table is in range
         learning.row_config(overrides)
 
 
@@ -21,10 +21,10 @@ def test_a_failed_row_is_marked_with_its_reason_and_the_others_are_kept(monkeypa
 
     monkeypatch.setattr(pipeline, "train", boom)
     monkeypatch.setattr(pipeline, "is_evaluated", lambda cfg, method, seed: False)
-    rows = [(2, "lr", "negative lr", {"train": {"lr": -1.0}}, "pharl"),
-            (2, "dt", "negative dt", {"train": {"traj_pos_dt_s": -1.0}}, "vanilla"),
-            (2, "form", "unknown form", {"train": {"phys_form": "max"}}, "pharl"),
-            (1, "start", "start", {}, "supervised")]
+    rows = [(2, "lr", "negative lr", {"train": {"lr": -1.0}}, "pharl", 0),
+            (2, "dt", "negative dt", {"train": {"traj_pos_dt_s": -1.0}}, "vanilla", 0),
+            (2, "form", "unknown form", {"train": {"phys_form": "max"}}, "pharl", 0),
+            (1, "start", "start", {}, "supervised", 1)]
     df = learning.run_study(rows=rows)
     assert list(df.status) == ["failed"] * 4 and list(df.method) == ["pharl", "vanilla", "pharl", "supervised"]
     assert "train.lr" in df.reason[0] and "train.traj_pos_dt_s" in df.reason[1] and "train.phys_form" in df.reason[2]

@@ -13,7 +13,7 @@
 - ``checkpoint.pt`` (every epoch: model, optimizer, bank, torch RNG state, counters, history), so a
   killed run resumes at the last finished epoch and continues identically (all randomness is derived
   per epoch from ``(seed, epoch)``);
-- ``best.pt`` (minimum validation loss) and ``final.pt``: ``{"model": state_dict, ...}`` plain data,
+- ``best.pt`` (minimum validation loss, or the last epoch with ``train.checkpoint = "last_epoch"``) and ``final.pt``: ``{"model": state_dict, ...}`` plain data,
   loadable with ``torch.load(..., weights_only=True)``; ``result.json`` (with ``collapse``: the
   monitor at the selected and final epochs beside the healthy 1/sqrt(D)).
 
@@ -52,7 +52,7 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from ..config import NOT_HASHED, Config
+from ..config import NOT_HASHED, Config, TrainConfig
 from ..errors import PharlError
 from ..keys import digest
 from ..paths import atomic_path, read_json, relpath, write_json
@@ -149,8 +149,9 @@ def method_view(cfg: Config, spec: MethodSpec) -> Config:
     unread = {}
     if not spec.var:
         unread["var_on"] = "p"
-    if not has_physics_term(spec):
-        unread["phys_form"] = "sum"
+    if not has_physics_term(spec):            # the physics term's settings (their dataclass defaults)
+        defaults = TrainConfig()
+        unread.update({k: getattr(defaults, k) for k in ("phys_form", "tau_p", "lambda_phys", "warmup_epochs")})
     if spec.objective is not None:            # its own objective: no Eq. 1/5 trajectory positives
         unread["traj_pos_dt_s"] = 0.0
     if all(getattr(cfg.train, k) == v for k, v in unread.items()):
@@ -512,7 +513,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
             rec["windows_per_s"] = n_win / max(rec["time_s"], 1e-9)
             st["history"].append(rec)
             st["epoch"] = epoch + 1
-            if rec["val_loss"] < st["best_val"]:
+            if rec["val_loss"] < st["best_val"] or tcfg.checkpoint == "last_epoch":
                 st["best_val"], st["best_epoch"] = float(rec["val_loss"]), epoch
                 _save(_model_file(model, extra, epoch=epoch, val_loss=float(rec["val_loss"]), config_hash=chash,
                                   method=method, seed=int(seed), val_z_std=rec["val_z_std"]), run_dir / "best.pt")

@@ -1,6 +1,6 @@
 """The learning study: what makes the encoders beat their own initial weights (docs/design.md §9).
 
-Every row trains one method (seed 0) on the paper-size training world (:data:`PAPER_COUNTS`, 550
+Every row trains one method (seed 0; the rows of :data:`SEED_ONE` also seed 1) on the paper-size training world (:data:`PAPER_COUNTS`, 550
 trajectories split 438 / 56 / 56) with one lever moved from a common starting point (:data:`STUDY_BASE`),
 and scores it on the *selection world*: a 300-trajectory SimFall draw with its own generator seed
 (:data:`~.levers.SELECTION_WORLD_SEED`), used to choose settings and never for a reported number (those
@@ -35,11 +35,12 @@ from .levers import SELECTION_WORLD_SEED, _deep_merge
 STUDY_BASE = {
     "simfall": {"counts": copy.deepcopy(PAPER_COUNTS)},
     "train": {"epochs": 2, "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0, "warmup_epochs": 1,
-              "lambda_phys": 1.0, "tau_p": 0.2, "phys_form": "sum", "traj_pos_dt_s": 0.0,
+              "lambda_phys": 1.0, "tau_p": 0.2, "phys_form": "sum", "traj_pos_dt_s": 0.0, "checkpoint": "min_val_loss",
               "channels_last": True},      # NHWC: 1.38x the windows/s (benchmarks/README.md), keys nothing
     "evaluation": {"checkpoints": ["best", "final"]},
 }
 COSINE = {"train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1}}
+TAU_P = _deep_merge(COSINE, {"train": {"tau_p": 0.1}})
 BASELINE_ROWS = ("random", "supervised", "pharl", "vanilla", "vanilla-var")
 
 # (variant, lever, overrides on the starting point, methods). Stage 1 moves the optimiser; stage 2 moves
@@ -54,13 +55,21 @@ ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
     ("cosine 1e-3, no lambda_phys warm-up", "lambda_phys warm-up",
      _deep_merge(COSINE, {"train": {"warmup_epochs": 0}}), ("pharl",)),
     ("cosine 1e-3, lambda_phys 2", "lambda_phys", _deep_merge(COSINE, {"train": {"lambda_phys": 2.0}}), ("pharl",)),
-    ("cosine 1e-3, tau_p 0.1", "tau_p", _deep_merge(COSINE, {"train": {"tau_p": 0.1}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1", "tau_p", TAU_P, ("pharl", "vanilla-var")),
     ("cosine 1e-3, L_physics as SupCon L_out", "physics form",
      _deep_merge(COSINE, {"train": {"phys_form": "out"}}), ("pharl",)),
     ("cosine 1e-3, 4 epochs", "steps", _deep_merge(COSINE, {"train": {"epochs": 4}}), ("supervised", "pharl")),
+    # stage 3: the best stage-2 lever (tau_p 0.1) combined, and the steps the budget allows
+    ("cosine 1e-3, tau_p 0.1, positives within 1 s", "combined",
+     _deep_merge(TAU_P, {"train": {"traj_pos_dt_s": 1.0}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, 3 epochs", "steps", _deep_merge(TAU_P, {"train": {"epochs": 3}}),
+     ("pharl", "supervised", "vanilla", "vanilla-var")),
 ]
+# rows re-run with training seed 1, to see how far one seed's row can be trusted
+SEED_ONE = {"start: lr 1e-4 constant, 2 epochs": ("random",), "lr 1e-3, 10% warm-up, cosine": BASELINE_ROWS,
+            "cosine 1e-3, tau_p 0.1": BASELINE_ROWS}
 
-COLUMNS = ["stage", "lever", "variant", "method", "status", "rho", "rho_lo", "rho_hi", "rho_gt", "poa",
+COLUMNS = ["stage", "lever", "variant", "method", "seed", "status", "rho", "rho_lo", "rho_hi", "rho_gt", "poa",
            "rho_final", "rho_gt_final", "best_epoch", "epochs", "phys_last", "phys_chance", "train_s", "reason"]
 
 
@@ -93,11 +102,18 @@ def summarise(m: dict) -> dict:
             "train_s": pipeline.train_seconds(m)}
 
 
-def jobs(only: str | None = None) -> list[tuple[int, str, str, dict, str]]:
-    """``(stage, lever, variant, overrides, method)`` of every row, the optimiser stage first."""
-    out = [(1 if lever in ("start", "lr schedule") else 2, lever, v, ov, m)
-           for v, lever, ov, ms in ROWS for m in ms if not only or only in v]
-    return sorted(out, key=lambda j: j[0])
+def _stage(lever: str, variant: str) -> int:
+    if lever in ("start", "lr schedule"):
+        return 1
+    return 3 if "tau_p 0.1," in variant else 2
+
+
+def jobs(only: str | None = None) -> list[tuple[int, str, str, dict, str, int]]:
+    """``(stage, lever, variant, overrides, method, seed)`` of every row: the optimiser stage first, then
+    one lever on the chosen optimiser, then the combinations, then the :data:`SEED_ONE` rows for seed 1."""
+    out = [(_stage(lever, v), lever, v, ov, m, 0) for v, lever, ov, ms in ROWS for m in ms if not only or only in v]
+    out = sorted(out, key=lambda j: j[0])
+    return out + [(4, lv, v, ov, m, 1) for _, lv, v, ov, m, _ in out if m in SEED_ONE.get(v, ())]
 
 
 def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: int | None = None,
@@ -106,25 +122,25 @@ def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: 
 
     ``part = (k, n)`` runs every n-th job from the k-th (n single-thread processes share the machine);
     ``collect`` trains nothing and marks unfinished rows ``not run``; ``rows`` replaces :func:`jobs`
-    (``(stage, lever, variant, overrides, method)`` tuples)."""
+    (``(stage, lever, variant, overrides, method, seed)`` tuples)."""
     out = []
-    for j, (stage, lever, variant, overrides, method) in enumerate(jobs(only) if rows is None else rows):
+    for j, (stage, lever, variant, overrides, method, seed) in enumerate(jobs(only) if rows is None else rows):
         if j % part[1] != part[0]:
             continue
-        row = {"stage": stage, "lever": lever, "variant": variant, "method": method}
+        row = {"stage": stage, "lever": lever, "variant": variant, "method": method, "seed": seed}
         t0 = time.time()
         try:
             cfg = row_config(overrides, threads)
-            if collect and not pipeline.is_evaluated(cfg, method, 0):
+            if collect and not pipeline.is_evaluated(cfg, method, seed):
                 out.append({**row, "status": "not run"})
                 continue
-            out.append({**row, "status": "done", **summarise(pipeline.train(cfg, method, 0, progress=progress))})
+            out.append({**row, "status": "done", **summarise(pipeline.train(cfg, method, seed, progress=progress))})
         except Exception as err:                  # a failed row is reported, the study goes on
             reason = f"{type(err).__name__}: {err}".splitlines()[0][:300]
             out.append({**row, "status": "failed", "reason": reason})
             traceback.print_exc()
         r = out[-1]
-        print(f"{variant:46s} {method:11s} {r['status']:7s} rho {r.get('rho', np.nan):+.3f} "
+        print(f"{variant:46s} {method:11s} s{seed} {r['status']:7s} rho {r.get('rho', np.nan):+.3f} "
               f"gt {r.get('rho_gt', np.nan):+.3f} final {r.get('rho_final', np.nan):+.3f} "
               f"({time.time() - t0:.0f} s)", flush=True)
     return pd.DataFrame(out, columns=COLUMNS)

@@ -36,9 +36,12 @@ def _deep_merge(a: dict, b: dict) -> dict:
 # The study's starting point, pinned so that its runs keep their keys when the `cpu` profile moves on
 # (the profile was set from this study: docs/design.md §9). The study is cumulative: the levers after the
 # variance term build on the person crop and the variance term it chose.
-STUDY_BASE = {"windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
+# The `cpu` profile of that time: 140 training trajectories, lr 1e-4 constant, tau_p 0.2, minimum validation loss.
+LEVER_COUNTS = {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "urfd": [16, 10]}
+STUDY_BASE = {"simfall": {"counts": LEVER_COUNTS}, "windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
               "train": {"width_mult": 0.25, "epochs": 10, "warmup_epochs": 2, "var_on": "p",
-                        "augment": "default"}}
+                        "augment": "default", "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0,
+                        "tau_p": 0.2, "checkpoint": "min_val_loss", "channels_last": False}}
 CROP = {"clips": {"crop": "person"}}
 CHOSEN = _deep_merge(CROP, {"train": {"var_on": "z"}})      # person crop, L_var on sqrt(D) z
 FPS4 = _deep_merge(CHOSEN, {"windows": {"fps": 4.0}})
@@ -73,9 +76,8 @@ def variant_config(overrides: dict, threads: int | None = None):
     """The study's starting point (:data:`STUDY_BASE` on the `cpu` profile) with ``overrides``, scored on the
     selection world (same size as the training world). ``threads`` sets torch's thread count (not part of
     any key)."""
-    base = load_config("cpu")
     start = _deep_merge(STUDY_BASE, {"eval_world": {"seed": SELECTION_WORLD_SEED,
-                                                    "counts": copy.deepcopy(base.simfall.counts)}})
+                                                    "counts": copy.deepcopy(LEVER_COUNTS)}})
     if threads:
         start = _deep_merge(start, {"train": {"num_threads": int(threads)}})
     return load_config("cpu", _deep_merge(start, overrides))
