@@ -4,6 +4,7 @@ import re
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,12 +61,20 @@ def test_check_prints_a_diff_and_fails_when_a_table_changes(tmp_path, capsys):
     for f in (ROOT / "figures").glob("*.csv"):
         (figs / f.name).write_text(f.read_text())
     t = figs / "03_paired_pharl_vs_vanilla.csv"
-    t.write_text(t.read_text().replace("0.05972329588445427", "0.07972329588445427", 1))
+    df = pd.read_csv(t)
+    row = (df.split == "world") & (df.target == "union") & (df.metric == "spearman_rho")
+    old, lo, hi = (float(df.loc[row, c].iloc[0]) for c in ("delta", "lo", "hi"))
+    df.loc[row, "delta"] = old + 0.02
+    df.to_csv(t, index=False)
     assert R.main(["--check", "--figures", str(figs)]) == 1
     diff = capsys.readouterr().out.splitlines()
     assert "--- docs/results.md (committed)" in diff and "+++ docs/results.md (from the CSVs)" in diff
-    assert any(l.startswith("-") and "**+0.060 [0.019, 0.102]**" in l for l in diff)
-    assert any(l.startswith("+") and "**+0.080 [0.019, 0.102]**" in l for l in diff)
+
+    def ci(v):
+        return f"**{v:+.3f} [{lo:.3f}, {hi:.3f}]**".replace("-", "\u2212")
+
+    assert any(l.startswith("-") and ci(old) in l for l in diff)
+    assert any(l.startswith("+") and ci(old + 0.02) in l for l in diff)
 
 
 def _template(tmp_path, body):
