@@ -188,8 +188,8 @@ def video_windows(path, wcfg) -> pd.DataFrame:
 
 def embed_video(path, run: dict) -> pd.DataFrame:
     """Embeddings and scores of one video's windows (the columns of ``<name>_windows.csv``)."""
-    from .data.clips import fill_video_clips, fill_video_crops
-    from .data.windows import n_clip_frames, nearest_frames
+    from .data.clips import fill_video_clips, fill_video_crops, window_person_share
+    from .data.windows import n_clip_frames
     from .evaluation.metrics import severity_scores
     from .learning.inference import embed_clips
 
@@ -204,8 +204,7 @@ def embed_video(path, run: dict) -> pd.DataFrame:
     elif len(win):                       # the crops the run's clip cache was cut with
         _, track = fill_video_crops(arr, rows, starts, Path(path), F, fps, size, float(cfg.clips.crop_margin),
                                     float(cfg.clips.crop_min_frac))
-        rel = track["timestamps"] - track["timestamps"][0]
-        person = np.array([track["found"][nearest_frames(rel, s + np.arange(F) / fps)].mean() for s in starts])
+        person = window_person_share(track, starts, F, fps)
     z = embed_clips(run["model"], arr)
     out = pd.DataFrame({"video": Path(path).name, "window": rows, "start_s": win.start_s.to_numpy(),
                         "end_s": win.end_s.to_numpy(), "score": severity_scores(z, run["axis"]), "person": person})
