@@ -27,8 +27,11 @@ def yaw_pitch_roll_quat(yaw: float, pitch: float, roll: float) -> np.ndarray:
                      cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr])
 
 
+_clip = getattr(np, "_core", np).umath.clip        # the ufunc np.clip(a, lo, hi) calls
+
+
 def _smooth(u):
-    u = np.clip(u, 0.0, 1.0)
+    u = _clip(u, 0.0, 1.0)
     return u * u * (3 - 2 * u)
 
 
@@ -102,6 +105,45 @@ class ScriptedMotion:
         amp = float(_smooth((t - t0) / 0.5) * _smooth((t1 - t) / 0.5))
         return float(np.interp(t, self._wt, self._wd)), amp, 2 * np.pi * max(t - t0, 0.0) / self.walk[3]
 
+    def at_many(self, ts):
+        """:meth:`at` at each of the times ``ts``: (positions (n, 3), quaternions (n, 4), targets (n, nu)).
+
+        Every element goes through the floating-point operations of :meth:`at` in its order (the same
+        ufuncs, the gait's squares by ``float.__pow__``, the heading's 2x2 product by the same
+        matrix-vector BLAS call), so each row equals ``at(ts[k])`` bit for bit."""
+        ts = np.asarray(ts, dtype=float)
+        n = len(self.t)
+        i = np.searchsorted(self.t, ts, side="right")
+        K = np.concatenate([self.P, self.R, self.Q], axis=1)
+        out = K[np.where(i <= 0, 0, n - 1)]
+        mid = (i > 0) & (i < n)
+        if mid.any():
+            a, b = i[mid] - 1, i[mid]
+            u = _smooth((ts[mid] - self.t[a]) / np.maximum(self.t[b] - self.t[a], 1e-6))[:, None]
+            out[mid] = (1 - u) * K[a] + u * K[b]
+        P, R, Q = out[:, :3], out[:, 3:6], out[:, 6:]
+        if self.walk is None:
+            fx, z = P[:, 0] + 0.0, P[:, 2].copy()
+        else:
+            t0, t1, _, cyc, amp_deg = self.walk
+            amp = _smooth((ts - t0) / 0.5) * _smooth((t1 - ts) / 0.5)
+            fx, z = P[:, 0] + np.interp(ts, self._wt, self._wd), P[:, 2].copy()
+            ph = 2 * np.pi * np.maximum(ts - t0, 0.0) / cyc
+            on = amp > 0
+            amp, ph = amp[on], ph[on]
+            A = np.radians(amp_deg) * amp
+            for s, off in (("l", 0.0), ("r", np.pi)):
+                p = ph + off
+                sq = np.array([c ** 2 for c in np.maximum(0.0, np.cos(p - 0.4)).tolist()])
+                Q[on, JIDX[f"{s}_hip_y"]] += A * np.sin(p)
+                Q[on, JIDX[f"{s}_knee"]] += amp * np.radians(55) * sq
+                Q[on, JIDX[f"{s}_ankle_y"]] += amp * np.radians(8) * np.sin(p + 0.5)
+                Q[on, JIDX[f"{s}_shoulder_y"]] += -0.7 * A * np.sin(p)
+            z[on] = z[on] - amp * 0.012 * self.H * (1 - np.cos(2 * ph)) / 2
+        xy = self.origin + (self.rot @ np.stack([fx, P[:, 1]], axis=1)[:, :, None])[:, :, 0]
+        quat = yaw_pitch_roll_quat(self.heading + R[:, 2], R[:, 1], R[:, 0]).T
+        return np.stack([xy[:, 0], xy[:, 1], z], axis=1), np.ascontiguousarray(quat), np.ascontiguousarray(Q)
+
     def at(self, t: float):
         """(pelvis world position (3,), pelvis quaternion (4,), joint targets (nu,)) at time t."""
         P, R, Q = self._interp(t)
@@ -143,15 +185,16 @@ class Controller:
         self.body = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in
                      ("pelvis", "thorax", "l_shank", "r_shank", "l_foot", "r_foot", "head")}
         self.fwd = np.array([1.0, 0.0, 0.0])
+        self._kp, self._kp_bias, self._kv_bias = (model.actuator_gainprm[:, 0], model.actuator_biasprm[:, 1],
+                                                  model.actuator_biasprm[:, 2])
 
     def set_gains(self, mult) -> None:
         """Actuator stiffness = mult x nominal (scalar or (nu,)); damping follows kv = KV_RATIO kp, floored."""
-        self.gain = np.broadcast_to(np.asarray(mult, dtype=float), (self.m.nu,)).copy()
-        kp = self.kp0 * self.gain
-        kv = self.kv0 * np.maximum(self.gain, 0.05)
-        self.m.actuator_gainprm[:, 0] = kp
-        self.m.actuator_biasprm[:, 1] = -kp
-        self.m.actuator_biasprm[:, 2] = -kv
+        self.gain = np.empty(self.m.nu)
+        self.gain[:] = mult
+        np.multiply(self.kp0, self.gain, out=self._kp)
+        np.negative(self._kp, out=self._kp_bias)
+        np.negative(self.kv0 * np.maximum(self.gain, 0.05), out=self._kv_bias)
 
     def set_joint_damping(self, per_kgm: float, neck_per_kgm: float | None = None) -> None:
         """Passive hinge damping (N·m·s/rad) = per_kgm x mass x stature (limp bodies); the neck's hinges get

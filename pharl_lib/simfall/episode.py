@@ -28,6 +28,7 @@ and a bed's free long side is), ``area`` (x, y, heading) where the person starts
 """
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass, field
 
@@ -36,8 +37,7 @@ import numpy as np
 from ..errors import PharlError
 from ..outcomes import LABEL_GROUPS
 from ..physics.contacts import ContactRecorder
-from ..physics.humanoid import (DEFAULT_FLOOR, build_humanoid, compose_model_xml, h36m_site_ids, load_model,
-                                site_positions)
+from ..physics.humanoid import DEFAULT_FLOOR, build_humanoid, compose_model_xml, h36m_site_ids, load_model
 from .controller import Controller
 from .falls import Fall
 from .scenarios import Scenario
@@ -80,6 +80,15 @@ def _check(d, rec: ContactRecorder) -> str | None:
     return None
 
 
+def _surely_stable(warn, qpos, qvel, vel) -> bool:
+    """A cheap test that is True only where :func:`_check` finds nothing (False: ask :func:`_check`): no
+    warning count, qpos and qvel with a finite sum of squares (so every element is finite), and the squared
+    speeds of the last recorded step (``vel``, every body's 3 components) summing below 0.8 MAX_SPEED²
+    (every body slower than 0.9 MAX_SPEED)."""
+    return (not np.count_nonzero(warn) and math.isfinite(qpos.dot(qpos) + qvel.dot(qvel))
+            and vel.dot(vel) < 0.8 * MAX_SPEED * MAX_SPEED)
+
+
 def _fall_interval(sc, contacts, fps, T_frames):
     """Frames from the onset (support release) to the end of the impact (last first-strike + 100 ms)."""
     t_on = float(sc.onset_s)
@@ -99,6 +108,17 @@ def _fall_interval(sc, contacts, fps, T_frames):
 
 
 CONTROL_EVERY = 5   # steps between control updates (10 ms at dt 2 ms)
+
+
+class _StepRecorder(ContactRecorder):
+    """A :class:`ContactRecorder` that the simulation loop fills itself: ``rows[k] = sensordata[cols]``
+    after step k is what :meth:`record` does, without a method call per step; the loop sets ``n_steps``
+    before anything reads the record."""
+
+    def __init__(self, model, capacity: int):
+        super().__init__(model, capacity)
+        self.rows, self.cols = self._buf, self._idx
+        self.vel = slice(self._idx.size - self.layout.vel.size, None)    # the columns last_speed reads
 
 
 def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float | None = None) -> SimResult:
@@ -121,46 +141,68 @@ def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float 
     d = mujoco.MjData(m)
     ctl = Controller(m, d, spec)
     motion, warnings = build_motion(sc, spec, scene)
-    rec = ContactRecorder(m, capacity=int(sc.duration_s / sim_dt) + 16)
+    n_steps = int(round(sc.duration_s / sim_dt))
+    rec = _StepRecorder(m, capacity=int(sc.duration_s / sim_dt) + 16)
 
     lo, hi = m.jnt_range[1:, 0], m.jnt_range[1:, 1]
-    pos, quat, q = motion.at(0.0)
-    d.qpos[:3], d.qpos[3:7] = pos, quat
-    d.qpos[7:] = d.ctrl[:] = np.clip(q, lo, hi)
-    ctl.support(True, pos, quat)
+    fall = Fall(sc, ctl, motion, lo, hi) if sc.kind == "fall" and sc.onset_s is not None else None
+    # the scripted targets of every control update up to the onset, computed at once: MuJoCo advances
+    # d.time by adding the timestep, so the update times are known; an update at another time (never
+    # seen) computes its own
+    tick_t = np.concatenate([[0.0], np.cumsum(np.full(n_steps, float(m.opt.timestep)))])[::CONTROL_EVERY]
+    if fall is not None:
+        tick_t = tick_t[:int(np.searchsorted(tick_t, fall.t_on)) + 1]
+    tick_pos, tick_quat, tick_q = motion.at_many(tick_t)
+    tick_ctrl = np.clip(tick_q, lo, hi)
+    tick_t = tick_t.tolist()
+    d.qpos[:3], d.qpos[3:7] = tick_pos[0], tick_quat[0]           # the pose at t = 0
+    d.qpos[7:] = d.ctrl[:] = tick_ctrl[0]
+    ctl.support(True, tick_pos[0], tick_quat[0])
     mujoco.mj_forward(m, d)
 
-    n_steps = int(round(sc.duration_s / sim_dt))
     T_frames = int(round(sc.duration_s * fps))
     frame_step = np.round(np.arange(T_frames) / fps / sim_dt).astype(int)
     qpos = np.zeros((T_frames, m.nq))
     joints = np.zeros((T_frames, 17, 3), dtype=np.float32)
-    fall = Fall(sc, ctl, motion, lo, hi) if sc.kind == "fall" and sc.onset_s is not None else None
-    sites = h36m_site_ids(m)
-    fi = 0
-    for step in range(n_steps + 1):
-        if fi < T_frames and step == frame_step[fi]:
-            mujoco.mj_kinematics(m, d)
-            qpos[fi] = d.qpos
-            joints[fi] = site_positions(m, d, sites)
+    frames = frame_step.tolist() + [-1]
+    mocap_pos, mocap_quat, ctrl = d.mocap_pos[ctl.mocap], d.mocap_quat[ctl.mocap], d.ctrl
+    d_qpos, site_xpos, sites = d.qpos, d.site_xpos, h36m_site_ids(m)
+    mj_step, mj_kinematics = mujoco.mj_step, mujoco.mj_kinematics
+    rows, cols, vel, sensordata = rec.rows, rec.cols, rec.vel, d.sensordata
+    warn, qvel = d.warning.number, d.qvel
+    # the steps where a frame is taken or the controls change; the steps between them only step and record
+    events = sorted({k for k in frames if 0 <= k <= n_steps}.union(range(0, n_steps, CONTROL_EVERY), [n_steps]))
+    fi = tick = 0
+    for step, until in zip(events, events[1:] + [n_steps]):
+        if step == frames[fi]:
+            mj_kinematics(m, d)
+            qpos[fi] = d_qpos
+            joints[fi] = site_xpos[sites]
             fi += 1
-            bad = _check(d, rec)
-            if bad:
-                raise SimulationUnstable(bad)
+            if not _surely_stable(warn, d_qpos, qvel, rows[max(step - 1, 0), vel]):
+                rec.n_steps = step
+                bad = _check(d, rec)
+                if bad:
+                    raise SimulationUnstable(bad)
         if step == n_steps:
             break
         if step % CONTROL_EVERY == 0:
             t = d.time
             if fall is None or not fall.started:
-                pos, quat, q = motion.at(t)
-                d.mocap_pos[ctl.mocap], d.mocap_quat[ctl.mocap] = pos, quat
-                d.ctrl[:] = np.clip(q, lo, hi)
+                if tick < len(tick_t) and t == tick_t[tick]:
+                    mocap_pos[:], mocap_quat[:], ctrl[:] = tick_pos[tick], tick_quat[tick], tick_ctrl[tick]
+                else:
+                    pos, quat, q = motion.at(t)
+                    mocap_pos[:], mocap_quat[:], ctrl[:] = pos, quat, np.clip(q, lo, hi)
+                tick += 1
                 if fall is not None and t >= fall.t_on:
                     fall.onset(t)
             else:
                 fall.update(t)
-        mujoco.mj_step(m, d)
-        rec.record(d)
+        for k in range(step, until):
+            mj_step(m, d)
+            rows[k] = sensordata[cols]
+    rec.n_steps = n_steps
     bad = _check(d, rec)
     if bad:
         raise SimulationUnstable(bad)
@@ -169,7 +211,7 @@ def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float 
     meta = {"humanoid": {"model": "de Leva 16-body capsule", "stature": spec.stature, "mass": spec.mass,
                          "sex": spec.sex},
             "timestep": sim_dt, "integrator": "implicitfast", "friction": 1.0, "solref": [0.02, 1.0],
-            "seed": sc.seed, "solver_warnings": [int(x.number) for x in d.warning]}
+            "seed": sc.seed, "solver_warnings": d.warning.number.tolist()}
     return SimResult(model_xml=xml, qpos=qpos, joints=joints, contacts=contacts, fall_interval=fint,
                      n_steps=n_steps, sim_seconds=n_steps * sim_dt, fps=fps,
                      wall_seconds=_time.perf_counter() - wall0, warnings=warnings, meta=meta)

@@ -83,6 +83,7 @@ LIMP_NECK_DAMPING = 0.0    # a limp neck keeps only its passive (model) damping:
 SEATED = ("from_sitting", "from_chair", "from_bed")
 LEAN = {"forward": 0.35, "backward": 0.0, "left": 0.2, "right": 0.2}   # desired trunk lean forward, rad
 _Q = {k: 7 + v for k, v in JIDX.items()}                                # joint -> qpos address
+_clip = getattr(np, "_core", np).umath.clip                              # the ufunc np.clip(a, lo, hi) calls
 
 
 class Fall:
@@ -103,6 +104,14 @@ class Fall:
         self.slip_geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("floor", "l_foot", "r_foot")]
         self.slip_geoms = [g for g in self.slip_geoms if g >= 0]
         self.fric0 = m.geom_friction.copy()
+        # per-update constants: MjData views, joint indices, the righting reflex's bodies and axes
+        self._ctrl, self._xmat, self._qpos = self.d.ctrl, self.d.xmat, self.d.qpos
+        self._left = np.array([-self.fwd[1], self.fwd[0], 0.0])
+        self._neck = [JIDX[j] for j in NECK]
+        self._reflex = [(ctl.body[body], [(JIDX[j], _Q[j]) for j in joints_y], [(JIDX[j], _Q[j]) for j in joints_x],
+                         len(joints_x), lean) for body, joints_y, joints_x, lean in (
+            ("thorax", ("l_hip_y", "r_hip_y"), ("abdomen_x", "thorax_x"), LEAN.get(sc.direction, 0.3)),
+            ("head", ("neck_y",), ("neck_x",), 0.2))]
 
     def onset(self, t: float) -> None:
         """Release the support and start the initiation."""
@@ -142,6 +151,7 @@ class Fall:
         q_resp, self.g_resp = _response_targets(sc, self.q_on)
         self.q_resp = np.clip(q_resp, self.lo, self.hi)
         self.g_post = ctl.gain.copy()
+        self._q_full = (1 - 1.0) * self.q_on + 1.0 * self.q_resp    # the response's blend once u reaches 1
 
     def update(self, t: float) -> None:
         """Advance pulses, friction, gain ramps and response targets (called every control update)."""
@@ -166,7 +176,7 @@ class Fall:
                 ctl.set_gains(self.g_resp * (0.6 if sc.initiation == "collapse" else 1.0))
         if sc.response != "none":
             u = _smoothstep((t - self.t_resp) / 0.15)
-            qt = (1 - u) * self.q_on + u * self.q_resp
+            qt = self._q_full.copy() if u == 1.0 else (1 - u) * self.q_on + u * self.q_resp
             fade = min(1.0, max(0.0, (self.t_resp + RIGHTING_S - t) / 0.3))
             c_trunk = 0.0 if sc.initiation in SEATED else RIGHTING[sc.response] * u * fade
             hfade = min(1.0, max(0.0, (self.t_resp + HEAD_RIGHTING_S - t) / 0.3))
@@ -178,26 +188,24 @@ class Fall:
                     for j in NECK:
                         g[JIDX[j]] = max(g[JIDX[j]], NECK_HOLD)
                     ctl.set_gains(g)
-                for j in NECK:
-                    qt[JIDX[j]] *= hfade
-            self.d.ctrl[:] = np.clip(qt, self.lo, self.hi)
+                for k in self._neck:
+                    qt[k] *= hfade
+            _clip(qt, self.lo, self.hi, out=self._ctrl)
 
     def _righting(self, qt, c_trunk, c_head):
         """Add the righting reflex to targets ``qt`` in place (fractions in [0, 1] for trunk and head)."""
-        xm, q, fwd = self.d.xmat, self.d.qpos, self.fwd
-        left = np.array([-fwd[1], fwd[0], 0.0])
-        for body, joints_y, joints_x, lean, c in (
-                ("thorax", ("l_hip_y", "r_hip_y"), ("abdomen_x", "thorax_x"), LEAN.get(self.sc.direction, 0.3), c_trunk),
-                ("head", ("neck_y",), ("neck_x",), 0.2, c_head)):
+        xm, q, fwd, left = self._xmat, self._qpos, self.fwd, self._left
+        for (body, joints_y, joints_x, n_x, lean), c in zip(self._reflex, (c_trunk, c_head)):
             if c <= 0:
                 continue
-            z = xm[self.ctl.body[body]].reshape(3, 3)[:, 2]
-            e_f = lean - np.arcsin(np.clip(z @ fwd, -1, 1))
-            e_l = np.arcsin(np.clip(z @ left, -1, 1))
-            for j in joints_y:
-                qt[JIDX[j]] = q[_Q[j]] + c * e_f
-            for j in joints_x:
-                qt[JIDX[j]] = q[_Q[j]] + c * e_l / len(joints_x)
+            z = xm[body, 2::3]                      # the body's z axis (third column of its rotation)
+            # min / max: np.clip's value for a float, NaN included
+            e_f = lean - np.arcsin(min(max(z.dot(fwd), -1.0), 1.0))     # z.dot: the ddot that z @ fwd calls
+            e_l = np.arcsin(min(max(z.dot(left), -1.0), 1.0))
+            for k, a in joints_y:
+                qt[k] = q[a] + c * e_f
+            for k, a in joints_x:
+                qt[k] = q[a] + c * e_l / n_x
 
 
 def _smoothstep(u):
