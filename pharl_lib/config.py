@@ -41,6 +41,7 @@ CLIP_CROPS = ("full", "person")
 AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.views.VIEW_PRESETS
 LR_SCHEDULES = ("constant", "cosine")                 # learning.train.lr_at
 LOSS_FORMS = ("sum", "out")                           # objectives.multi_positive_nce
+PHYS_ANCHORS = ("contact", "all")                     # objectives.build_relations (train.phys_anchors)
 CHECKPOINT_RULES = ("min_val_loss", "last_epoch")      # learning.train.train_run: which epoch is best.pt
 
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
@@ -152,6 +153,8 @@ class TrainConfig:
     traj_pos_dt_s: float = 0.0   # trajectory positives: windows within this many s of the anchor (0 = every
                                  # window of the trajectory, Eq. 1/5 read literally; > 0 a documented deviation)
     phys_form: str = "sum"       # L_physics form: "sum" (sum inside the log, Eq. 7) | "out" (SupCon's L_out)
+    phys_anchors: str = "contact"  # L_physics anchors: "contact" (Trunk/Head, Eq. 6 read literally) | "all" (every
+                                 # labelled window, Supported too, with exact-class positives; a documented deviation)
     checkpoint: str = "min_val_loss"  # the weights scored as "best": "min_val_loss" (the paper's) | "last_epoch"
     bank_size: int = 1024
     label_mode: str = "union"
@@ -243,11 +246,11 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
         "eval_world": {"counts": {"caucafall": [1, 1], "gmdcsa24": [1, 1], "le2i": [2, 1], "urfd": [1, 1]}},
     },
     # The learning study's choices (pharl_lib/studies/learning.py, selection world; docs/design.md §9). They
-    # sit here, not in the defaults, so the `paper` profile keeps the paper's lr 1e-4, tau_p 0.2 and
-    # minimum-validation-loss checkpoint.
+    # sit here, not in the defaults, so the `paper` profile keeps the paper's lr 1e-4, tau_p 0.2, contact
+    # anchors of Eq. 6, physics warm-up and minimum-validation-loss checkpoint.
     "cpu": {
         "train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1, "tau_p": 0.1,
-                  "checkpoint": "last_epoch"},
+                  "checkpoint": "last_epoch", "phys_anchors": "all", "lambda_phys": 25.0, "warmup_epochs": 0},
     },
     "paper": {
         "simfall": {"width": 320, "duration_s": 8.0},
@@ -368,6 +371,7 @@ def validate(cfg: Config) -> Config:
     _check(t.traj_pos_dt_s >= 0, "train.traj_pos_dt_s", f"must be >= 0 s (0 = every window of the trajectory), "
            f"got {t.traj_pos_dt_s}")
     _check(t.phys_form in LOSS_FORMS, "train.phys_form", f"{t.phys_form!r} is not one of {LOSS_FORMS}")
+    _check(t.phys_anchors in PHYS_ANCHORS, "train.phys_anchors", f"{t.phys_anchors!r} is not one of {PHYS_ANCHORS}")
     _check(t.checkpoint in CHECKPOINT_RULES, "train.checkpoint", f"{t.checkpoint!r} is not one of {CHECKPOINT_RULES}")
     _check(t.label_mode in TRAIN_LABEL_COLUMNS, "train.label_mode",
            f"{t.label_mode!r} is not one of {TRAIN_LABEL_COLUMNS}")

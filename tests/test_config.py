@@ -56,7 +56,7 @@ def test_worker_count_does_not_change_stage_keys(monkeypatch):
 def test_the_studies_set_the_cpu_profile(monkeypatch):
     """The `cpu` profile's input came from the lever study and its training world and schedule from the
     learning study: the lever study's CPU variant sees exactly the `cpu` profile's inputs, the learning study's
-    tau_p row with the last epoch's weights trains exactly what the `cpu` profile trains (only the world they
+    physics-anchors row (lambda_phys 25) with the last epoch's weights trains exactly what the `cpu` profile trains (only the world they
     are scored on differs), and each study's starting point keeps the keys it was run under."""
     from pharl_lib.studies import learning, levers
 
@@ -64,7 +64,7 @@ def test_the_studies_set_the_cpu_profile(monkeypatch):
     cpu, row = load_config("cpu"), levers.variant_config(levers.CPU)
     for section in ("windows", "clips", "motion", "physics"):
         assert cpu.section_hash(section) == row.section_hash(section), section
-    chosen = learning.row_config(levers._deep_merge(learning.TAU_P, {"train": {"checkpoint": "last_epoch"}}))
+    chosen = learning.row_config(levers._deep_merge(learning.ANCHORS, {"train": {"checkpoint": "last_epoch"}}))
     for section in ("simfall", "windows", "clips", "motion", "physics", "train"):
         assert cpu.section_hash(section) == chosen.section_hash(section), section
     assert row.eval_world.seed == chosen.eval_world.seed == levers.SELECTION_WORLD_SEED != cpu.eval_world.seed

@@ -9,7 +9,8 @@ import torch
 
 from pharl_lib.config import ConfigError, load_config
 from pharl_lib.learning.methods import get_method
-from pharl_lib.learning.objectives import Candidates, build_relations, pharl_objective, physics_loss
+from pharl_lib.learning.objectives import (Candidates, build_relations, pharl_objective, physics_chance,
+                                           physics_loss)
 from pharl_lib.learning.train import lr_at, method_view, run_hash, train_run
 from pharl_lib.seeding import rng
 
@@ -93,10 +94,58 @@ def test_phys_form_changes_only_the_physics_term():
                                                                             sum_terms["physics"])
 
 
+@pytest.mark.parametrize("binary", [False, True])
+def test_physics_anchors_all_match_a_plain_loop(binary):
+    traj, label, window, _, bank = _meta()
+    rel = build_relations(traj, label, window, bank, binary=binary, anchors="all")
+    lit = build_relations(traj, label, window, bank, binary=binary)
+    c_traj, c_lab = torch.cat([traj, bank.traj]).tolist(), torch.cat([label, bank.label]).tolist()
+    group = (lambda y: y in (1, 2)) if binary else (lambda y: y)
+    for i in range(len(traj)):
+        a = int(label[i])
+        assert bool(rel.phys_anchor[i]) == (a >= 0) and bool(lit.phys_anchor[i]) == (a in (1, 2))
+        for k in range(len(c_traj)):
+            cross = bool(lit.cand[i, k]) and c_traj[k] != int(traj[i])
+            expect = cross and a >= 0 and c_lab[k] >= 0 and group(c_lab[k]) == group(a)
+            assert bool(rel.pos_phys[i, k]) == expect, (i, k)
+            assert bool(lit.pos_phys[i, k]) == (expect and a in (1, 2)), (i, k)
+    # the motion term's sets (Eq. 1/4/5) do not move; the paper's contact anchors are a subset
+    for name in ("cand", "pos_traj", "contact_mask", "cross"):
+        assert torch.equal(getattr(rel, name), getattr(lit, name)), name
+    assert (rel.pos_phys | lit.pos_phys).equal(rel.pos_phys) and rel.phys_anchor.sum() > lit.phys_anchor.sum()
+
+
+def test_physics_anchors_all_reach_the_loss_and_its_chance():
+    traj, label, window, _, bank = _meta()
+    z = torch.nn.functional.normalize(torch.randn(len(traj), 4), dim=1)
+    kw = dict(tau=0.2, tau_p=0.2, mask=True, physics=True, binary=False, var=False, lambda_phys=1.0, lambda_var=1.0)
+    _, lit, st_lit = pharl_objective(z, z, traj, label, window, bank, **kw)
+    _, all_, st_all = pharl_objective(z, z, traj, label, window, bank, phys_anchors="all", **kw)
+    assert torch.equal(lit["motion"], all_["motion"]) and st_all["used_physics"] > st_lit["used_physics"]
+    ref = physics_loss(z, traj, label, window, bank, tau_p=0.2, anchors="all")
+    assert torch.equal(all_["physics"], ref.loss) and ref.n_used == st_all["used_physics"]
+    # the chance value: each used anchor contributes log|Q_i| - log|P_i| over its own sets
+    rel = build_relations(traj, label, window, bank, anchors="all")
+    used = rel.pos_phys.any(1) & rel.phys_anchor
+    per = [math.log(int((rel.cross[i] | rel.pos_phys[i]).sum())) - math.log(int(rel.pos_phys[i].sum()))
+           for i in range(len(traj)) if used[i]]
+    assert physics_chance(traj, label, window, bank, anchors="all").loss.item() == pytest.approx(np.mean(per))
+    with pytest.raises(ValueError, match="anchors"):
+        build_relations(traj, label, window, bank, anchors="some")
+
+
+def test_physics_anchors_key_only_the_methods_with_the_physics_term():
+    lit, dev = load_config("smoke"), load_config("smoke", {"train": {"phys_anchors": "all"}})
+    assert method_view(dev, get_method("vanilla-var")).train.phys_anchors == "contact"
+    assert method_view(dev, get_method("pharl")).train.phys_anchors == "all"
+    assert method_view(lit, get_method("pharl")) is lit
+
+
 @pytest.mark.parametrize("field, value, why", [
     ("lr", 0.0, "must be > 0"), ("lr", -1e-4, "must be > 0"),
     ("traj_pos_dt_s", -0.5, "must be >= 0"),
     ("phys_form", "cosh", "is not one of"), ("lr_schedule", "step", "is not one of"),
+    ("phys_anchors", "supported", "is not one of"),
     ("lr_warmup_frac", 1.0, "must be in"), ("warmup_epochs", -1, "must be >= 0"),
     ("lambda_phys", -1.0, "must be >= 0"), ("tau_p", 0.0, "must be > 0"),
 ])

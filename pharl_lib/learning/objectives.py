@@ -15,7 +15,10 @@ Notation (M anchors in the batch, K bank slots, N = M + K candidate columns, D e
   C = 1[label in {Trunk, Head}]. Eq. (5) takes the motion denominator over A_i \\ M_i.
 - P_i^phys (``pos_phys``, Eq. 6): candidates of another trajectory with the same exact class as a
   Trunk/Head anchor (``binary=True``: any contact class, Head and Trunk grouped, the ``pharl-binary``
-  ablation). Q_i (``cross``): all cross-trajectory candidates (Eq. 7 denominator).
+  ablation). Q_i (``cross``): all cross-trajectory candidates (Eq. 7 denominator). With
+  ``anchors="all"`` (a documented deviation, ``train.phys_anchors``) every labelled anchor, Supported
+  too, takes the cross-trajectory windows of its own class (with ``binary``: its contact group) as
+  P_i^phys; M_i (Eq. 4) stays contact-only.
 
 Both contrastive terms use the paper's sum-inside-the-log form
 ``-log sum_{P} exp(s) / sum_{denominator} exp(s)`` (``form="out"`` gives SupCon's L_out as an ablation).
@@ -76,7 +79,7 @@ def is_contact(label: torch.Tensor) -> torch.Tensor:
 
 def build_relations(traj: torch.Tensor, label: torch.Tensor, window: torch.Tensor,
                     bank: Candidates | None = None, binary: bool = False,
-                    times: torch.Tensor | None = None, dt_pos: float = 0.0) -> Relations:
+                    times: torch.Tensor | None = None, dt_pos: float = 0.0, anchors: str = "contact") -> Relations:
     """Relation masks for anchors (M,) against candidates batch (M) + bank (K).
 
     ``traj``, ``label``, ``window``: (M,) long codes of the anchors. Built from metadata only, so call
@@ -108,12 +111,18 @@ def build_relations(traj: torch.Tensor, label: torch.Tensor, window: torch.Tenso
     a_contact = is_contact(label)                                          # (M,)
     k_contact = is_contact(c_label)                                        # (N,)
     contact_mask = cross & a_contact.view(m, 1) & k_contact.view(1, -1)    # M_i
-    if binary:
-        same_class = k_contact.view(1, -1).expand(m, -1)
+    if anchors == "contact":
+        phys_anchor = a_contact                                            # (M,) Trunk/Head (Eq. 6)
+    elif anchors == "all":
+        phys_anchor = label >= 0                                           # (M,) every labelled window
+    else:
+        raise ValueError(f"anchors must be 'contact' or 'all', got {anchors!r}")
+    if binary:                                                             # (M, N) the anchor's contact group
+        same_class = (a_contact.view(m, 1) == k_contact.view(1, -1)) & (c_label >= 0).view(1, -1)
     else:
         same_class = label.view(m, 1) == c_label.view(1, -1)
-    pos_phys = cross & a_contact.view(m, 1) & same_class                   # P_i^phys
-    return Relations(cand, pos_traj, contact_mask, pos_phys, cross, a_contact)
+    pos_phys = cross & phys_anchor.view(m, 1) & same_class                 # P_i^phys
+    return Relations(cand, pos_traj, contact_mask, pos_phys, cross, phys_anchor)
 
 
 def multi_positive_nce(logits: torch.Tensor, pos: torch.Tensor, denom: torch.Tensor,
@@ -160,15 +169,16 @@ def motion_loss(z, traj, label, window, bank: Candidates | None = None, tau: flo
 
 def physics_loss(z, traj, label, window, bank: Candidates | None = None, tau_p: float = 0.2,
                  binary: bool = False, form: str = "sum", rel: Relations | None = None,
-                 sim: torch.Tensor | None = None) -> TermOut:
-    """L_physics, Eq. (7): Trunk/Head anchors, exact-class (or binary) cross-trajectory positives over Q_i."""
-    rel = rel or build_relations(traj, label, window, bank, binary=binary)
+                 sim: torch.Tensor | None = None, anchors: str = "contact") -> TermOut:
+    """L_physics, Eq. (7): Trunk/Head anchors (``anchors="all"``: every labelled one), exact-class (or
+    binary) cross-trajectory positives over Q_i."""
+    rel = rel or build_relations(traj, label, window, bank, binary=binary, anchors=anchors)
     sim = similarity(z, bank) if sim is None else sim
     return multi_positive_nce(sim / tau_p, rel.pos_phys, rel.cross, eligible=rel.phys_anchor, form=form)
 
 
 def physics_chance(traj, label, window, bank: Candidates | None = None, binary: bool = False,
-                   form: str = "sum", rel: Relations | None = None) -> TermOut:
+                   form: str = "sum", rel: Relations | None = None, anchors: str = "contact") -> TermOut:
     """The chance value of L_physics (Eq. 7) on one batch: its value when every similarity s_ik of an
     anchor to its candidates is the same, i.e. for an embedding that carries no information about the
     physics class (a constant embedding; any class-independent one equals it to first order).
@@ -179,7 +189,7 @@ def physics_chance(traj, label, window, bank: Candidates | None = None, binary: 
     and the bank's metadata only (trajectory, label, window, valid slots), not on any embedding or
     temperature. Returns a :class:`TermOut` averaged like :func:`physics_loss` (0 and ``n_used = 0``
     when no anchor has a positive, as the loss is then)."""
-    rel = rel or build_relations(traj, label, window, bank, binary=binary)
+    rel = rel or build_relations(traj, label, window, bank, binary=binary, anchors=anchors)
     has_pos = rel.pos_phys.any(dim=1) & rel.phys_anchor                    # (M,) anchors the term uses
     n_used = int(has_pos.sum())
     n_skipped = int(rel.phys_anchor.sum()) - n_used
@@ -225,7 +235,8 @@ def lambda_phys_at(step: int, steps_per_epoch: int, lambda_phys: float, warmup_e
 def pharl_objective(z: torch.Tensor, p: torch.Tensor, traj, label, window, bank: Candidates | None, *,
                     tau: float, tau_p: float, mask: bool, physics: bool, binary: bool, var: bool,
                     lambda_phys: float, lambda_var: float, form: str = "sum", var_on: str = "p",
-                    phys_form: str | None = None, times: torch.Tensor | None = None, dt_pos: float = 0.0):
+                    phys_form: str | None = None, times: torch.Tensor | None = None, dt_pos: float = 0.0,
+                    phys_anchors: str = "contact"):
     """Eq. (3): L = L_motion + lambda_phys L_physics + lambda_var L_var.
 
     ``z`` (M, D) normalised, ``p`` (M, D) pre-normalisation projections. L_var is the VICReg variance
@@ -233,11 +244,12 @@ def pharl_objective(z: torch.Tensor, p: torch.Tensor, traj, label, window, bank:
     per-dimension std of an isotropic embedding is ~1/sqrt(D), so the rescaled hinge is ~0 there and
     grows with collapse, and it cannot be satisfied by inflating the norm of ``p``). ``form`` is the
     InfoNCE form of both terms, ``phys_form`` (if given) that of L_physics alone; ``times`` / ``dt_pos``
-    limit the trajectory positives in time (:func:`build_relations`). Returns
+    limit the trajectory positives in time and ``phys_anchors`` says which anchors L_physics takes
+    (:func:`build_relations`). Returns
     ``(total, terms, stats)``: ``terms`` maps "motion"/"physics"/"var" to scalar tensors (zeros for
     disabled terms); ``stats`` counts used/skipped anchors per term.
     """
-    rel = build_relations(traj, label, window, bank, binary=binary, times=times, dt_pos=dt_pos)
+    rel = build_relations(traj, label, window, bank, binary=binary, times=times, dt_pos=dt_pos, anchors=phys_anchors)
     sim = similarity(z, bank)                                              # (M, N)
     mot = motion_loss(z, traj, label, window, bank, tau=tau, mask=mask, form=form, rel=rel, sim=sim)
     zero = z.sum() * 0.0

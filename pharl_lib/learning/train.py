@@ -83,7 +83,8 @@ def _pharl(*, z, p, traj, label, window, bank, tcfg, lambda_phys, spec, times=No
     return pharl_objective(z, p, traj, label, window, bank, tau=tcfg.tau, tau_p=tcfg.tau_p, mask=spec.mask,
                            physics=spec.physics, binary=spec.binary, var=spec.var, lambda_phys=lambda_phys,
                            lambda_var=tcfg.lambda_var, form=spec.form, var_on=spec.var_on or tcfg.var_on,
-                           phys_form=physics_form(spec, tcfg), times=times, dt_pos=tcfg.traj_pos_dt_s)
+                           phys_form=physics_form(spec, tcfg), times=times, dt_pos=tcfg.traj_pos_dt_s,
+                           phys_anchors=tcfg.phys_anchors)
 
 
 def physics_form(spec: MethodSpec, tcfg) -> str:
@@ -151,7 +152,8 @@ def method_view(cfg: Config, spec: MethodSpec) -> Config:
         unread["var_on"] = "p"
     if not has_physics_term(spec):            # the physics term's settings (their dataclass defaults)
         defaults = TrainConfig()
-        unread.update({k: getattr(defaults, k) for k in ("phys_form", "tau_p", "lambda_phys", "warmup_epochs")})
+        unread.update({k: getattr(defaults, k) for k in ("phys_form", "phys_anchors", "tau_p", "lambda_phys",
+                                                                 "warmup_epochs")})
     if spec.objective is not None:            # its own objective: no Eq. 1/5 trajectory positives
         unread["traj_pos_dt_s"] = 0.0
     if all(getattr(cfg.train, k) == v for k, v in unread.items()):
@@ -267,7 +269,8 @@ def chance_of(spec: MethodSpec, meta, bank: Candidates | None, tcfg) -> float | 
     label, window) against ``bank``, for a spec with the physics term (None otherwise)."""
     if not has_physics_term(spec):
         return None
-    return float(physics_chance(*meta, bank=bank, binary=spec.binary, form=physics_form(spec, tcfg)).loss)
+    return float(physics_chance(*meta, bank=bank, binary=spec.binary, form=physics_form(spec, tcfg),
+                                anchors=tcfg.phys_anchors).loss)
 
 
 def train_step(model: PHARLEncoder, opt: torch.optim.Optimizer, bank: MemoryBank, views: torch.Tensor,

@@ -36,11 +36,21 @@ STUDY_BASE = {
     "simfall": {"counts": copy.deepcopy(PAPER_COUNTS)},
     "train": {"epochs": 2, "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0, "warmup_epochs": 1,
               "lambda_phys": 1.0, "tau_p": 0.2, "phys_form": "sum", "traj_pos_dt_s": 0.0, "checkpoint": "min_val_loss",
+              "phys_anchors": "contact",
               "channels_last": True},      # NHWC: 1.38x the windows/s (benchmarks/README.md), keys nothing
     "evaluation": {"checkpoints": ["best", "final"]},
 }
 COSINE = {"train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1}}
 TAU_P = _deep_merge(COSINE, {"train": {"tau_p": 0.1}})
+
+
+def anchors_all(lambda_phys: float, warmup_epochs: int = 0) -> dict:
+    """:data:`TAU_P` with every labelled window an anchor of L_physics (``train.phys_anchors = "all"``)."""
+    return _deep_merge(TAU_P, {"train": {"phys_anchors": "all", "lambda_phys": float(lambda_phys),
+                                         "warmup_epochs": int(warmup_epochs)}})
+
+
+ANCHORS = anchors_all(25.0)       # the `cpu` profile's physics term (stage 5)
 BASELINE_ROWS = ("random", "supervised", "pharl", "vanilla", "vanilla-var")
 
 # (variant, lever, overrides on the starting point, methods). Stage 1 moves the optimiser; stage 2 moves
@@ -64,10 +74,48 @@ ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
      _deep_merge(TAU_P, {"train": {"traj_pos_dt_s": 1.0}}), ("pharl",)),
     ("cosine 1e-3, tau_p 0.1, 3 epochs", "steps", _deep_merge(TAU_P, {"train": {"epochs": 3}}),
      ("pharl", "supervised", "vanilla", "vanilla-var")),
+    # stage 4: what else might let the contrastive encoders learn, on the stage-3 profile
+    ("cosine 1e-3, tau_p 0.1, strong augmentation", "augmentation", _deep_merge(TAU_P, {"train": {"augment": "strong"}}),
+     ("pharl", "vanilla-var", "supervised")),
+    ("cosine 1e-3, tau_p 0.1, default augmentation", "augmentation",
+     _deep_merge(TAU_P, {"train": {"augment": "default"}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, motion tau 0.5", "tau", _deep_merge(TAU_P, {"train": {"tau": 0.5}}),
+     ("pharl", "vanilla-var")),
+    ("cosine 1e-3, tau_p 0.1, bank 256", "bank", _deep_merge(TAU_P, {"train": {"bank_size": 256}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, bank 4096", "bank", _deep_merge(TAU_P, {"train": {"bank_size": 4096}}),
+     ("pharl", "vanilla-var")),
+    ("cosine 1e-3, tau_p 0.05", "tau_p", _deep_merge(COSINE, {"train": {"tau_p": 0.05}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, lambda_var 4", "lambda_var", _deep_merge(TAU_P, {"train": {"lambda_var": 4.0}}),
+     ("pharl", "vanilla-var")),
+    ("cosine 1e-3, tau_p 0.1, lambda_phys 4", "lambda_phys", _deep_merge(TAU_P, {"train": {"lambda_phys": 4.0}}),
+     ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, L_physics alone (lambda_phys 100, no warm-up)", "physics alone",
+     _deep_merge(TAU_P, {"train": {"lambda_phys": 100.0, "warmup_epochs": 0}}), ("pharl",)),
+    # stage 5: every labelled window an anchor of L_physics (a documented deviation), and its weight
+    ("cosine 1e-3, physics anchors all", "physics anchors", _deep_merge(COSINE, {"train": {"phys_anchors": "all"}}),
+     ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, physics anchors all", "physics anchors", anchors_all(1.0, 1), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 2", "physics anchors", anchors_all(2.0, 1), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 10", "physics anchors", anchors_all(10.0, 1),
+     ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 4, no warm-up", "physics anchors",
+     anchors_all(4.0), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 10, no warm-up", "physics anchors",
+     anchors_all(10.0), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 25, no warm-up", "physics anchors", ANCHORS,
+     ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, L_physics alone, physics anchors all", "physics alone", anchors_all(100.0),
+     ("pharl",)),
 ]
+STAGES = {"augmentation": 4, "tau": 4, "bank": 4, "lambda_var": 4, "physics alone": 4, "physics anchors": 5}
 # rows re-run with training seed 1, to see how far one seed's row can be trusted
 SEED_ONE = {"start: lr 1e-4 constant, 2 epochs": ("random",), "lr 1e-3, 10% warm-up, cosine": BASELINE_ROWS,
-            "cosine 1e-3, tau_p 0.1": BASELINE_ROWS}
+            "cosine 1e-3, tau_p 0.1": BASELINE_ROWS, "cosine 1e-3, tau_p 0.1, strong augmentation": ("pharl",),
+            "cosine 1e-3, tau_p 0.05": ("pharl",), "cosine 1e-3, tau_p 0.1, bank 4096": ("pharl",), "cosine 1e-3, tau_p 0.1, lambda_var 4": ("pharl",),
+            "cosine 1e-3, tau_p 0.1, lambda_phys 4": ("pharl",),
+            "cosine 1e-3, tau_p 0.1, physics anchors all": ("pharl",),
+            "cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 25, no warm-up": ("pharl",),
+            "cosine 1e-3, tau_p 0.1, L_physics alone, physics anchors all": ("pharl",)}
 
 COLUMNS = ["stage", "lever", "variant", "method", "seed", "status", "rho", "rho_lo", "rho_hi", "rho_gt", "poa",
            "rho_final", "rho_gt_final", "best_epoch", "epochs", "phys_last", "phys_chance", "train_s", "reason"]
@@ -105,15 +153,18 @@ def summarise(m: dict) -> dict:
 def _stage(lever: str, variant: str) -> int:
     if lever in ("start", "lr schedule"):
         return 1
+    if lever in STAGES:
+        return STAGES[lever]
     return 3 if "tau_p 0.1," in variant else 2
 
 
 def jobs(only: str | None = None) -> list[tuple[int, str, str, dict, str, int]]:
     """``(stage, lever, variant, overrides, method, seed)`` of every row: the optimiser stage first, then
-    one lever on the chosen optimiser, then the combinations, then the :data:`SEED_ONE` rows for seed 1."""
+    one lever on the chosen optimiser, then the combinations, the further levers (stage 4) and the physics
+    anchors (stage 5), then the :data:`SEED_ONE` rows for seed 1."""
     out = [(_stage(lever, v), lever, v, ov, m, 0) for v, lever, ov, ms in ROWS for m in ms if not only or only in v]
     out = sorted(out, key=lambda j: j[0])
-    return out + [(4, lv, v, ov, m, 1) for _, lv, v, ov, m, _ in out if m in SEED_ONE.get(v, ())]
+    return out + [(6, lv, v, ov, m, 1) for _, lv, v, ov, m, _ in out if m in SEED_ONE.get(v, ())]
 
 
 def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: int | None = None,

@@ -41,7 +41,8 @@ LEVER_COUNTS = {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "
 STUDY_BASE = {"simfall": {"counts": LEVER_COUNTS}, "windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
               "train": {"width_mult": 0.25, "epochs": 10, "warmup_epochs": 2, "var_on": "p",
                         "augment": "default", "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0,
-                        "tau_p": 0.2, "checkpoint": "min_val_loss", "channels_last": False}}
+                        "tau_p": 0.2, "checkpoint": "min_val_loss", "channels_last": False,
+                        "lambda_phys": 1.0, "phys_anchors": "contact"}}
 CROP = {"clips": {"crop": "person"}}
 CHOSEN = _deep_merge(CROP, {"train": {"var_on": "z"}})      # person crop, L_var on sqrt(D) z
 FPS4 = _deep_merge(CHOSEN, {"windows": {"fps": 4.0}})
