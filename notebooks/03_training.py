@@ -120,11 +120,17 @@ if lever_csv.exists():
 # `cpu` schedule (lr 1e-4, constant, 2 epochs), scored on the 300-trajectory selection world (seed 2000),
 # seed 0 and, for the rows that decided, seed 1. `rho_final` scores the last epoch's weights beside the
 # minimum-validation-loss checkpoint (`rho`); `phys_last` / `phys_chance` are the physics term's last-epoch
-# value and its chance value for the same batches. What it chose for `cpu`: lr 1e-3 with a 10 % warm-up and
-# cosine decay, tau_p 0.1, the last epoch's weights, two epochs. A longer run or a heavier physics weight did
-# not help the contrastive methods; `supervised` gains from every one of these. Time-limited trajectory
-# positives (a documented deviation) took `vanilla` below zero and were not adopted. `make learning` re-runs
-# it (`pharl_lib/studies/learning.py`).
+# value and its chance value for the same batches. The first three stages chose lr 1e-3 with a 10 % warm-up
+# and cosine decay, tau_p 0.1, the last epoch's weights and two epochs. With them the contrastive methods
+# still sat near their initial weights while `supervised` gained from every lever. Time-limited trajectory
+# positives (a documented deviation) took `vanilla` below zero and were not adopted. Stage 4 (augmentation,
+# motion temperature, bank size, lambda_var, tau_p 0.05) found nothing better.
+#
+# Stage 5 found the lever. L_physics alone with the paper's Trunk/Head anchors scores 0.087, but with *every*
+# labelled window an anchor (`train.phys_anchors=all`, so Supported windows are placed by the physics labels
+# too; a documented deviation) it scores 0.306 and 0.358, about `supervised`. Beside the motion term rho rises
+# with lambda_phys, so `cpu` trains every anchor at lambda_phys 25 without warm-up (0.266 and 0.349). The
+# `paper` profile keeps Eq. 6's anchors. `make learning` re-runs the study (`pharl_lib/studies/learning.py`).
 
 # %%
 study_csv = paths.figures_dir() / "03_learning_study.csv"
@@ -193,13 +199,12 @@ for split, title in (("world", "evaluation world"), ("test", "in-split test set"
     display(Markdown(f"**{title}**\n\n" + tables.render_markdown(t)))
 
 # %% [markdown]
-# **Reading the tables (`cpu`, 3 seeds, as committed).** On the evaluation world PHARL has the highest ρ and
-# POA of the trained encoders (its probe AUCs level with `supervised`), and its lead over `vanilla` is
-# decisive: the paired Δρ below has an interval above 0. Against the generator's ground truth the gap is
-# much wider, because `vanilla`'s axis there is near zero; `supervised` is highest on that target. The untrained encoder is level with
-# PHARL against the pipeline's labels and above it on the contact probe: training adds ordinal signal over
-# a random projection of these clips only against the true contacts. The in-split test set (14
-# trajectories) ranks the methods differently, which is why the evaluation world exists.
+# **Reading the tables (`cpu`, 3 seeds, as committed).** On the evaluation world PHARL has the highest ρ, POA
+# and probe AUCs of the methods, close to `supervised`, the reference trained on the labels themselves. It
+# is well above the untrained encoder, which `vanilla` and `vanilla-var` stay below: the gate above gives
+# the paired intervals. `pharl-gt`, trained on the true contacts, scores a little below PHARL against the
+# pipeline's labels, so at this scale their noise costs little. The in-split test set (56 trajectories) ranks some methods
+# differently, which is why the evaluation world exists.
 
 # %% [markdown]
 # ## What the person crop already gives away: a box-geometry reference
