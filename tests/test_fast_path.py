@@ -26,11 +26,14 @@ FAST = {"channels_last": True, "fill_uninitialized": False, "malloc_keep_mib": 3
 
 
 def _cfg(levers):
-    # the `cpu` encoder (width 1/4, D = 128, 4 frames of 48x64), a small batch and bank. tau_p 0.2, at which the
-    # round-off below was measured: the `cpu` profile's 0.1 sharpens the physics softmax, and the fast path's
-    # gradient error was then 5.03x the plain path's instead of 3.5x (still round-off, both against float64).
+    # the `cpu` encoder (width 1/4, D = 128, 4 frames of 48x64), a small batch and bank, and the objective the
+    # round-off below was measured on: tau_p 0.2 and the paper's contact anchors of L_physics. The bound is
+    # relative to the plain path's own error, which depends on the objective: with the `cpu` profile's tau_p
+    # 0.1 the fast path's gradient error was 5.03x the plain path's instead of 3.5x; with its every-window
+    # anchors the plain path lands 1e-4 (relative) from float64 while the fast path stays at 3.7e-3, as here
+    # (both still round-off against float64). The fast path is an encoder layout; the loss is not part of it.
     return load_config("cpu", {"train": {**levers, "batch_size": 16, "bank_size": 64, "num_threads": 1,
-                                         "tau_p": 0.2}})
+                                         "tau_p": 0.2, "phys_anchors": "contact"}})
 
 
 def _data(n_traj=12, per=4):
