@@ -126,8 +126,12 @@ class PhysicsConfig:
     posture_max_speed: float = 0.5           # m/s, the weld acts only while the reference root is slower
     # m; a head contact counts only where the labeller's input motion (gap-filled, retarget's floor shift
     # applied) brings the head joint this close to the floor within 0.1 s of the contact (0 = off, every head
-    # contact counts, today's default). docs/pose.md §7 measured it on a selection world.
+    # contact counts: the paper, and the default; the `cpu` profile uses 0.2). docs/pose.md §7 measured it.
     head_clearance_m: float = 0.0
+    # IK iterations per video frame (Levenberg-Marquardt steps of retarget.fit_joints, warm-started from the
+    # previous frame) and on the first fitted frame (from the restarts); benchmarks/physics_levers.py
+    ik_iters: int = 12
+    ik_iters_first: int = 60
     workers: int = 2
     executor: str = "local"                  # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     seed: int = 0
@@ -233,7 +237,8 @@ def hashed_fields(values: dict) -> dict:
     return {k: v for k, v in values.items() if k not in NOT_HASHED}
 
 
-# Overrides per profile, applied on top of the dataclass defaults (the `cpu` values but for its training levers).
+# Overrides per profile, applied on top of the dataclass defaults (the `cpu` values but for its training levers
+# and labelling settings).
 _PROFILE_OVERRIDES: dict[str, dict] = {
     "smoke": {
         "simfall": {"counts": {"caucafall": [2, 2], "gmdcsa24": [2, 2], "le2i": [2, 2], "urfd": [2, 2]},
@@ -248,7 +253,11 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
     # The learning study's choices (pharl_lib/studies/learning.py, selection world; docs/design.md §9). They
     # sit here, not in the defaults, so the `paper` profile keeps the paper's lr 1e-4, tau_p 0.2, contact
     # anchors of Eq. 6, physics warm-up and minimum-validation-loss checkpoint.
+    # The labelling settings of the label study (docs/pose.md §7, two selection worlds, generator seeds 2000
+    # and 2001): a 4 ms timestep and 6 IK iterations per frame (1.7x faster labelling, the same macro-F1
+    # once the head-clearance check is on) and that check at 0.2 m. The paper states none of them.
     "cpu": {
+        "physics": {"sim_dt": 0.004, "ik_iters": 6, "ik_iters_first": 30, "head_clearance_m": 0.2},
         "train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1, "tau_p": 0.1,
                   "checkpoint": "last_epoch", "phys_anchors": "all", "lambda_phys": 25.0, "warmup_epochs": 0},
     },
@@ -356,6 +365,9 @@ def validate(cfg: Config) -> Config:
     _check(p.impulse_threshold >= 0, "physics.impulse_threshold", "must be >= 0")
     _check(p.perturbations >= 0, "physics.perturbations", "must be >= 0")
     _check(p.head_clearance_m >= 0, "physics.head_clearance_m", "must be >= 0 (0 = off)")
+    _check(int(p.ik_iters) == p.ik_iters and p.ik_iters >= 1, "physics.ik_iters", "must be a whole number >= 1")
+    _check(int(p.ik_iters_first) == p.ik_iters_first and p.ik_iters_first >= 1, "physics.ik_iters_first",
+           "must be a whole number >= 1")
     t = cfg.train
     _check(0 < t.width_mult <= 4, "train.width_mult", "must be in (0, 4]")
     _check(t.epochs >= 1, "train.epochs", "must be >= 1")

@@ -59,9 +59,10 @@ def test_records_without_annotation_are_kept():
 
 
 def test_the_setting_is_off_by_default_and_keys_the_labeller():
-    cfg = load_config("cpu")
-    assert cfg.physics.head_clearance_m == 0.0
-    on = load_config("cpu", {"physics": {"head_clearance_m": 0.25}})
+    cfg = load_config("paper")
+    assert cfg.physics.head_clearance_m == 0.0 and load_config("smoke").physics.head_clearance_m == 0.0
+    assert load_config("cpu").physics.head_clearance_m == 0.2      # the label study's choice (docs/pose.md §7)
+    on = load_config("paper", {"physics": {"head_clearance_m": 0.25}})
     assert on.section_hash("physics") != cfg.section_hash("physics")
     with pytest.raises(ConfigError, match="head_clearance_m"):
         load_config("cpu", {"physics": {"head_clearance_m": -0.1}})
@@ -73,7 +74,7 @@ def test_a_run_and_a_world_with_other_clearances_are_not_compared():
     cfg = load_config("cpu")
     check_eval_world(cfg, eval_world_config(cfg))
     with pytest.raises(Exception, match="head_clearance_m"):
-        check_eval_world(cfg, eval_world_config(load_config("cpu", {"physics": {"head_clearance_m": 0.2}})))
+        check_eval_world(cfg, eval_world_config(load_config("cpu", {"physics": {"head_clearance_m": 0.25}})))
 
 
 def test_the_contacts_stage_annotates_only_when_on():

@@ -134,7 +134,9 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
     if retargeted is None:
         cleaned, input_report = motion_mod.prepare_motion(replace_name(mot, name))
         try:
-            retargeted = RT.retarget(cleaned.joints, cleaned.conf, cleaned.fps, name=name)
+            retargeted = RT.retarget(cleaned.joints, cleaned.conf, cleaned.fps, name=name,
+                                     iters=int(getattr(phys, "ik_iters", 12)),
+                                     iters_first=int(getattr(phys, "ik_iters_first", 60)))
         except ValueError as e:
             return {"records": [], "flags": [{"reason": f"retargeting failed: {e}"}],
                     "meta": {"traj_id": name, "boundary_frames": boundaries, "input_report": input_report}}

@@ -28,11 +28,12 @@ import pandas as pd
 
 from .. import pipeline
 from ..config import PAPER_COUNTS, load_config
-from .levers import SELECTION_WORLD_SEED, _deep_merge
+from .levers import SELECTION_WORLD_SEED, STUDY_LABELLING, _deep_merge
 
 # The study's starting point, pinned so its runs keep their keys when the `cpu` profile moves on: the
 # paper's counts, two epochs (about the old profile's steps, 308), the lr and warm-ups the old profile had.
 STUDY_BASE = {
+    **copy.deepcopy(STUDY_LABELLING),
     "simfall": {"counts": copy.deepcopy(PAPER_COUNTS)},
     "train": {"epochs": 2, "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0, "warmup_epochs": 1,
               "lambda_phys": 1.0, "tau_p": 0.2, "phys_form": "sum", "traj_pos_dt_s": 0.0, "checkpoint": "min_val_loss",

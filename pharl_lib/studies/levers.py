@@ -38,7 +38,10 @@ def _deep_merge(a: dict, b: dict) -> dict:
 # variance term build on the person crop and the variance term it chose.
 # The `cpu` profile of that time: 140 training trajectories, lr 1e-4 constant, tau_p 0.2, minimum validation loss.
 LEVER_COUNTS = {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "urfd": [16, 10]}
-STUDY_BASE = {"simfall": {"counts": LEVER_COUNTS}, "windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
+# The labelling both training studies were measured with: the dataclass defaults, from before the `cpu`
+# profile took the label study's settings (docs/pose.md §7), pinned so that their rows stay reproducible.
+STUDY_LABELLING = {"physics": {"sim_dt": 0.002, "ik_iters": 12, "ik_iters_first": 60, "head_clearance_m": 0.0}}
+STUDY_BASE = {**STUDY_LABELLING, "simfall": {"counts": LEVER_COUNTS}, "windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
               "train": {"width_mult": 0.25, "epochs": 10, "warmup_epochs": 2, "var_on": "p",
                         "augment": "default", "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0,
                         "tau_p": 0.2, "checkpoint": "min_val_loss", "channels_last": False,
