@@ -22,13 +22,13 @@ def _runs(active: np.ndarray, gap_steps: int) -> list[tuple[int, int]]:
     a = np.concatenate(([False], active, [False])).astype(np.int8)
     d = np.diff(a)
     starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    out: list[list[int]] = []
-    for s, e in zip(starts.tolist(), ends.tolist()):
-        if out and s - out[-1][1] < gap_steps:
-            out[-1][1] = e
-        else:
-            out.append([s, e])
-    return [(s, e) for s, e in out]
+    if not starts.size:
+        return []
+    # a merged run starts at every run whose gap to the previous run's end is at least gap_steps
+    new = np.flatnonzero(starts[1:] - ends[:-1] >= gap_steps) + 1
+    first = np.concatenate((starts[:1], starts[new]))
+    last = np.concatenate((ends[new - 1], ends[-1:]))
+    return list(zip(first.tolist(), last.tolist()))
 
 
 def contact_descriptors(forces: np.ndarray, bodies, dt: float, t_offset: float = 0.0, source: str = "window",
@@ -55,11 +55,11 @@ def contact_descriptors(forces: np.ndarray, bodies, dt: float, t_offset: float =
     gap = max(1, int(round(merge_gap / dt)))
     n_imp = max(1, int(round(impact_window / dt)))
     recs = []
-    for j, body in enumerate(bodies):
-        col = F[:, j]
-        if not (col > eps).any():
-            continue
-        for s, e in _runs(col > eps, gap):
+    active = F > eps
+    names = list(bodies)
+    for j in np.flatnonzero(active.any(axis=0)).tolist():     # the bodies with a contact, in order
+        body, col = names[j], F[:, j]
+        for s, e in _runs(active[:, j], gap):
             seg = col[s:e]
             speed = None
             if velocities is not None:

@@ -128,6 +128,28 @@ def _seg(body: str) -> str:
     return body[2:] if body[:2] in ("l_", "r_") else body
 
 
+def _joint_xml(b: str) -> str:
+    out = []
+    for name, body, axis, (lo, hi), _ in _JOINTS:
+        if body == b:
+            out.append(f'<joint name="{name}" axis="{_f(*axis)}" range="{np.radians(lo):.4f} {np.radians(hi):.4f}"/>')
+    return "".join(out)
+
+
+# The parts of the MJCF that do not depend on stature, mass, sex or colours, written once.
+_JOINT_XML = {b: _joint_xml(b) for b in BODIES}                      # body -> its <joint> elements
+_CTRLRANGE = {j: f"{np.radians(lo):.4f} {np.radians(hi):.4f}" for j, _, _, (lo, hi), _ in _JOINTS}
+_SENSOR_XML = "\n".join(
+    [x for b in BODIES for x in (
+        f'<contact name="cf_{b}" body1="{b}" body2="world" data="force" reduce="netforce"/>',
+        f'<contact name="cn_{b}" body1="{b}" body2="world" data="force" reduce="maxforce" num="4"/>')]
+    + [f'<framelinvel name="v_{b}" objtype="body" objname="{b}"/>' for b in BODIES])
+_DEFAULT_XML = ('<default class="pharl_body">'
+                '<joint type="hinge" armature="0.02" damping="1.0" limited="true"/>'
+                '<geom contype="2" conaffinity="1" condim="3"/>'
+                '<site group="4" rgba="1 0 0 1"/></default>')
+
+
 def build_humanoid(stature: float, mass: float, sex: str = "male", rgba: dict | None = None) -> HumanoidSpec:
     """Build the de Leva humanoid for ``stature`` (m, 1.0-2.3) and ``mass`` (kg, 30-200).
 
@@ -155,15 +177,15 @@ def build_humanoid(stature: float, mass: float, sex: str = "male", rgba: dict | 
     kgm = M * H
     kp = {j: KP_PER_KGM[JOINT_CLASS[j]] * kgm for j in JOINT_NAMES}
 
-    def rgba_of(b):
-        return _f(*colours[_PART_OF[_seg(b)]])
+    part_rgba = {}
 
-    def joints_of(b):
-        out = []
-        for name, body, axis, (lo, hi), _ in _JOINTS:
-            if body == b:
-                out.append(f'<joint name="{name}" axis="{_f(*axis)}" range="{np.radians(lo):.4f} {np.radians(hi):.4f}"/>')
-        return "".join(out)
+    def rgba_of(b):
+        part = _PART_OF[_seg(b)]
+        if part not in part_rgba:
+            part_rgba[part] = _f(*colours[part])
+        return part_rgba[part]
+
+    joints_of = _JOINT_XML.__getitem__
 
     def geom(b, extra, share=1.0, name=None):
         nm = name or b
@@ -223,25 +245,14 @@ def build_humanoid(stature: float, mass: float, sex: str = "male", rgba: dict | 
 
     act = []
     for j in JOINT_NAMES:
-        lo, hi = next(x[3] for x in _JOINTS if x[0] == j)
         fr = FORCE_PER_KGM[JOINT_CLASS[j]] * kgm
         act.append(f'<position name="{j}" joint="{j}" kp="{kp[j]:.5g}" kv="{KV_RATIO * kp[j]:.5g}" '
-                   f'ctrlrange="{np.radians(lo):.4f} {np.radians(hi):.4f}" forcerange="{-fr:.5g} {fr:.5g}"/>')
-    sens = []
-    for b in BODIES:
-        sens.append(f'<contact name="cf_{b}" body1="{b}" body2="world" data="force" reduce="netforce"/>')
-        sens.append(f'<contact name="cn_{b}" body1="{b}" body2="world" data="force" reduce="maxforce" num="4"/>')
-    for b in BODIES:
-        sens.append(f'<framelinvel name="v_{b}" objtype="body" objname="{b}"/>')
-    default_xml = ('<default class="pharl_body">'
-                   '<joint type="hinge" armature="0.02" damping="1.0" limited="true"/>'
-                   '<geom contype="2" conaffinity="1" condim="3"/>'
-                   '<site group="4" rgba="1 0 0 1"/></default>')
+                   f'ctrlrange="{_CTRLRANGE[j]}" forcerange="{-fr:.5g} {fr:.5g}"/>')
     lengths = {k: L[k] for k in ("head", "thorax", "abdomen", "pelvis", "upper_arm", "forearm", "hand",
                                  "thigh", "shank", "foot")}
     return HumanoidSpec(stature=H, mass=M, sex=sex, segment_lengths=lengths, segment_masses=seg_mass,
-                        body_xml=body_xml, actuator_xml="\n".join(act), sensor_xml="\n".join(sens),
-                        contact_xml="", default_xml=default_xml, hip_height=hip_h, kp=kp)
+                        body_xml=body_xml, actuator_xml="\n".join(act), sensor_xml=_SENSOR_XML,
+                        contact_xml="", default_xml=_DEFAULT_XML, hip_height=hip_h, kp=kp)
 
 
 def compose_model_xml(spec: HumanoidSpec, worldbody_xml: str = DEFAULT_FLOOR, asset_xml: str = "",
@@ -281,16 +292,18 @@ def load_model(xml: str):
     return mujoco.MjModel.from_xml_string(xml)
 
 
-def sensor_bodies(model) -> list[str]:
-    """Bodies that carry contact sensors, in sensor order (the columns of :func:`contact_normal_forces`)."""
+def _sensor_names(model) -> list[str]:
+    """Every sensor's name in id order ("" where unnamed)."""
     import mujoco
 
-    out = []
-    for i in range(model.nsensor):
-        nm = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i) or ""
-        if nm.startswith("cf_"):
-            out.append(nm[3:])
-    return out
+    name = mujoco.mj_id2name
+    kind = mujoco.mjtObj.mjOBJ_SENSOR
+    return [name(model, kind, i) or "" for i in range(model.nsensor)]
+
+
+def sensor_bodies(model) -> list[str]:
+    """Bodies that carry contact sensors, in sensor order (the columns of :func:`contact_normal_forces`)."""
+    return [nm[3:] for nm in _sensor_names(model) if nm.startswith("cf_")]
 
 
 @dataclass
@@ -306,17 +319,20 @@ class SensorLayout:
 
 def sensor_layout(model) -> SensorLayout:
     """Locate the per-body contact and velocity sensors of a composed model."""
-    import mujoco
+    names = _sensor_names(model)
+    bodies = [nm[3:] for nm in names if nm.startswith("cf_")]
+    ids = {}
+    for i, nm in enumerate(names):
+        ids.setdefault(nm, i)                       # mj_name2id: the first sensor of that name
+    adr = model.sensor_adr
 
-    bodies = sensor_bodies(model)
+    def cols(prefix, offsets):    # (n_bodies, len(offsets)) sensordata columns of sensor ``prefix + body``
+        if not bodies:
+            return np.array([], dtype=np.int64)
+        first = np.array([int(adr[ids.get(prefix + b, -1)]) for b in bodies], dtype=np.int64)  # -1: as mj_name2id
+        return first[:, None] + np.array(offsets, dtype=np.int64)
 
-    def adr(name):
-        return int(model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)])
-
-    net = np.array([[adr(f"cf_{b}") + k for k in range(3)] for b in bodies], dtype=np.int64)
-    normal = np.array([[adr(f"cn_{b}") + 3 * k for k in range(4)] for b in bodies], dtype=np.int64)
-    vel = np.array([[adr(f"v_{b}") + k for k in range(3)] for b in bodies], dtype=np.int64)
-    return SensorLayout(bodies, net, normal, vel)
+    return SensorLayout(bodies, cols("cf_", (0, 1, 2)), cols("cn_", (0, 3, 6, 9)), cols("v_", (0, 1, 2)))
 
 
 def contact_normal_forces(model, data, layout: SensorLayout | None = None) -> np.ndarray:

@@ -36,8 +36,8 @@ import numpy as np
 
 from ..errors import PharlError
 from ..outcomes import LABEL_GROUPS
-from ..physics.contacts import ContactRecorder
-from ..physics.humanoid import DEFAULT_FLOOR, build_humanoid, compose_model_xml, h36m_site_ids, load_model
+from ..physics.contacts import ContactRecorder, contact_descriptors
+from ..physics.humanoid import DEFAULT_FLOOR, build_humanoid, compose_model_xml, h36m_site_ids, sensor_layout
 from .controller import Controller
 from .falls import Fall
 from .scenarios import Scenario
@@ -80,12 +80,18 @@ def _check(d, rec: ContactRecorder) -> str | None:
     return None
 
 
+try:                                                    # np.count_nonzero without its Python wrapper
+    from numpy._core.multiarray import count_nonzero as _count_nonzero
+except ImportError:                                     # numpy < 2
+    from numpy.core.multiarray import count_nonzero as _count_nonzero
+
+
 def _surely_stable(warn, qpos, qvel, vel) -> bool:
     """A cheap test that is True only where :func:`_check` finds nothing (False: ask :func:`_check`): no
     warning count, qpos and qvel with a finite sum of squares (so every element is finite), and the squared
     speeds of the last recorded step (``vel``, every body's 3 components) summing below 0.8 MAX_SPEED²
     (every body slower than 0.9 MAX_SPEED)."""
-    return (not np.count_nonzero(warn) and math.isfinite(qpos.dot(qpos) + qvel.dot(qvel))
+    return (not _count_nonzero(warn) and math.isfinite(qpos.dot(qpos) + qvel.dot(qvel))
             and vel.dot(vel) < 0.8 * MAX_SPEED * MAX_SPEED)
 
 
@@ -110,15 +116,165 @@ def _fall_interval(sc, contacts, fps, T_frames):
 CONTROL_EVERY = 5   # steps between control updates (10 ms at dt 2 ms)
 
 
+def _column_index(idx: np.ndarray):
+    """An index of ``rows[:, idx]``: a slice (a strided view) where ``idx`` is an arithmetic progression."""
+    idx = np.asarray(idx).ravel()
+    if idx.size > 1:
+        step = int(idx[1] - idx[0])
+        if step > 0 and np.array_equal(np.diff(idx), np.full(idx.size - 1, step)):
+            return slice(int(idx[0]), int(idx[-1]) + 1, step)
+    return idx
+
+
+class _Cells:
+    """``cells[i, j]``: the layout columns ``cols[j]`` of recorded step ``i`` (negated with ``negate``), the
+    element that :attr:`ContactRecorder.velocities` / :attr:`~ContactRecorder.net_forces` hold, read only
+    where :func:`~pharl_lib.physics.contacts.contact_descriptors` reads it (a run's first steps)."""
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, negate: bool = False):
+        self.rows, self.cols, self.negate = rows, cols, negate
+
+    def __getitem__(self, ij):
+        i, j = ij
+        v = self.rows[i, self.cols[j]]
+        return -v if self.negate else v
+
+
+_ROWS: list = []     # spare step buffers (no fresh pages, no zeroing per simulation); list.pop is atomic
+
+
 class _StepRecorder(ContactRecorder):
-    """A :class:`ContactRecorder` that the simulation loop fills itself: ``rows[k] = sensordata[cols]``
-    after step k is what :meth:`record` does, without a method call per step; the loop sets ``n_steps``
-    before anything reads the record."""
+    """A :class:`ContactRecorder` that the simulation loop fills itself: ``rows[k] = sensordata`` after
+    step k (the whole sensor vector, one contiguous copy, instead of :meth:`record`'s gather of the
+    recorded columns); its forces, velocities, net forces and speeds are those columns of ``rows``, the
+    same values in the same order, so every result equals :class:`ContactRecorder`'s. The loop sets
+    ``n_steps`` before anything reads the record. :meth:`release` hands the buffer back for the next
+    simulation (rows written in another simulation are never read: only ``rows[:n_steps]`` and row 0,
+    zeroed here)."""
 
     def __init__(self, model, capacity: int):
-        super().__init__(model, capacity)
-        self.rows, self.cols = self._buf, self._idx
-        self.vel = slice(self._idx.size - self.layout.vel.size, None)    # the columns last_speed reads
+        self.layout = lay = sensor_layout(model)
+        self.bodies = list(lay.bodies)
+        self.dt = float(model.opt.timestep)
+        self._n = len(self.bodies)
+        self._idx = np.concatenate([lay.normal.ravel(), lay.net.ravel(), lay.vel.ravel()])
+        self.n_steps = 0
+        width = int(model.nsensordata)
+        try:
+            buf = _ROWS.pop()
+        except IndexError:
+            buf = None
+        if buf is None or buf.shape[1] != width or buf.shape[0] < capacity:
+            buf = np.empty((capacity, width))
+        buf[0] = 0.0
+        self.rows = self._buf = buf
+        self._normal_cols = [_column_index(c) for c in lay.normal.reshape(-1, 4).T]
+        v = lay.vel.ravel()
+        contiguous = v.size and np.array_equal(v, np.arange(v[0], v[0] + v.size))
+        self.vel = slice(int(v[0]), int(v[0]) + v.size) if contiguous else v   # the columns last_speed reads
+
+    def release(self) -> None:
+        """Hand the step buffer back (the record is unusable afterwards)."""
+        buf, self.rows = self.rows, None
+        if buf is not None:
+            _ROWS.append(buf)
+
+    def record(self, data) -> None:
+        if self.n_steps == len(self.rows):
+            self.rows = self._buf = np.concatenate([self.rows, np.zeros_like(self.rows)])
+        self.rows[self.n_steps] = data.sensordata
+        self.n_steps += 1
+
+    def last_speed(self) -> float:
+        if not self.n_steps:
+            return 0.0
+        v = self.rows[self.n_steps - 1, self.vel].reshape(self._n, 3)
+        return float(np.sqrt((v * v).sum(axis=1)).max())
+
+    @property
+    def forces(self) -> np.ndarray:
+        # ContactRecorder's (T, n, 4).sum(axis=2) adds each body's 4 normals in order, element by element,
+        # to numpy's 0.0: (((0.0 + f0) + f1) + f2) + f3, which is ((f0 + f1) + f2) + f3 except that four
+        # -0.0 give +0.0, so + 0.0 last; here on column views (tests/test_simfall_speed.py checks the equality)
+        rows = self.rows[:self.n_steps]
+        c0, c1, c2, c3 = self._normal_cols
+        out = rows[:, c0] + rows[:, c1]
+        out += rows[:, c2]
+        out += rows[:, c3]
+        out += 0.0
+        return out
+
+    @property
+    def net_forces(self) -> np.ndarray:
+        return -self.rows[:self.n_steps, self.layout.net.ravel()].reshape(-1, self._n, 3)
+
+    @property
+    def velocities(self) -> np.ndarray:
+        return self.rows[:self.n_steps, self.layout.vel.ravel()].reshape(-1, self._n, 3)
+
+    def descriptors(self, source: str = "window", t_offset: float = 0.0, boundary_frame: int | None = None,
+                    **kw) -> list[dict]:
+        rows = self.rows[:self.n_steps]
+        return contact_descriptors(self.forces, self.bodies, self.dt, t_offset, source, boundary_frame,
+                                   velocities=_Cells(rows, self.layout.vel),
+                                   directions=_Cells(rows, self.layout.net, negate=True), **kw)
+
+
+def _release(rec: _StepRecorder, m, d) -> None:
+    """The simulation is done with its step buffer and MjData: keep them for the next one (a simulation
+    that raises anything else just lets them go)."""
+    rec.release()
+    _release_data(m, d)
+
+
+def _compile(xml: str):
+    """``load_model(xml)`` (``MjModel.from_xml_string``), compiled on this thread: the same model (the XML
+    parsed into an ``MjSpec``, its compiler told ``usethread=False``, which changes how it compiles, not what;
+    tests/test_simfall_speed.py compares the ``mj_saveModel`` bytes), without starting compiler threads."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(xml)
+    spec.compiler.usethread = False
+    return spec.compile()
+
+
+_DATAS: dict = {}    # model signature -> a spare MjData of that size (its last simulation's, reset for reuse)
+_MAX_DATAS = 8
+
+
+def _data_key(m):
+    return (int(m.signature), int(m.nbuffer), int(m.narena))
+
+
+def _data_for(m):
+    """``mujoco.MjData(m)``: a spare one of a model of the same sizes after ``mj_resetData(m, d)`` (which
+    sets every field as ``MjData(m)`` does: the buffer zeroed, then the model's defaults), else a new one.
+    Only the simulation uses it (never ``d.model``, which names the model it was made for)."""
+    import mujoco
+
+    try:
+        d = _DATAS.pop(_data_key(m))
+    except KeyError:
+        return mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    return d
+
+
+def _release_data(m, d) -> None:
+    """Keep ``d`` for the next simulation of a model of these sizes (at most ``_MAX_DATAS`` kept)."""
+    while len(_DATAS) >= _MAX_DATAS:
+        try:
+            _DATAS.pop(next(iter(_DATAS)))
+        except (KeyError, StopIteration, RuntimeError):
+            break
+    _DATAS[_data_key(m)] = d
+
+
+def _release(rec: _StepRecorder, m, d) -> None:
+    """The simulation is done with its step buffer and MjData: keep them for the next one (a simulation
+    that raises anything but :class:`SimulationUnstable` just lets them go)."""
+    rec.release()
+    _release_data(m, d)
 
 
 def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float | None = None) -> SimResult:
@@ -137,8 +293,8 @@ def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float 
         f'<visual><global offwidth="{max(w, 64)}" offheight="{max(h, 64)}"/><quality shadowsize="0"/></visual>')
     xml = compose_model_xml(spec, getattr(scene, "worldbody_xml", None) or DEFAULT_FLOOR,
                             getattr(scene, "asset_xml", "") or "", timestep=sim_dt, visual_xml=visual)
-    m = load_model(xml)
-    d = mujoco.MjData(m)
+    m = _compile(xml)
+    d = _data_for(m)
     ctl = Controller(m, d, spec)
     motion, warnings = build_motion(sc, spec, scene)
     n_steps = int(round(sc.duration_s / sim_dt))
@@ -163,26 +319,36 @@ def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float 
     T_frames = int(round(sc.duration_s * fps))
     frame_step = np.round(np.arange(T_frames) / fps / sim_dt).astype(int)
     qpos = np.zeros((T_frames, m.nq))
-    joints = np.zeros((T_frames, 17, 3), dtype=np.float32)
+    site_pos = np.zeros((T_frames, m.nsite, 3))      # every site per frame; the H36M ones taken at the end
     frames = frame_step.tolist() + [-1]
     mocap_pos, mocap_quat, ctrl = d.mocap_pos[ctl.mocap], d.mocap_quat[ctl.mocap], d.ctrl
     d_qpos, site_xpos, sites = d.qpos, d.site_xpos, h36m_site_ids(m)
     mj_step, mj_kinematics = mujoco.mj_step, mujoco.mj_kinematics
-    rows, cols, vel, sensordata = rec.rows, rec.cols, rec.vel, d.sensordata
+    rows, vel, sensordata = rec.rows, rec.vel, d.sensordata
     warn, qvel = d.warning.number, d.qvel
     # the steps where a frame is taken or the controls change; the steps between them only step and record
-    events = sorted({k for k in frames if 0 <= k <= n_steps}.union(range(0, n_steps, CONTROL_EVERY), [n_steps]))
+    fs = frame_step[(frame_step >= 0) & (frame_step <= n_steps)]
+    events = np.union1d(fs, np.arange(0, n_steps + 1, CONTROL_EVERY)).tolist()   # sorted, no repeats
+    if events[-1] != n_steps:
+        events.append(n_steps)
     fi = tick = 0
+    late = -1
     for step, until in zip(events, events[1:] + [n_steps]):
         if step == frames[fi]:
-            mj_kinematics(m, d)
             qpos[fi] = d_qpos
-            joints[fi] = site_xpos[sites]
+            if step % CONTROL_EVERY and step < n_steps:
+                # the next mj_step computes this pose's kinematics before it integrates, and nothing reads
+                # them before it (the controller, which reads d.xmat, only acts on update steps)
+                late = fi
+            else:
+                mj_kinematics(m, d)
+                site_pos[fi] = site_xpos
             fi += 1
             if not _surely_stable(warn, d_qpos, qvel, rows[max(step - 1, 0), vel]):
                 rec.n_steps = step
                 bad = _check(d, rec)
                 if bad:
+                    _release(rec, m, d)
                     raise SimulationUnstable(bad)
         if step == n_steps:
             break
@@ -199,19 +365,29 @@ def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float 
                     fall.onset(t)
             else:
                 fall.update(t)
+        if late >= 0:                               # a frame's sites: after the step from it
+            mj_step(m, d)
+            rows[step] = sensordata
+            site_pos[late] = site_xpos
+            late = -1
+            step += 1
         for k in range(step, until):
             mj_step(m, d)
-            rows[k] = sensordata[cols]
+            rows[k] = sensordata
     rec.n_steps = n_steps
     bad = _check(d, rec)
     if bad:
+        _release(rec, m, d)
         raise SimulationUnstable(bad)
     contacts = rec.descriptors("window", 0.0)
+    joints = site_pos[:, sites].astype(np.float32)      # (T_frames, 17, 3): site_xpos[sites] of every frame
+    solver_warnings = d.warning.number.tolist()
+    _release(rec, m, d)
     fint = _fall_interval(sc, contacts, fps, T_frames) if fall is not None else None
     meta = {"humanoid": {"model": "de Leva 16-body capsule", "stature": spec.stature, "mass": spec.mass,
                          "sex": spec.sex},
             "timestep": sim_dt, "integrator": "implicitfast", "friction": 1.0, "solref": [0.02, 1.0],
-            "seed": sc.seed, "solver_warnings": d.warning.number.tolist()}
+            "seed": sc.seed, "solver_warnings": solver_warnings}
     return SimResult(model_xml=xml, qpos=qpos, joints=joints, contacts=contacts, fall_interval=fint,
                      n_steps=n_steps, sim_seconds=n_steps * sim_dt, fps=fps,
                      wall_seconds=_time.perf_counter() - wall0, warnings=warnings, meta=meta)

@@ -108,8 +108,10 @@ class Fall:
         self._ctrl, self._xmat, self._qpos = self.d.ctrl, self.d.xmat, self.d.qpos
         self._left = np.array([-self.fwd[1], self.fwd[0], 0.0])
         self._neck = [JIDX[j] for j in NECK]
-        self._reflex = [(ctl.body[body], [(JIDX[j], _Q[j]) for j in joints_y], [(JIDX[j], _Q[j]) for j in joints_x],
-                         len(joints_x), lean) for body, joints_y, joints_x, lean in (
+        # per reflex: the body's z axis (a view of the third column of its rotation in d.xmat), its joints
+        self._reflex = [(self._xmat[ctl.body[body], 2::3], [(JIDX[j], _Q[j]) for j in joints_y],
+                         [(JIDX[j], _Q[j]) for j in joints_x], len(joints_x), lean)
+                        for body, joints_y, joints_x, lean in (
             ("thorax", ("l_hip_y", "r_hip_y"), ("abdomen_x", "thorax_x"), LEAN.get(sc.direction, 0.3)),
             ("head", ("neck_y",), ("neck_x",), 0.2))]
 
@@ -152,6 +154,10 @@ class Fall:
         self.q_resp = np.clip(q_resp, self.lo, self.hi)
         self.g_post = ctl.gain.copy()
         self._q_full = (1 - 1.0) * self.q_on + 1.0 * self.q_resp    # the response's blend once u reaches 1
+        # per-update constants of the response (the same sums as written out in update)
+        self._t_right, self._t_head = self.t_resp + RIGHTING_S, self.t_resp + HEAD_RIGHTING_S
+        self._k_trunk = None if sc.initiation in SEATED else RIGHTING.get(sc.response)
+        self._k_head = HEAD_RIGHTING.get(sc.response)
 
     def update(self, t: float) -> None:
         """Advance pulses, friction, gain ramps and response targets (called every control update)."""
@@ -175,12 +181,13 @@ class Fall:
             else:
                 ctl.set_gains(self.g_resp * (0.6 if sc.initiation == "collapse" else 1.0))
         if sc.response != "none":
-            u = _smoothstep((t - self.t_resp) / 0.15)
+            u = min(1.0, max(0.0, (t - self.t_resp) / 0.15))        # _smoothstep, written out
+            u = u * u * (3 - 2 * u)
             qt = self._q_full.copy() if u == 1.0 else (1 - u) * self.q_on + u * self.q_resp
-            fade = min(1.0, max(0.0, (self.t_resp + RIGHTING_S - t) / 0.3))
-            c_trunk = 0.0 if sc.initiation in SEATED else RIGHTING[sc.response] * u * fade
-            hfade = min(1.0, max(0.0, (self.t_resp + HEAD_RIGHTING_S - t) / 0.3))
-            self._righting(qt, c_trunk, HEAD_RIGHTING[sc.response] * u)
+            fade = min(1.0, max(0.0, (self._t_right - t) / 0.3))
+            c_trunk = 0.0 if self._k_trunk is None else self._k_trunk * u * fade
+            hfade = min(1.0, max(0.0, (self._t_head - t) / 0.3))
+            self._righting(qt, c_trunk, self._k_head * u)
             if hfade < 1.0:    # lying: hold the head in line with the trunk (neutral neck)
                 if not self.held:
                     self.held = True
@@ -194,14 +201,13 @@ class Fall:
 
     def _righting(self, qt, c_trunk, c_head):
         """Add the righting reflex to targets ``qt`` in place (fractions in [0, 1] for trunk and head)."""
-        xm, q, fwd, left = self._xmat, self._qpos, self.fwd, self._left
-        for (body, joints_y, joints_x, n_x, lean), c in zip(self._reflex, (c_trunk, c_head)):
+        q, fwd, left, arcsin = self._qpos, self.fwd, self._left, np.arcsin
+        for (z, joints_y, joints_x, n_x, lean), c in zip(self._reflex, (c_trunk, c_head)):
             if c <= 0:
                 continue
-            z = xm[body, 2::3]                      # the body's z axis (third column of its rotation)
-            # min / max: np.clip's value for a float, NaN included
-            e_f = lean - np.arcsin(min(max(z.dot(fwd), -1.0), 1.0))     # z.dot: the ddot that z @ fwd calls
-            e_l = np.arcsin(min(max(z.dot(left), -1.0), 1.0))
+            # z: the body's z axis; min / max: np.clip's value for a float, NaN included
+            e_f = lean - arcsin(min(max(z.dot(fwd), -1.0), 1.0))     # z.dot: the ddot that z @ fwd calls
+            e_l = arcsin(min(max(z.dot(left), -1.0), 1.0))
             for k, a in joints_y:
                 qt[k] = q[a] + c * e_f
             for k, a in joints_x:
