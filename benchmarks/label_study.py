@@ -8,7 +8,7 @@ precision and recall (windows), Trunk recall, the share of falls with a Head win
 the contacts stage's seconds of video per CPU-second (its own ``meta.cpu_s``), and the confusion matrix.
 
     PHARL_ARTIFACTS=<cpu artifacts> MUJOCO_GL=egl .venv/bin/python benchmarks/label_study.py \
-        [--seeds 2000,2001] [--sims A,B] [--out figures/02_label_study.csv]
+        [--seeds 2000,2001] [--sims A,B] [--out CSV]
 
 The chosen row is the `cpu` profile's (pharl_lib/config.py; docs/pose.md §8).
 """
@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pharl_lib import load_config, pipeline  # noqa: E402
+from pharl_lib import load_config, paths, pipeline  # noqa: E402
 from pharl_lib.outcomes import HEAD, TRUNK  # noqa: E402
 from pharl_lib.physics.fidelity import agreement  # noqa: E402
 from pharl_lib.physics.labels import window_labels  # noqa: E402
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="2000,2001", help="selection worlds' generator seeds")
     ap.add_argument("--sims", default="A,B", help=f"simulation settings among {sorted(SIMS)}")
-    ap.add_argument("--out", default="figures/02_label_study.csv")
+    ap.add_argument("--out", default=None, help="CSV path (default: figures/02_label_study.csv)")
     args = ap.parse_args(argv)
     t = time.time()
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -90,13 +90,16 @@ def main(argv=None) -> int:
     if eval_seed in seeds:
         raise SystemExit(f"seed {eval_seed} is the evaluation world's: settings are chosen on selection worlds only")
     df = pd.DataFrame([r for s in seeds for r in world_rows(s, args.sims.split(","))])
-    df.to_csv(args.out, index=False, float_format="%.4f")
+    if args.out:
+        df.to_csv(args.out, index=False, float_format="%.4f")
+    else:
+        df.to_csv(paths.figures_dir() / "02_label_study.csv", index=False, float_format="%.4f")
     mean = (df.groupby(["sim", "head_clearance_m", "impulse_threshold"])
               [["macro_f1", "head_precision", "head_recall", "head_among_falls", "video_s_per_cpu_s"]].mean())
     pd.set_option("display.width", 200)
     print(f"{len(seeds)} selection worlds ({args.seeds}), {time.time() - t:.0f} s; mean over the worlds:")
     print(mean.round(3).to_string())
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out or paths.figures_dir() / '02_label_study.csv'}")
     return 0
 
 

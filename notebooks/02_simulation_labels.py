@@ -86,7 +86,8 @@ simlab = lab[lab.traj_id.isin(sim.traj_id)]
 fid = fidelity.fidelity_table(simlab)
 fid_dom = fidelity.fidelity_table(simlab, modes=["union"], by="domain")
 tables.write_table(fid[["mode", "n", "accuracy", "macro_f1", "kappa"]], "02_label_fidelity",
-                   caption="Label fidelity: pipeline vs ground-truth window labels (SimFall, threshold 0 N s).")
+                   caption="Label fidelity: pipeline vs ground-truth window labels (SimFall, threshold "
+                   f"{cfg.physics.impulse_threshold:g} N s, head check {cfg.physics.head_clearance_m:g} m, 0 = off).")
 display(fid[["mode", "n", "accuracy", "macro_f1", "kappa"]].round(3))
 display(fid_dom[["group", "n", "accuracy", "macro_f1", "kappa"]].round(3))
 
@@ -113,6 +114,24 @@ both = pd.DataFrame([
                   + f" N·s on {cal['impulse_key']}",
      **fidelity.agreement(simlab.gt_union[held], relab.union[held])}]).drop(columns="confusion")
 both.round(3)
+
+# %% [markdown]
+# ### How the `cpu` profile's labelling settings were chosen
+#
+# The label study scores labelling settings against the ground truth on two *selection worlds* (SimFall
+# draws with generator seeds 2000 and 2001, 300 trajectories each), never on a world whose numbers are
+# reported. It varies the simulation (2 ms and 12 IK iterations per frame, or 4 ms and 6), the head-clearance
+# check (a head contact counts only where the input motion brings the head that close to the floor) and the
+# impulse threshold. Its table is committed (`figures/02_label_study.csv`, from `benchmarks/label_study.py`,
+# docs/pose.md §8). Below: union macro-F1 and Head precision and recall (means of the two worlds) at the
+# paper's 0.0 N·s threshold, and the contacts stage's seconds of video per CPU-second. The `cpu` profile
+# uses 4 ms, 6 iterations and a 0.2 m check: the best macro-F1, at 1.8× the speed.
+
+# %%
+study = pd.read_csv(paths.figures_dir() / "02_label_study.csv")
+study["simulation"] = study.sim_dt.map(lambda dt: f"{dt * 1000:g} ms") + ", IK " + study.ik_iters.astype(str)
+at0 = study[study.impulse_threshold == 0].groupby(["simulation", "head_clearance_m"])
+at0[["macro_f1", "head_precision", "head_recall", "head_among_falls", "video_s_per_cpu_s"]].mean().round(3)
 
 # %% [markdown]
 # ## Fidelity against the estimator-noise level
