@@ -57,16 +57,20 @@ def test_the_studies_set_the_cpu_profile(monkeypatch):
     """The `cpu` profile's input came from the lever study and its training world and schedule from the
     learning study: the lever study's CPU variant sees exactly the `cpu` profile's inputs, the learning study's
     physics-anchors row (lambda_phys 25) with the last epoch's weights trains exactly what the `cpu` profile trains (only the world they
-    are scored on differs), and each study's starting point keeps the keys it was run under."""
+    are scored on differs), and each study's starting point keeps the keys it was run under. Its labelling
+    came later, from the label study (docs/pose.md §8): both training studies keep the labelling they were
+    measured with (levers.STUDY_LABELLING), which is the `cpu` profile's but for those physics settings."""
     from pharl_lib.studies import learning, levers
 
     monkeypatch.delenv("PHARL_PROFILE", raising=False)
     cpu, row = load_config("cpu"), levers.variant_config(levers.CPU)
+    cpu_then = load_config("cpu", levers.STUDY_LABELLING)
+    assert cpu.section_hash("physics") != cpu_then.section_hash("physics")
     for section in ("windows", "clips", "motion", "physics"):
-        assert cpu.section_hash(section) == row.section_hash(section), section
+        assert cpu_then.section_hash(section) == row.section_hash(section), section
     chosen = learning.row_config(levers._deep_merge(learning.ANCHORS, {"train": {"checkpoint": "last_epoch"}}))
     for section in ("simfall", "windows", "clips", "motion", "physics", "train"):
-        assert cpu.section_hash(section) == chosen.section_hash(section), section
+        assert cpu_then.section_hash(section) == chosen.section_hash(section), section
     assert row.eval_world.seed == chosen.eval_world.seed == levers.SELECTION_WORLD_SEED != cpu.eval_world.seed
     assert sum(map(sum, row.simfall.counts.values())) == 140
     base = levers.variant_config({})
