@@ -47,6 +47,9 @@ CHECKPOINT_RULES = ("min_val_loss", "last_epoch")      # learning.train.train_ru
 # Fields that change how fast a stage runs, never what it writes: left out of stage keys.
 NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "channels_last",
                         "fill_uninitialized", "malloc_keep_mib"})
+# Fields added after caches existed, left out of stage keys while they hold the value that reproduces what
+# the stage did before them, so that adding an option re-keys nothing (any other value keys the stage).
+HASHED_UNLESS_DEFAULT = {"noise_model": "default"}
 
 
 PROBE_MIN_WINDOWS = 500   # the least evaluation.probe_max_windows: 100 per grouped-CV fold of the probes
@@ -106,7 +109,8 @@ class ClipConfig:
 class MotionConfig:
     """3D motion given to the labeller (estimator-noise model for SimFall)."""
 
-    noise_level: float = 1.0    # multiplies the default monocular-estimator noise model
+    noise_level: float = 1.0    # multiplies the monocular-estimator noise model's magnitudes and drop rates
+    noise_model: str = "default"  # or "blazepose": calibrated to the BlazePose path (pharl_lib/motion.py)
     seed: int = 0
 
 
@@ -233,8 +237,10 @@ class Config:
 
 
 def hashed_fields(values: dict) -> dict:
-    """A section's ``values`` (as a dict) less the :data:`NOT_HASHED` fields: what stage keys hash."""
-    return {k: v for k, v in values.items() if k not in NOT_HASHED}
+    """A section's ``values`` (as a dict) less the :data:`NOT_HASHED` fields and the
+    :data:`HASHED_UNLESS_DEFAULT` fields at their default: what stage keys hash."""
+    return {k: v for k, v in values.items()
+            if k not in NOT_HASHED and not (k in HASHED_UNLESS_DEFAULT and v == HASHED_UNLESS_DEFAULT[k])}
 
 
 # Overrides per profile, applied on top of the dataclass defaults (the `cpu` values but for its training levers
@@ -358,6 +364,9 @@ def validate(cfg: Config) -> Config:
     _check(cfg.eval_world.seed != cfg.simfall.seed, "eval_world.seed",
            f"the evaluation world needs its own generator seed (simfall.seed is also {cfg.simfall.seed})")
     _check(cfg.motion.noise_level >= 0, "motion.noise_level", "must be >= 0")
+    from .motion import NOISE_MODELS
+    _check(cfg.motion.noise_model in NOISE_MODELS, "motion.noise_model",
+           f"{cfg.motion.noise_model!r} is not one of {tuple(NOISE_MODELS)}")
     p = cfg.physics
     _check(p.boundary_velocity in ("zero", "finite-difference"), "physics.boundary_velocity",
            f"{p.boundary_velocity!r} is not 'zero' or 'finite-difference'")

@@ -15,6 +15,18 @@ Estimator-noise model (:func:`add_estimator_noise`), at ``noise_level = 1`` (com
 * dropped frames: bursts of 1-6 frames (about 2 % of frames) where every joint is NaN with conf 0, and single
   occluded joints (about 1 % of joint-frames).
 
+Two components are off in the default model and on in the ``"blazepose"`` model (:data:`NOISE_MODELS`,
+``motion.noise_model``), calibrated to the BlazePose label path on SimFall (docs/pose.md §9):
+
+* **losing the person while down**: while the true pelvis is below ``down_height_m``, whole frames drop in
+  bursts at rate ``down_drop_p`` (a detector misses a body lying on the floor);
+* **a tilted ground plane**: the whole trajectory rotated by one draw of N(0, ``tilt_sd_deg``) degrees about a
+  random horizontal axis through its first root position (the grounded "up" is off, so the further the
+  body is from where it stood, the more its heights are off). A constant vertical offset would be removed by
+  retargeting's floor alignment; a tilt is not.
+
+They draw from their own random stream, so the default model's output is unchanged by their existence.
+
 Measured (6 s of a standing-then-falling skeleton at 30 fps, camera 4 m away, mean of 5 seeds; the check is
 ``tests/test_motion.py::test_noise_mpjpe_scales``): MPJPE over visible joints **8.0 cm at noise_level = 1**
 (0.5 -> 4.0 cm, 2 -> 15.9 cm: linear), in the range reported for monocular world-grounded estimators (5-10 cm).
@@ -353,7 +365,13 @@ NOISE_DEFAULTS = dict(
     drop_frame_p=0.02,   # fraction of frames dropped (in bursts)
     drop_burst=(1, 6),   # burst length range (frames)
     drop_joint_p=0.01,   # fraction of single joint-frames occluded
+    down_drop_p=0.0,     # while the true pelvis is below down_height_m: fraction of frames dropped (in bursts)
+    down_height_m=0.5,
+    tilt_sd_deg=0.0,     # std of one ground-plane tilt per trajectory (the grounded up direction's error)
 )
+# named noise models (``motion.noise_model``): overrides of NOISE_DEFAULTS; "blazepose" is calibrated to the
+# BlazePose label path's confusion on SimFall (benchmarks/calibrate_noise.py, docs/pose.md §9)
+NOISE_MODELS = {"default": {}, "blazepose": {"down_drop_p": 0.6, "tilt_sd_deg": 20.0}}
 
 
 def _ou(g: np.random.Generator, T: int, dim: int, std: float, tau_frames: float) -> np.ndarray:
@@ -416,6 +434,19 @@ def add_estimator_noise(joints, fps, camera_pos, noise_level: float = 1.0, seed:
         drop[s:s + int(g.integers(lo, hi + 1))] = True
     occl = g.random((T, K)) < min(0.5, p["drop_joint_p"] * lv)
     occl |= drop[:, None]
+    if p["down_drop_p"] > 0 or p["tilt_sd_deg"] > 0:      # own stream: the default model's draws stay as they are
+        g2 = make_rng(seed, "estimator-noise-down", *key)
+        tilt = np.deg2rad(lv * p["tilt_sd_deg"] * g2.standard_normal())
+        axis = g2.uniform(0.0, 2 * np.pi)
+        a = np.array([np.cos(axis), np.sin(axis), 0.0])               # horizontal rotation axis
+        pivot = np.array([*j[0, H36M_JOINTS.index("pelvis"), :2], 0.0])
+        K_ = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+        R = np.eye(3) + np.sin(tilt) * K_ + (1 - np.cos(tilt)) * K_ @ K_     # Rodrigues
+        out = (out - pivot) @ R.T + pivot
+        down = j[:, H36M_JOINTS.index("pelvis"), 2] < p["down_height_m"]
+        p_down = min(0.9, p["down_drop_p"] * lv)
+        for s in np.flatnonzero(down & (g2.random(T) < p_down / mean_burst)):
+            occl[s:s + int(g2.integers(lo, hi + 1))] = True
     out[occl] = np.nan
     c[occl] = 0.0
     return out.astype(np.float32), np.clip(c, 0, 1).astype(np.float32)
@@ -429,5 +460,6 @@ def mpjpe(pred, gt) -> float:
 
 def noisy_motion_from_gt(joints_gt, fps, camera_pos, motion_cfg, traj_id: str) -> Motion:
     """SimFall ground truth -> the labeller's motion (source ``simfall-gt+noise``), seeded per trajectory."""
-    j, c = add_estimator_noise(joints_gt, fps, camera_pos, motion_cfg.noise_level, motion_cfg.seed, (traj_id,))
+    j, c = add_estimator_noise(joints_gt, fps, camera_pos, motion_cfg.noise_level, motion_cfg.seed, (traj_id,),
+                               params=NOISE_MODELS[getattr(motion_cfg, "noise_model", "default")])
     return validate_motion(j, c, fps, "simfall-gt+noise", name=traj_id)

@@ -96,14 +96,14 @@ def _subset_job(job):
     """One trajectory of :func:`simulate_subset`: estimator noise -> retarget -> simulate (a worker's job)."""
     from .labeller import label_trajectory_contacts
 
-    tid, joints, fps, camera_pos, level, motion_seed, spans, cfg = job
-    j, conf = motion_mod.add_estimator_noise(joints, fps, camera_pos, level, motion_seed, (tid,))
+    tid, joints, fps, camera_pos, level, motion_seed, spans, cfg, noise_params = job
+    j, conf = motion_mod.add_estimator_noise(joints, fps, camera_pos, level, motion_seed, (tid,), params=noise_params)
     mot = motion_mod.validate_motion(j, conf, fps, "simfall-gt+noise", name=str(tid))
     return label_trajectory_contacts(mot, spans, cfg, traj_id=str(tid))
 
 
 def simulate_subset(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_level: float | None = None,
-                    cache: Path | str | None = None, **physics_overrides):
+                    cache: Path | str | None = None, noise_params: Mapping | None = None, **physics_overrides):
     """Estimator noise -> retarget -> simulate for the trajectories of ``windows_df`` in ``gt_by_traj``.
     Returns ``(windows, contacts_by_traj, gt_records_by_traj, fall_by_traj)``.
 
@@ -111,11 +111,14 @@ def simulate_subset(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_le
     each, as the contacts stage does. With ``cache`` (a folder), each trajectory's contacts are stored
     there as JSON under a key of everything they depend on (SimFall, motion and physics settings, the
     noise level, the windows), and a later call reads them instead of simulating; fresh contacts pass
-    through the same JSON round trip, so a cached sweep gives the same numbers as the first one."""
+    through the same JSON round trip, so a cached sweep gives the same numbers as the first one.
+    ``noise_params``: the noise model's components (``motion.NOISE_DEFAULTS`` keys; default: those of
+    ``motion.noise_model``)."""
     from ..executors import run_jobs
 
     c = _with(cfg, "physics", **physics_overrides) if physics_overrides else cfg
     lv = cfg.motion.noise_level if noise_level is None else float(noise_level)
+    params = dict(motion_mod.NOISE_MODELS[cfg.motion.noise_model] if noise_params is None else noise_params)
     w = windows_df[windows_df["traj_id"].isin(list(gt_by_traj))].copy()
     job_cfg = _with(c, "physics", workers=1)
     contacts, gt, fall, jobs, files = {}, {}, {}, [], {}
@@ -123,12 +126,13 @@ def simulate_subset(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_le
         g = gt_by_traj[tid]
         spans = list(zip(tw["t0"].astype(float), tw["t1"].astype(float)))
         if cache is not None:
-            key = stage_key("fidelity", c.section_hash("simfall", "motion", "physics"), lv, str(tid), spans)
+            key = stage_key("fidelity", c.section_hash("simfall", "motion", "physics"), lv, str(tid), spans,
+                            *([params] if params else []))
             files[tid] = Path(cache) / f"{tid}-{key}.json"
         if tid in files and files[tid].exists():
             contacts[tid] = read_json(files[tid])
         else:
-            jobs.append((tid, g["joints"], g["fps"], g["camera_pos"], lv, cfg.motion.seed, spans, job_cfg))
+            jobs.append((tid, g["joints"], g["fps"], g["camera_pos"], lv, cfg.motion.seed, spans, job_cfg, params))
         gt[tid] = g["records"]
         fall[tid] = bool(g.get("fall", tw["fall"].iloc[0] if "fall" in tw else True))
     for i, res, exc in run_jobs(_subset_job, jobs, c.physics.executor, c.physics.workers):
@@ -168,13 +172,14 @@ def _label(w, contacts, gt, fall, threshold, impulse_key, fps, horizon_s, head_c
 
 def relabel(gt_by_traj: Mapping, windows_df: pd.DataFrame, cfg, noise_level: float | None = None,
             threshold=None, impulse_key: str = "impulse", cache: Path | str | None = None,
-            **physics_overrides) -> pd.DataFrame:
+            noise_params: Mapping | None = None, **physics_overrides) -> pd.DataFrame:
     """Run the labeller on the trajectories of ``windows_df`` found in ``gt_by_traj`` and return the windows
     with pipeline labels (``union`` ... ``trajectory``, ``label_flag``) and ground-truth labels (``gt_*``,
     kept when ``windows_df`` already has them, else from the ground-truth records at threshold 0).
     ``physics_overrides`` replace ``cfg.physics`` fields (e.g. ``friction=0.5``, ``horizon_s=0.3``);
-    ``cache``: see :func:`simulate_subset`."""
-    w, contacts, gt, fall = simulate_subset(gt_by_traj, windows_df, cfg, noise_level, cache, **physics_overrides)
+    ``cache`` and ``noise_params``: see :func:`simulate_subset`."""
+    w, contacts, gt, fall = simulate_subset(gt_by_traj, windows_df, cfg, noise_level, cache, noise_params,
+                                            **physics_overrides)
     th = (physics_overrides.get("impulse_threshold", cfg.physics.impulse_threshold)
           if threshold is None else threshold)
     hz = physics_overrides.get("horizon_s", cfg.physics.horizon_s)
