@@ -182,3 +182,19 @@ def test_fast_linear_solve_matches_numpy_and_refuses_a_singular_matrix():
     with pytest.raises(np.linalg.LinAlgError):
         with np.errstate(invalid="ignore"):
             RT._solve(np.zeros((3, 3)), np.ones(3))
+
+
+def test_lowest_points_equal_the_per_frame_geom_bottoms():
+    import mujoco
+
+    _, m = _model()
+    qs = _random_trajectory(m, T=20, seed=7)
+    for bodies in (None, ("l_foot", "r_foot")):
+        d = mujoco.MjData(m)
+        g = RT.body_geoms(m, bodies)
+        plain = []
+        for q in qs:                                   # the plain computation, one frame at a time
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            plain.append(RT.geom_bottoms(m, d, g).min())
+        np.testing.assert_array_equal(RT.lowest_points(m, qs, bodies), np.array(plain))

@@ -317,15 +317,30 @@ def body_geoms(model, bodies=None) -> np.ndarray:
 
 
 def lowest_points(model, qpos, bodies=None) -> np.ndarray:
-    """(T,) lowest point of the named bodies' geoms per frame of ``qpos`` (T, nq)."""
+    """(T,) lowest point of the named bodies' geoms per frame of ``qpos`` (T, nq).
+
+    The frames' geom heights and orientations are gathered first and :func:`geom_bottoms`' arithmetic then
+    runs once over all frames, element by element the same operations (bit-identical;
+    ``tests/test_retarget.py`` compares it with the per-frame loop)."""
     d = mujoco.MjData(model)
     g = body_geoms(model, bodies)
-    out = np.empty(len(qpos))
+    T = len(qpos)
+    z = np.empty((T, len(g)))
+    R = np.empty((T, len(g), 9))
     for t, q in enumerate(qpos):
         d.qpos[:] = q
         mujoco.mj_kinematics(model, d)
-        out[t] = geom_bottoms(model, d, g).min()
-    return out
+        z[t] = d.geom_xpos[g, 2]
+        R[t] = d.geom_xmat[g]
+    size, typ = model.geom_size[g], model.geom_type[g]
+    out = np.full((T, len(g)), np.inf)
+    sph = typ == mujoco.mjtGeom.mjGEOM_SPHERE
+    cap = typ == mujoco.mjtGeom.mjGEOM_CAPSULE
+    box = typ == mujoco.mjtGeom.mjGEOM_BOX
+    out[:, sph] = z[:, sph] - size[sph, 0]
+    out[:, cap] = z[:, cap] - np.abs(R[:, cap, 8]) * size[cap, 1] - size[cap, 0]
+    out[:, box] = z[:, box] - (np.abs(R[:, box, 6:9]) * size[box]).sum(-1)
+    return out.min(axis=1) if len(g) else np.full(T, np.inf)
 
 
 def align_floor(model, qpos, percentile: float = 5.0, bodies=("l_foot", "r_foot")) -> tuple[np.ndarray, float]:
