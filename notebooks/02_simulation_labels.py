@@ -128,10 +128,12 @@ both.round(3)
 # uses 4 ms, 6 iterations and a 0.2 m check: the best macro-F1, at 1.8× the speed.
 
 # %%
-study = pd.read_csv(paths.figures_dir() / "02_label_study.csv")
-study["simulation"] = study.sim_dt.map(lambda dt: f"{dt * 1000:g} ms") + ", IK " + study.ik_iters.astype(str)
-at0 = study[study.impulse_threshold == 0].groupby(["simulation", "head_clearance_m"])
-at0[["macro_f1", "head_precision", "head_recall", "head_among_falls", "video_s_per_cpu_s"]].mean().round(3)
+study_csv = paths.REPO / "figures" / "02_label_study.csv"     # committed (smoke writes its figures elsewhere)
+if study_csv.exists():
+    study = pd.read_csv(study_csv)
+    study["simulation"] = study.sim_dt.map(lambda dt: f"{dt * 1000:g} ms") + ", IK " + study.ik_iters.astype(str)
+    at0 = study[study.impulse_threshold == 0].groupby(["simulation", "head_clearance_m"])
+    display(at0[["macro_f1", "head_precision", "head_recall", "head_among_falls", "video_s_per_cpu_s"]].mean().round(3))
 
 # %% [markdown]
 # ## Fidelity against the estimator-noise level
