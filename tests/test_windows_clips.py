@@ -154,3 +154,21 @@ def test_clip_cache_real_vfr_clip(shared_data, tmp_path):
     assert len(windows) == 13
     out = build_clip_cache(windows, index, cfg, tmp_path / "c", lambda r: root / r["video"])
     assert np.array_equal(np.asarray(load_clips(out)), _reference(windows, index, root, cfg))
+
+
+
+def test_the_clip_status_carries_no_labels(tmp_path):
+    """The clips key hashes no labelling setting, so the status file keeps the windows' identity and clip
+    status, not their labels: a cache built under other labels would otherwise hold stale ones."""
+    from pharl_lib.outcomes import LABEL_MODES
+
+    cfg = load_config("smoke", {"windows": {"fps": 8.0}, "clips": {"width": 16, "height": 12, "crop": "full"}})
+    index = _videos(tmp_path)
+    windows = make_windows(index, cfg.windows)
+    for m in LABEL_MODES:
+        windows[m], windows[f"gt_{m}"] = 1, 2
+    windows["label_flag"] = ""
+    build_clip_cache(windows, index, cfg, tmp_path / "cache", lambda r: tmp_path / r["video"])
+    st = pd.read_csv(tmp_path / "cache" / "clips_windows.csv")
+    assert not {c for c in st.columns if c in LABEL_MODES or c.startswith("gt_") or c == "label_flag"}
+    assert st["window_id"].tolist() == windows["window_id"].tolist() and "clip_ok" in st

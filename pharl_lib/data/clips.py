@@ -38,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from ..keys import digest
+from ..outcomes import LABEL_MODES
 from ..paths import write_csv, write_json
 from ..video import VideoError, iter_frames
 from .windows import n_clip_frames
@@ -240,7 +241,9 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
     failed = set(windows.loc[status == 2, "traj_id"])
     report = list({r["traj_id"]: r for r in report if r["traj_id"] in failed}.values())
     ok = status == 1
-    wout = windows.copy()
+    # the windows' identity and clip status; not their labels, which the clips key does not hash (a cache
+    # built under other labelling settings would otherwise carry stale label columns)
+    wout = windows.drop(columns=[c for c in windows.columns if c in _LABEL_COLUMNS or c.startswith("gt_")])
     wout["clip_ok"] = ok
     info = {}
     if crop != "full":
@@ -284,6 +287,9 @@ def _fill_person_share(person: np.ndarray, ok: np.ndarray, windows: pd.DataFrame
         with np.load(boxes_dir / f"{tid}.npz") as z:
             track = {"timestamps": z["timestamps"], "found": z["found"]}
         person[rows] = window_person_share(track, windows.loc[rows, "start_s"].to_numpy(float), F, fps)
+
+
+_LABEL_COLUMNS = (*LABEL_MODES, "label_flag")
 
 
 def load_clips(path) -> np.memmap:
