@@ -292,21 +292,23 @@ def fit_joints(model, joints, conf=None, iters_first: int = 60, iters: int = 12,
 # ----------------------------------------------------------------------------------------------------------
 # floor
 # ----------------------------------------------------------------------------------------------------------
-def geom_bottoms(model, data, geom_ids=None) -> np.ndarray:
-    """Lowest world z of each geom (spheres, capsules, boxes) after kinematics."""
-    g = np.arange(model.ngeom) if geom_ids is None else np.asarray(geom_ids)
-    z = data.geom_xpos[g, 2]
-    R = data.geom_xmat[g].reshape(-1, 3, 3)
-    size = model.geom_size[g]
-    typ = model.geom_type[g]
-    out = np.full(len(g), np.inf)
+def _bottoms(z: np.ndarray, R: np.ndarray, size: np.ndarray, typ: np.ndarray) -> np.ndarray:
+    """Lowest world z of geoms from their centre heights ``z`` (..., G), flat orientations ``R`` (..., G, 9),
+    sizes (G, 3) and types (G,): spheres, capsules and boxes; inf for any other type."""
+    out = np.full(z.shape, np.inf)
     sph = typ == mujoco.mjtGeom.mjGEOM_SPHERE
     cap = typ == mujoco.mjtGeom.mjGEOM_CAPSULE
     box = typ == mujoco.mjtGeom.mjGEOM_BOX
-    out[sph] = z[sph] - size[sph, 0]
-    out[cap] = z[cap] - np.abs(R[cap, 2, 2]) * size[cap, 1] - size[cap, 0]
-    out[box] = z[box] - (np.abs(R[box, 2, :]) * size[box]).sum(1)
+    out[..., sph] = z[..., sph] - size[sph, 0]
+    out[..., cap] = z[..., cap] - np.abs(R[..., cap, 8]) * size[cap, 1] - size[cap, 0]
+    out[..., box] = z[..., box] - (np.abs(R[..., box, 6:9]) * size[box]).sum(-1)
     return out
+
+
+def geom_bottoms(model, data, geom_ids=None) -> np.ndarray:
+    """Lowest world z of each geom (spheres, capsules, boxes) after kinematics."""
+    g = np.arange(model.ngeom) if geom_ids is None else np.asarray(geom_ids)
+    return _bottoms(data.geom_xpos[g, 2], data.geom_xmat[g], model.geom_size[g], model.geom_type[g])
 
 
 def body_geoms(model, bodies=None) -> np.ndarray:
@@ -320,8 +322,7 @@ def lowest_points(model, qpos, bodies=None) -> np.ndarray:
     """(T,) lowest point of the named bodies' geoms per frame of ``qpos`` (T, nq).
 
     The frames' geom heights and orientations are gathered first and :func:`geom_bottoms`' arithmetic then
-    runs once over all frames, element by element the same operations (bit-identical;
-    ``tests/test_retarget.py`` compares it with the per-frame loop)."""
+    runs once over all frames (bit-identical; ``tests/test_retarget.py`` compares it with the per-frame loop)."""
     d = mujoco.MjData(model)
     g = body_geoms(model, bodies)
     T = len(qpos)
@@ -332,15 +333,8 @@ def lowest_points(model, qpos, bodies=None) -> np.ndarray:
         mujoco.mj_kinematics(model, d)
         z[t] = d.geom_xpos[g, 2]
         R[t] = d.geom_xmat[g]
-    size, typ = model.geom_size[g], model.geom_type[g]
-    out = np.full((T, len(g)), np.inf)
-    sph = typ == mujoco.mjtGeom.mjGEOM_SPHERE
-    cap = typ == mujoco.mjtGeom.mjGEOM_CAPSULE
-    box = typ == mujoco.mjtGeom.mjGEOM_BOX
-    out[:, sph] = z[:, sph] - size[sph, 0]
-    out[:, cap] = z[:, cap] - np.abs(R[:, cap, 8]) * size[cap, 1] - size[cap, 0]
-    out[:, box] = z[:, box] - (np.abs(R[:, box, 6:9]) * size[box]).sum(-1)
-    return out.min(axis=1) if len(g) else np.full(T, np.inf)
+    bottoms = _bottoms(z, R, model.geom_size[g], model.geom_type[g])     # (T, G)
+    return bottoms.min(axis=1) if len(g) else np.full(T, np.inf)
 
 
 def align_floor(model, qpos, percentile: float = 5.0, bodies=("l_foot", "r_foot")) -> tuple[np.ndarray, float]:

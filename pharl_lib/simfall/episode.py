@@ -220,13 +220,6 @@ class _StepRecorder(ContactRecorder):
                                    directions=_Cells(rows, self.layout.net, negate=True), **kw)
 
 
-def _release(rec: _StepRecorder, m, d) -> None:
-    """The simulation is done with its step buffer and MjData: keep them for the next one (a simulation
-    that raises anything else just lets them go)."""
-    rec.release()
-    _release_data(m, d)
-
-
 def _compile(xml: str):
     """``load_model(xml)`` (``MjModel.from_xml_string``), compiled on this thread: the same model (the XML
     parsed into an ``MjSpec``, its compiler told ``usethread=False``, which changes how it compiles, not what;
