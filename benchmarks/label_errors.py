@@ -1,5 +1,6 @@
 """Where the `cpu` labelling's errors sit on a selection world (docs/pose.md §8): the union confusion, the
-first trunk/head contact's timing against the ground truth, and the falls that start from furniture.
+first trunk/head contact's timing against the ground truth, the falls that start from furniture, and the
+scores against a floor-only truth (the true trunk / head contacts made above the floor dropped).
 
     PHARL_ARTIFACTS=<cpu artifacts> MUJOCO_GL=egl .venv/bin/python benchmarks/label_errors.py [--seed 2000] [--sim B]
 
@@ -21,11 +22,32 @@ import pandas as pd  # noqa: E402
 
 from label_study import ANNOTATE, SIMS  # noqa: E402
 from pharl_lib import load_config, pipeline  # noqa: E402
-from pharl_lib.physics.fidelity import agreement  # noqa: E402
+from pharl_lib.motion import J  # noqa: E402
+from pharl_lib.physics.fidelity import agreement, gt_contacts  # noqa: E402
 from pharl_lib.physics.labels import window_labels  # noqa: E402
 from pharl_lib.pipeline.evaluation_world import eval_world_config  # noqa: E402
 
 FURNITURE = ("from_chair", "from_bed", "from_sitting")
+# the H36M joint that stands for each trunk / head body of the humanoid, and the height (m) above which a
+# contact of that body is taken to be with furniture (a seat or a bed top), not with the floor: lying on the
+# floor puts these joints 0.05-0.2 m up, sitting on a seat 0.4 m or more
+BODY_JOINT = {"head": "head", "thorax": "thorax", "abdomen": "spine", "pelvis": "pelvis"}
+FLOOR_HEIGHT = 0.3
+
+
+def floor_records(records, joints: np.ndarray, fps: float) -> list:
+    """``records`` less the trunk / head contacts made above :data:`FLOOR_HEIGHT` (a joint's height at the
+    contact's first frame, ``joints`` (T, 17, 3) z up): the truth's contacts with the floor alone, which is the
+    labeller's whole world."""
+    out = []
+    for r in records:
+        j = BODY_JOINT.get(r["body"])
+        if j is not None and r["group"] in ("trunk", "head"):
+            k = min(int(r["t_start"] * fps), len(joints) - 1)
+            if joints[k, J[j], 2] > FLOOR_HEIGHT:
+                continue
+        out.append(r)
+    return out
 
 
 def first_contact(records, window_only: bool) -> float | None:
@@ -75,7 +97,17 @@ def main(argv=None) -> int:
         cell = lambda a, b: int(((x.gt_union == a) & (x.union == b)).sum())  # noqa: E731
         print(f"{name}: {x.traj_id.nunique()} falls, T->S {cell(1, 0)}, S->T {cell(0, 1)}, H->T {cell(2, 1)}, "
               f"T->H {cell(1, 2)}")
-    for name, x in (("all windows", lab), ("without furniture-initiated falls", lab[~lab.furniture])):
+    # the truth with its furniture contacts dropped (a diagnostic of the ground truth's definition; nothing reads it)
+    fps = dict(zip(idx.traj_id, idx.fps.astype(float)))
+    floor = {t: floor_records(g["records"], g["joints"], g["fps"]) for t, g in gt.items()}
+    dropped = sum(len(g["records"]) - len(floor[t]) for t, g in gt.items())
+    fl = window_labels(win[win.traj_id.isin(floor)], gt_contacts(floor, win, fps, w.physics.horizon_s), fall,
+                       threshold=0.0, prefix="gt_")
+    lab["gt_floor"] = fl.gt_union.reindex(lab.index)
+    print(f"floor-only truth: {dropped} trunk / head records above {FLOOR_HEIGHT} m dropped; "
+          f"{int((lab.gt_floor != lab.gt_union).sum())} windows change class")
+    for name, x in (("all windows", lab), ("without furniture-initiated falls", lab[~lab.furniture]),
+                    ("against the floor-only truth", lab.assign(gt_union=lab.gt_floor))):
         a = agreement(x.gt_union, x.union)
         y, g = x.union.to_numpy(), x.gt_union.to_numpy()
         print(f"{name}: macro-F1 {a['macro_f1']:.3f}, Head precision {np.mean(g[y == 2] == 2):.2f}, "

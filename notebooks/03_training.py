@@ -129,8 +129,13 @@ if lever_csv.exists():
 # Stage 5 found the lever. L_physics alone with the paper's Trunk/Head anchors scores 0.087, but with *every*
 # labelled window an anchor (`train.phys_anchors=all`, so Supported windows are placed by the physics labels
 # too; a documented deviation) it scores 0.306 and 0.358, about `supervised`. Beside the motion term rho rises
-# with lambda_phys, so `cpu` trains every anchor at lambda_phys 25 without warm-up (0.266 and 0.349). The
-# `paper` profile keeps Eq. 6's anchors. `make learning` re-runs the study (`pharl_lib/studies/learning.py`).
+# with lambda_phys, so `cpu` trains every anchor at lambda_phys 25 without warm-up (0.266, 0.349 and 0.395 for
+# seeds 0-2; lambda_phys 100 gives 0.306, 0.358 and 0.373, level with it). The `paper` profile keeps Eq. 6's
+# anchors.
+#
+# Stage 6 is a negative result: the six baselines stay below the untrained encoder (0.161) on the `cpu`
+# schedule (0.03-0.13), with a tenth of the lr (0.06-0.10), and read out before the projection head (0.06-0.13,
+# against the untrained encoder's 0.175 there). `make learning` re-runs the study (`pharl_lib/studies/learning.py`).
 
 # %%
 study_csv = paths.figures_dir() / "03_learning_study.csv"

@@ -47,6 +47,7 @@ import pandas as pd
 from IPython.display import Markdown, display
 
 from pharl_lib import load_config, pipeline
+from pharl_lib.evaluation import gate as learning_gate
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.evaluation.metrics import METRICS
 from pharl_lib.evaluation.paper_tables import paper_table2
@@ -158,6 +159,24 @@ verdict = key.assign(row=np.where(key.other.isin(control_list), "control", "base
 verdict.pivot_table(index=["split", "row", "other"], columns="metric", values="decisive", aggfunc="first")
 
 # %% [markdown]
+# ## Does each baseline beat its own initial weights?
+#
+# Each baseline − `random` (the same encoder, untrained), the learning gate of notebook 03 for the rows
+# of Table 2: Δρ and ΔPOA with the 95 % interval of the paired trajectory bootstrap on the evaluation
+# world, against the pipeline's labels and SimFall's ground truth. A Δ below 0 means the objective moved
+# the severity axis away from where the initial weights put it.
+
+# %%
+if "random" in ref_list:
+    base_a, base_b = learning_gate.pairs(baselines + control_list + ["random"], head=(), versus=())
+    base_rows = pipeline.paired_table(cfg, base_a, base_b, seeds, splits=("world",))
+    base_gate = learning_gate.gate_table(base_rows)
+    tables.write_table(base_gate, "04_baselines_vs_random", best={}, md_labels=learning_gate.MD_LABELS,
+                       column_labels=learning_gate.TEX_LABELS,
+                       caption="Each baseline - random (the untrained encoder) on the evaluation world (paired trajectory bootstrap, 95% interval).")
+    display(Markdown(tables.render_markdown(base_gate, best={}, digits=3, column_labels=learning_gate.MD_LABELS)))
+
+# %% [markdown]
 # ## The paper's Table 2, beside ours
 #
 # The paper's numbers come from the four real datasets with GVHMR motion and 100 epochs at full width;
@@ -183,4 +202,6 @@ for split, t in table2.items():
     assert np.isfinite(t[["spearman_rho", "poa_macro", "kendall_tau"]].to_numpy()).all(), split
 assert set(paired.other) == set(baselines) and np.isfinite(paired.delta).all()
 assert set(paired_ctl.other) == set(control_list) and np.isfinite(paired_ctl.delta).all()
+if "random" in ref_list:
+    assert set(base_gate.method) == set(baselines + control_list) and np.isfinite(base_gate.spearman_rho).all()
 print(f"notebook wall time {time.time() - t_start:.0f} s")

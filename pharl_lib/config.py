@@ -49,7 +49,7 @@ NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "
                         "fill_uninitialized", "malloc_keep_mib"})
 # Fields added after caches existed, left out of stage keys while they hold the value that reproduces what
 # the stage did before them, so that adding an option re-keys nothing (any other value keys the stage).
-HASHED_UNLESS_DEFAULT = {"noise_model": "default"}
+HASHED_UNLESS_DEFAULT = {"noise_model": "default", "ik_iters": 12, "ik_iters_first": 60, "features": "z"}
 
 
 PROBE_MIN_WINDOWS = 500   # the least evaluation.probe_max_windows: 100 per grouped-CV fold of the probes
@@ -210,6 +210,9 @@ class EvalConfig:
     # checkpoints embedded and scored; "best" (lowest validation loss) is the one every table reports.
     # Add "final" to score the last epoch's weights too (it doubles the evaluation's cost).
     checkpoints: list = field(default_factory=lambda: ["best"])
+    # what is scored: "z" the unit-norm embedding (paper §4.2), or "h" the backbone's pooled features before
+    # the projection head (unit norm), where self-supervised methods are usually read out; a study lever
+    features: str = "z"
 
 
 @dataclass
@@ -412,6 +415,8 @@ def validate(cfg: Config) -> Config:
     ck = cfg.evaluation.checkpoints
     _check(isinstance(ck, list) and "best" in ck and set(ck) <= {"best", "final"}, "evaluation.checkpoints",
            f"{ck!r}: a list with 'best' and optionally 'final'")
+    _check(cfg.evaluation.features in ("z", "h"), "evaluation.features",
+           f"{cfg.evaluation.features!r} is not 'z' (the embedding) or 'h' (the backbone's features)")
     return cfg
 
 

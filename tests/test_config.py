@@ -24,6 +24,8 @@ def test_bad_values_name_the_field(monkeypatch):
         load_config("smoke", {"windows": {"length_s": -1.0}})
     with pytest.raises(ConfigError, match="physics.boundary_velocity"):
         load_config("smoke", {"physics": {"boundary_velocity": "sideways"}})
+    with pytest.raises(ConfigError, match="evaluation.features"):
+        load_config("smoke", {"evaluation": {"features": "p"}})
     with pytest.raises(ConfigError, match="train.nonexistent"):
         load_config("smoke", {"train": {"nonexistent": 1}})
     with pytest.raises(ConfigError, match="profile"):

@@ -14,6 +14,12 @@ def test_the_iterations_key_the_contacts_stage_and_are_checked():
     assert (cfg.physics.ik_iters, cfg.physics.ik_iters_first) == (12, 60)
     fewer = load_config("smoke", {"physics": {"ik_iters": 6}})
     assert fewer.section_hash("physics") != cfg.section_hash("physics")
+    # at their defaults (the iterations before they were fields) they key nothing, so the `paper` profile's
+    # and the studies' stages keep the keys they had before the fields existed
+    import dataclasses
+    from pharl_lib.config import hashed_fields
+    assert not {"ik_iters", "ik_iters_first"} & set(hashed_fields(dataclasses.asdict(cfg.physics)))
+    assert hashed_fields(dataclasses.asdict(fewer.physics))["ik_iters"] == 6
     for field, bad in (("ik_iters", 0), ("ik_iters_first", 2.5)):
         with pytest.raises(ConfigError, match=field):
             load_config("smoke", {"physics": {field: bad}})

@@ -31,3 +31,22 @@ def test_a_failed_row_is_marked_with_its_reason_and_the_others_are_kept(monkeypa
     assert "disk full while training supervised" in df.reason[3]
     collected = learning.run_study(rows=rows[3:] * 2, collect=True)
     assert list(collected.status) == ["not run", "not run"]
+
+
+def test_keep_written_fills_only_rows_not_run_here(tmp_path):
+    from pharl_lib.evaluation.tables import write_table
+
+    def row(variant, seed, status, rho=None):
+        return {"stage": 1, "lever": "start", "variant": variant, "method": "pharl", "seed": seed,
+                "status": status, "rho": rho}
+
+    import pandas as pd
+    written = pd.DataFrame([row("a", 0, "done", 0.25), row("b", 0, "done", 0.5), row("c", 0, "failed")],
+                           columns=learning.COLUMNS)
+    write_table(written.drop(columns=["stage"]), "03_learning_study", best={}, out_dir=tmp_path, groups=None)
+    here = pd.DataFrame([row("a", 0, "not run"), row("b", 0, "done", 0.75), row("c", 0, "not run"),
+                         row("a", 1, "not run")], columns=learning.COLUMNS)
+    out = learning.keep_written(here, tmp_path / "03_learning_study.csv")
+    assert list(out.status) == ["done", "done", "not run", "not run"]
+    assert list(out.rho[:2]) == [0.25, 0.75]          # the row run here wins over the written one
+    assert learning.keep_written(here, tmp_path / "missing.csv").equals(here)

@@ -122,6 +122,15 @@ def test_checkpoints_load_weights_only_and_embed(tmp_path, method):
     assert z.shape == (len(clips), 16) and z.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(z, axis=1), 1.0, atol=1e-5)
     np.testing.assert_array_equal(z, embed_clips(model, clips, batch_size=32))   # no augmentation, eval mode
+    # the backbone's features before the head (evaluation.features = "h"), against the plain forward pass
+    h = embed_clips(model, clips, batch_size=5, features="h")
+    with torch.no_grad():
+        ref = torch.nn.functional.normalize(model.project(torch.from_numpy(np.array(clips)).permute(0, 1, 4, 2, 3))[0], dim=1)
+    assert h.shape == (len(clips), model.head[0].in_features)
+    np.testing.assert_allclose(h, ref.numpy(), atol=1e-5)
+    assert not np.allclose(h[:, :16], z)
+    with pytest.raises(ValueError, match="features"):
+        embed_clips(model, clips, features="p")
 
 
 def test_config_hash_mismatch_is_refused(tmp_path):

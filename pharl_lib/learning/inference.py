@@ -3,6 +3,8 @@
 ``load_encoder(path)`` reads ``best.pt`` / ``final.pt`` (plain data, ``weights_only=True``);
 ``embed_clips(model, clips)`` maps uint8 clips (N, F, H, W, 3) to L2-normalised embeddings (N, D), in eval
 mode and without augmentation, batch by batch (on CUDA: pinned copies, channels-last, bf16 autocast).
+``features="h"`` returns the backbone's pooled features before the projection head instead (N, C4), also
+L2-normalised: where self-supervised methods are usually read out.
 """
 from __future__ import annotations
 
@@ -26,12 +28,20 @@ def load_encoder(path: Path | str, device: str = "cpu") -> PHARLEncoder:
     return model.eval()
 
 
+FEATURES = ("z", "h")      # the unit-norm embedding (paper §4.2), or the backbone's features before the head
+
+
 @torch.no_grad()
-def embed_clips(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True) -> np.ndarray:
+def embed_clips(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True,
+                features: str = "z") -> np.ndarray:
     """Embeddings (N, D) float32 of uint8 clips (N, F, H, W, 3): eval mode, no augmentation.
 
-    ``device`` (default: where ``model`` is): on CUDA the uint8 batch is pinned, copied and normalised
-    on the GPU, channels-last, under bf16 autocast when ``amp``; the unit norm is taken in float32."""
+    ``features``: ``"z"`` the projection head's unit-norm output (N, D), or ``"h"`` the temporally pooled
+    backbone features before the head (N, C4), scaled to unit norm. ``device`` (default: where ``model``
+    is): on CUDA the uint8 batch is pinned, copied and normalised on the GPU, channels-last, under bf16
+    autocast when ``amp``; the unit norm is taken in float32."""
+    if features not in FEATURES:
+        raise ValueError(f"features must be one of {FEATURES}, got {features!r}")
     dev = next(model.parameters()).device if device is None else resolve_device(device)
     was_training = model.training
     model.eval()
@@ -39,16 +49,21 @@ def embed_clips(model: PHARLEncoder, clips, batch_size: int = 64, device: str | 
     if dev.type == "cpu":
         for i in range(0, len(clips), batch_size):
             x = to_model_input(np.asarray(clips[i:i + batch_size]))        # (b, F, 3, H, W)
-            out.append(model(x).numpy())                                   # (b, D)
+            if features == "z":
+                out.append(model(x).numpy())                               # (b, D)
+            else:
+                out.append(torch.nn.functional.normalize(model.features(x), dim=1).numpy())   # (b, C4)
     else:
         model.to(dev)
         dtype = amp_dtype(dev, amp)
         for i in range(0, len(clips), batch_size):
             x = to_device(torch.from_numpy(np.ascontiguousarray(clips[i:i + batch_size])), dev)  # (b, F, H, W, 3)
             with autocast(dev, dtype):
-                p = model.project(x.permute(0, 1, 4, 2, 3))[1]             # (b, D): NHWC frames, uint8 in
-            out.append(torch.nn.functional.normalize(p.float(), dim=1).cpu().numpy())
+                h, p, _ = model.project(x.permute(0, 1, 4, 2, 3))          # (b, C4), (b, D): NHWC frames, uint8 in
+            v = p if features == "z" else h
+            out.append(torch.nn.functional.normalize(v.float(), dim=1).cpu().numpy())
     model.train(was_training)
     if not out:
-        return np.zeros((0, model.embed_dim), np.float32)
+        width = model.embed_dim if features == "z" else model.head[0].in_features
+        return np.zeros((0, width), np.float32)
     return np.concatenate(out).astype(np.float32, copy=False)

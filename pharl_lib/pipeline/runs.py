@@ -106,8 +106,9 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
     point = dataclasses.replace(cfg.evaluation, bootstrap=0)
     for ckpt in cfg.evaluation.checkpoints:
         model = load_encoder(rdir / f"{ckpt}.pt", cfg.train.device)
-        emb = embed_clips(model, clip_arr)                                          # (N, D)
-        wemb = embed_clips(model, wclips)                                           # (N_world, D)
+        feats = cfg.evaluation.features
+        emb = embed_clips(model, clip_arr, features=feats)                          # (N, D)
+        wemb = embed_clips(model, wclips, features=feats)                           # (N_world, D)
         np.save(out_dir / f"embeddings_{ckpt}.npy", emb)
         np.save(out_dir / f"eval_world_embeddings_{ckpt}.npy", wemb)
         z = np.concatenate([emb, wemb])

@@ -22,11 +22,12 @@ import argparse
 import copy
 import time
 import traceback
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .. import pipeline
+from .. import paths, pipeline
 from ..config import PAPER_COUNTS, load_config
 from .levers import SELECTION_WORLD_SEED, STUDY_LABELLING, _deep_merge
 
@@ -53,6 +54,7 @@ def anchors_all(lambda_phys: float, warmup_epochs: int = 0) -> dict:
 
 ANCHORS = anchors_all(25.0)       # the `cpu` profile's physics term (stage 5)
 BASELINE_ROWS = ("random", "supervised", "pharl", "vanilla", "vanilla-var")
+BASELINES = ("vanilla", "hnm", "bt", "simsiam", "cd", "mgc")      # the paper's Table 2 rows but PHARL
 
 # (variant, lever, overrides on the starting point, methods). Stage 1 moves the optimiser; stage 2 moves
 # one physics or positives lever on top of the cosine schedule.
@@ -107,8 +109,17 @@ ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
      ("pharl",)),
     ("cosine 1e-3, tau_p 0.1, L_physics alone, physics anchors all", "physics alone", anchors_all(100.0),
      ("pharl",)),
+    # stage 6: the six baselines on the `cpu` profile's schedule (ANCHORS; no baseline reads its physics
+    # settings), against the untrained encoder, and with a tenth of the lr, which keeps them nearer their
+    # initial weights
+    ("baselines: the cpu schedule (cosine 1e-3)", "baselines", ANCHORS, ("random",) + BASELINES),
+    ("baselines: cosine 1e-4", "baselines", _deep_merge(ANCHORS, {"train": {"lr": 1e-4}}), BASELINES),
+    # the same runs read out before the projection head (evaluation.features = "h"): re-scored, not retrained
+    ("baselines: the cpu schedule, scored on the backbone features h", "baselines",
+     _deep_merge(ANCHORS, {"evaluation": {"features": "h"}}), ("random",) + BASELINES + ("pharl",)),
 ]
-STAGES = {"augmentation": 4, "tau": 4, "bank": 4, "lambda_var": 4, "physics alone": 4, "physics anchors": 5}
+STAGES = {"augmentation": 4, "tau": 4, "bank": 4, "lambda_var": 4, "physics alone": 4, "physics anchors": 5,
+          "baselines": 6}
 # rows re-run with training seed 1, to see how far one seed's row can be trusted
 SEED_ONE = {"start: lr 1e-4 constant, 2 epochs": ("random",), "lr 1e-3, 10% warm-up, cosine": BASELINE_ROWS,
             "cosine 1e-3, tau_p 0.1": BASELINE_ROWS, "cosine 1e-3, tau_p 0.1, strong augmentation": ("pharl",),
@@ -116,6 +127,10 @@ SEED_ONE = {"start: lr 1e-4 constant, 2 epochs": ("random",), "lr 1e-3, 10% warm
             "cosine 1e-3, tau_p 0.1, lambda_phys 4": ("pharl",),
             "cosine 1e-3, tau_p 0.1, physics anchors all": ("pharl",),
             "cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 25, no warm-up": ("pharl",),
+            "cosine 1e-3, tau_p 0.1, L_physics alone, physics anchors all": ("pharl",)}
+# rows run with training seed 2 too: lambda_phys 25 (the `cpu` profile) against 100, which the two seeds
+# above leave level
+SEED_TWO = {"cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 25, no warm-up": ("pharl",),
             "cosine 1e-3, tau_p 0.1, L_physics alone, physics anchors all": ("pharl",)}
 
 COLUMNS = ["stage", "lever", "variant", "method", "seed", "status", "rho", "rho_lo", "rho_hi", "rho_gt", "poa",
@@ -162,10 +177,11 @@ def _stage(lever: str, variant: str) -> int:
 def jobs(only: str | None = None) -> list[tuple[int, str, str, dict, str, int]]:
     """``(stage, lever, variant, overrides, method, seed)`` of every row: the optimiser stage first, then
     one lever on the chosen optimiser, then the combinations, the further levers (stage 4) and the physics
-    anchors (stage 5), then the :data:`SEED_ONE` rows for seed 1."""
+    anchors (stage 5) and the baselines (stage 6), then the :data:`SEED_ONE` rows for seed 1 and the :data:`SEED_TWO` rows for seed 2."""
     out = [(_stage(lever, v), lever, v, ov, m, 0) for v, lever, ov, ms in ROWS for m in ms if not only or only in v]
     out = sorted(out, key=lambda j: j[0])
-    return out + [(6, lv, v, ov, m, 1) for _, lv, v, ov, m, _ in out if m in SEED_ONE.get(v, ())]
+    return (out + [(7, lv, v, ov, m, 1) for _, lv, v, ov, m, _ in out if m in SEED_ONE.get(v, ())]
+            + [(7, lv, v, ov, m, 2) for _, lv, v, ov, m, _ in out if m in SEED_TWO.get(v, ())])
 
 
 def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: int | None = None,
@@ -198,6 +214,26 @@ def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: 
     return pd.DataFrame(out, columns=COLUMNS)
 
 
+def keep_written(df: pd.DataFrame, written) -> pd.DataFrame:
+    """``df`` with each ``not run`` row replaced by the same (variant, method, seed) row of the table at
+    ``written``, when that row was done there: the rows measured in another artifacts root keep their
+    numbers, and every row run here replaces its old one."""
+    written = Path(written)
+    if not written.exists():
+        return df
+    old = pd.read_csv(written)
+    old = old[old.status == "done"].set_index(["variant", "method", "seed"])
+    out = df.copy()
+    for i, r in out.iterrows():
+        key = (r["variant"], r["method"], int(r["seed"]))
+        if r["status"] == "not run" and key in old.index:
+            prev = old.loc[key]
+            for c in COLUMNS:
+                if c in prev.index:
+                    out.at[i, c] = prev[c]
+    return out
+
+
 def main(argv=None) -> int:
     from ..evaluation.tables import write_table
 
@@ -206,10 +242,17 @@ def main(argv=None) -> int:
     ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
     ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished rows")
+    ap.add_argument("--keep-written", action="store_true",
+                    help="fill rows not run here from the written table (rows measured in another artifacts root)")
     args = ap.parse_args(argv)
     k, n = (int(x) for x in args.part.split("/"))
     df = run_study(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
-    if args.only is None and n == 1:
+    if args.keep_written:
+        df = keep_written(df, paths.figures_dir() / "03_learning_study.csv")
+    missing = int((df.status == "not run").sum())
+    if missing:          # a partial table (another artifacts root, a run missing) never replaces the written one
+        print(f"{missing} of {len(df)} rows not run: figures/03_learning_study.* left as they are")
+    elif args.only is None and n == 1:
         write_table(df.drop(columns=["stage"]), "03_learning_study",
                     best={"rho": "max", "rho_gt": "max", "poa": "max", "rho_final": "max"}, digits=3, groups=None)
     print(df.drop(columns=["reason"]).round(3).to_string(index=False))
