@@ -134,8 +134,9 @@ if lever_csv.exists():
 # anchors.
 #
 # Stage 6 is a negative result: the six baselines stay below the untrained encoder (0.161) on the `cpu`
-# schedule (0.03-0.13), with a tenth of the lr (0.06-0.10), and read out before the projection head (0.06-0.13,
-# against the untrained encoder's 0.175 there). `make learning` re-runs the study (`pharl_lib/studies/learning.py`).
+# schedule (0.03-0.13), with a tenth of the lr (0.06-0.10), with the usual random resized crop (0.02-0.14) or
+# strong augmentation (0.02-0.12), and read out before the projection head (0.06-0.13, against the untrained
+# encoder's 0.175 there). `make learning` re-runs the study (`pharl_lib/studies/learning.py`).
 
 # %%
 study_csv = paths.figures_dir() / "03_learning_study.csv"

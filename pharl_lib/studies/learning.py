@@ -114,6 +114,12 @@ ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
     # initial weights
     ("baselines: the cpu schedule (cosine 1e-3)", "baselines", ANCHORS, ("random",) + BASELINES),
     ("baselines: cosine 1e-4", "baselines", _deep_merge(ANCHORS, {"train": {"lr": 1e-4}}), BASELINES),
+    # the views: every method shares PHARL's posture-preserving views (train.augment = posture); the usual
+    # random resized crop, and the strong preset self-supervised methods are usually trained with
+    ("baselines: default augmentation (random resized crop)", "baselines",
+     _deep_merge(ANCHORS, {"train": {"augment": "default"}}), BASELINES),
+    ("baselines: strong augmentation", "baselines", _deep_merge(ANCHORS, {"train": {"augment": "strong"}}),
+     BASELINES),
     # the same runs read out before the projection head (evaluation.features = "h"): re-scored, not retrained
     ("baselines: the cpu schedule, scored on the backbone features h", "baselines",
      _deep_merge(ANCHORS, {"evaluation": {"features": "h"}}), ("random",) + BASELINES + ("pharl",)),
