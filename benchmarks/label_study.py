@@ -10,7 +10,8 @@ the contacts stage's seconds of video per CPU-second (its own ``meta.cpu_s``), a
     PHARL_ARTIFACTS=<cpu artifacts> MUJOCO_GL=egl .venv/bin/python benchmarks/label_study.py \
         [--seeds 2000,2001] [--sims A,B] [--out CSV]
 
-The chosen row is the `cpu` profile's (pharl_lib/config.py; docs/pose.md §8).
+The chosen row is the `cpu` profile's (pharl_lib/config.py; docs/pose.md §8). ``--sims`` also takes the
+tracking levers of :data:`LEVERS` on top of B (``--out figures/02_label_levers.csv``; docs/pose.md §8).
 """
 from __future__ import annotations
 
@@ -34,6 +35,13 @@ from pharl_lib.pipeline.evaluation_world import eval_world_config  # noqa: E402
 # simulation settings (the contacts stage re-runs per setting); the paper's labelling is A with no check
 SIMS = {"A": {"sim_dt": 0.002, "ik_iters": 12, "ik_iters_first": 60},     # the dataclass defaults
         "B": {"sim_dt": 0.004, "ik_iters": 6, "ik_iters_first": 30}}      # the cpu profile's
+# the tracking run's own levers on top of B (docs/pose.md §8, "the labeller's levers"): the boundary
+# velocity of the continuations (the paper's zero against finite differences) and the posture weld
+LEVERS = {"B-zero-velocity": {"boundary_velocity": "zero"},
+          "B-no-weld": {"posture_hold": 0.0},
+          "B-stiff-weld": {"posture_hold": 0.05},
+          "B-weld-to-1-mps": {"posture_max_speed": 1.0}}
+SIMS.update({k: {**SIMS["B"], **v} for k, v in LEVERS.items()})
 CLEARANCES = (0.0, 0.15, 0.20, 0.25, 0.30)     # m; 0 = off
 THRESHOLDS = (0.0, 5.0, 10.0, 15.0, 20.0)      # N·s
 ANNOTATE = 0.25    # any clearance > 0 makes the contacts stage annotate every head record; the value only keys it
