@@ -11,7 +11,8 @@ the contacts stage's seconds of video per CPU-second (its own ``meta.cpu_s``), a
         [--seeds 2000,2001] [--sims A,B] [--out CSV]
 
 The chosen row is the `cpu` profile's (pharl_lib/config.py; docs/pose.md §8). ``--sims`` also takes the
-tracking levers of :data:`LEVERS` on top of B (``--out figures/02_label_levers.csv``; docs/pose.md §8).
+tracking levers of :data:`LEVERS` on top of B; ``--levers`` runs B and all of them and writes
+``figures/02_label_levers.csv`` (docs/pose.md §8).
 """
 from __future__ import annotations
 
@@ -90,8 +91,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="2000,2001", help="selection worlds' generator seeds")
     ap.add_argument("--sims", default="A,B", help=f"simulation settings among {sorted(SIMS)}")
+    ap.add_argument("--levers", action="store_true",
+                    help="B and the tracking levers of LEVERS on top of it (writes figures/02_label_levers.csv)")
     ap.add_argument("--out", default=None, help="CSV path (default: figures/02_label_study.csv)")
     args = ap.parse_args(argv)
+    if args.levers:
+        args.sims = ",".join(["B", *LEVERS])
     t = time.time()
     seeds = [int(s) for s in args.seeds.split(",")]
     eval_seed = load_config("cpu").eval_world.seed
@@ -100,6 +105,8 @@ def main(argv=None) -> int:
     df = pd.DataFrame([r for s in seeds for r in world_rows(s, args.sims.split(","))])
     if args.out:
         df.to_csv(args.out, index=False, float_format="%.4f")
+    elif args.levers:
+        df.to_csv(paths.figures_dir() / "02_label_levers.csv", index=False, float_format="%.4f")
     else:
         df.to_csv(paths.figures_dir() / "02_label_study.csv", index=False, float_format="%.4f")
     mean = (df.groupby(["sim", "head_clearance_m", "impulse_threshold"])
@@ -107,7 +114,8 @@ def main(argv=None) -> int:
     pd.set_option("display.width", 200)
     print(f"{len(seeds)} selection worlds ({args.seeds}), {time.time() - t:.0f} s; mean over the worlds:")
     print(mean.round(3).to_string())
-    print(f"wrote {args.out or paths.figures_dir() / '02_label_study.csv'}")
+    name = "02_label_levers.csv" if args.levers else "02_label_study.csv"
+    print(f"wrote {args.out or paths.figures_dir() / name}")
     return 0
 
 
