@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from label_study import ANNOTATE, SIMS  # noqa: E402
+from label_study import ANNOTATE, SIMS, scores  # noqa: E402
 from pharl_lib import load_config, pipeline  # noqa: E402
 from pharl_lib.motion import J  # noqa: E402
 from pharl_lib.physics.fidelity import agreement, gt_contacts  # noqa: E402
@@ -108,10 +108,9 @@ def main(argv=None) -> int:
           f"{int((lab.gt_floor != lab.gt_union).sum())} windows change class")
     for name, x in (("all windows", lab), ("without furniture-initiated falls", lab[~lab.furniture]),
                     ("against the floor-only truth", lab.assign(gt_union=lab.gt_floor))):
-        a = agreement(x.gt_union, x.union)
-        y, g = x.union.to_numpy(), x.gt_union.to_numpy()
-        print(f"{name}: macro-F1 {a['macro_f1']:.3f}, Head precision {np.mean(g[y == 2] == 2):.2f}, "
-              f"recall {np.mean(y[g == 2] == 2):.2f}")
+        sc = scores(x.union.to_numpy(), x.gt_union.to_numpy(), x.traj_id.to_numpy(), x.traj_id.map(fall).to_numpy(bool))
+        print(f"{name}: macro-F1 {sc['macro_f1']:.3f}, Head precision {sc['head_precision']:.2f}, "
+              f"recall {sc['head_recall']:.2f}")
     return 0
 
 

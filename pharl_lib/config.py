@@ -52,6 +52,9 @@ NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "
 HASHED_UNLESS_DEFAULT = {"noise_model": "default", "ik_iters": 12, "ik_iters_first": 60, "features": "z"}
 
 
+# what evaluation.features may score: the unit-norm embedding z (paper §4.2), or the backbone's features h
+EMBED_FEATURES = ("z", "h")
+
 PROBE_MIN_WINDOWS = 500   # the least evaluation.probe_max_windows: 100 per grouped-CV fold of the probes
 
 
@@ -415,7 +418,7 @@ def validate(cfg: Config) -> Config:
     ck = cfg.evaluation.checkpoints
     _check(isinstance(ck, list) and "best" in ck and set(ck) <= {"best", "final"}, "evaluation.checkpoints",
            f"{ck!r}: a list with 'best' and optionally 'final'")
-    _check(cfg.evaluation.features in ("z", "h"), "evaluation.features",
+    _check(cfg.evaluation.features in EMBED_FEATURES, "evaluation.features",
            f"{cfg.evaluation.features!r} is not 'z' (the embedding) or 'h' (the backbone's features)")
     return cfg
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..config import EMBED_FEATURES
 from .device import amp_dtype, autocast, resolve_device, to_device
 from .model import PHARLEncoder
 from .views import to_model_input
@@ -28,9 +29,6 @@ def load_encoder(path: Path | str, device: str = "cpu") -> PHARLEncoder:
     return model.eval()
 
 
-FEATURES = ("z", "h")      # the unit-norm embedding (paper §4.2), or the backbone's features before the head
-
-
 @torch.no_grad()
 def embed_clips(model: PHARLEncoder, clips, batch_size: int = 64, device: str | None = None, amp: bool = True,
                 features: str = "z") -> np.ndarray:
@@ -40,8 +38,8 @@ def embed_clips(model: PHARLEncoder, clips, batch_size: int = 64, device: str | 
     backbone features before the head (N, C4), scaled to unit norm. ``device`` (default: where ``model``
     is): on CUDA the uint8 batch is pinned, copied and normalised on the GPU, channels-last, under bf16
     autocast when ``amp``; the unit norm is taken in float32."""
-    if features not in FEATURES:
-        raise ValueError(f"features must be one of {FEATURES}, got {features!r}")
+    if features not in EMBED_FEATURES:
+        raise ValueError(f"features must be one of {EMBED_FEATURES}, got {features!r}")
     dev = next(model.parameters()).device if device is None else resolve_device(device)
     was_training = model.training
     model.eval()
@@ -49,10 +47,8 @@ def embed_clips(model: PHARLEncoder, clips, batch_size: int = 64, device: str | 
     if dev.type == "cpu":
         for i in range(0, len(clips), batch_size):
             x = to_model_input(np.asarray(clips[i:i + batch_size]))        # (b, F, 3, H, W)
-            if features == "z":
-                out.append(model(x).numpy())                               # (b, D)
-            else:
-                out.append(torch.nn.functional.normalize(model.features(x), dim=1).numpy())   # (b, C4)
+            h, _, z = model.project(x)                                     # (b, C4), (b, D) unit norm
+            out.append((z if features == "z" else torch.nn.functional.normalize(h, dim=1)).numpy())
     else:
         model.to(dev)
         dtype = amp_dtype(dev, amp)

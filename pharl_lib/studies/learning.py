@@ -186,8 +186,8 @@ def jobs(only: str | None = None) -> list[tuple[int, str, str, dict, str, int]]:
     anchors (stage 5) and the baselines (stage 6), then the :data:`SEED_ONE` rows for seed 1 and the :data:`SEED_TWO` rows for seed 2."""
     out = [(_stage(lever, v), lever, v, ov, m, 0) for v, lever, ov, ms in ROWS for m in ms if not only or only in v]
     out = sorted(out, key=lambda j: j[0])
-    return (out + [(7, lv, v, ov, m, 1) for _, lv, v, ov, m, _ in out if m in SEED_ONE.get(v, ())]
-            + [(7, lv, v, ov, m, 2) for _, lv, v, ov, m, _ in out if m in SEED_TWO.get(v, ())])
+    return out + [(7, lv, v, ov, m, seed) for seed, rows in ((1, SEED_ONE), (2, SEED_TWO))
+                  for _, lv, v, ov, m, _ in out if m in rows.get(v, ())]
 
 
 def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: int | None = None,
