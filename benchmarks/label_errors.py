@@ -1,11 +1,13 @@
 """Where the `cpu` labelling's errors sit on a selection world (docs/pose.md §8): the union confusion, the
-first trunk/head contact's timing against the ground truth, the falls that start from furniture, and the
-scores against a floor-only truth (the true trunk / head contacts made above the floor dropped).
+first trunk/head contact's timing against the ground truth, the falls whose first contact window comes one
+window late, the continuations with the tracking run's own future, the falls that start from furniture, and
+the scores against a floor-only truth (the true trunk / head contacts made above the floor dropped).
 
     PHARL_ARTIFACTS=<cpu artifacts> MUJOCO_GL=egl .venv/bin/python benchmarks/label_errors.py [--seed 2000] [--sim B]
 
-Uses the contacts that ``benchmarks/label_study.py`` simulated (simulation B by default, head records annotated) and
-labels them with the `cpu` profile's threshold and head check.
+Uses the contacts that ``benchmarks/label_study.py`` simulated (simulation B by default, head records annotated;
+``--sim B-true-motion`` gives the labeller SimFall's true motion) and labels them with the `cpu` profile's
+threshold and head check.
 """
 from __future__ import annotations
 
@@ -20,34 +22,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from label_study import ANNOTATE, SIMS, scores  # noqa: E402
+from label_study import FLOOR_HEIGHT, SIMS, floor_truth, scores, setting_config  # noqa: E402
 from pharl_lib import load_config, pipeline  # noqa: E402
-from pharl_lib.motion import J  # noqa: E402
-from pharl_lib.physics.fidelity import agreement, gt_contacts  # noqa: E402
-from pharl_lib.physics.labels import window_labels  # noqa: E402
+from pharl_lib.physics.fidelity import agreement  # noqa: E402
+from pharl_lib.physics.labels import ideal_continuations, window_labels  # noqa: E402
 from pharl_lib.pipeline.evaluation_world import eval_world_config  # noqa: E402
 
 FURNITURE = ("from_chair", "from_bed", "from_sitting")
-# the H36M joint that stands for each trunk / head body of the humanoid, and the height (m) above which a
-# contact of that body is taken to be with furniture (a seat or a bed top), not with the floor: lying on the
-# floor puts these joints 0.05-0.2 m up, sitting on a seat 0.4 m or more
-BODY_JOINT = {"head": "head", "thorax": "thorax", "abdomen": "spine", "pelvis": "pelvis"}
-FLOOR_HEIGHT = 0.3
-
-
-def floor_records(records, joints: np.ndarray, fps: float) -> list:
-    """``records`` less the trunk / head contacts made above :data:`FLOOR_HEIGHT` (a joint's height at the
-    contact's first frame, ``joints`` (T, 17, 3) z up): the truth's contacts with the floor alone, which is the
-    labeller's whole world."""
-    out = []
-    for r in records:
-        j = BODY_JOINT.get(r["body"])
-        if j is not None and r["group"] in ("trunk", "head"):
-            k = min(int(r["t_start"] * fps), len(joints) - 1)
-            if joints[k, J[j], 2] > FLOOR_HEIGHT:
-                continue
-        out.append(r)
-    return out
 
 
 def first_contact(records, window_only: bool) -> float | None:
@@ -64,10 +45,7 @@ def main(argv=None) -> int:
     cpu = load_config("cpu")
     cfg = copy.deepcopy(cpu)
     cfg.eval_world.seed = args.seed
-    w = eval_world_config(cfg)
-    for k, v in SIMS[args.sim].items():
-        setattr(w.physics, k, v)
-    w.physics.head_clearance_m = ANNOTATE
+    w = setting_config(eval_world_config(cfg), args.sim)
     idx = pipeline.benchmark(w, progress=False)
     win = pipeline.windows(w, idx)
     fall = dict(zip(idx.traj_id, idx.fall.astype(bool)))
@@ -90,6 +68,38 @@ def main(argv=None) -> int:
     lab["k"] = lab.groupby("traj_id").cumcount()
     off = (lab[lab.union >= 1].groupby("traj_id").k.min() - lab[lab.gt_union >= 1].groupby("traj_id").k.min()).dropna()
     print("first window with a contact, pipeline - truth (windows: falls):", off.value_counts().sort_index().to_dict())
+    # the falls one window late: where the truth's first contact is (inside the truth's first contact window, or
+    # in the 0.5 s after it, which the truth counts as that window's continuation), where the tracking run's is,
+    # and whether the labeller's continuation from that window's end has a trunk / head contact
+    kg = lab[lab.gt_union >= 1].groupby("traj_id").k.min()
+    late = off[off == 1].index
+    after, near, cont = 0, 0, 0
+    for t in late:
+        wk = lab[(lab.traj_id == t) & (lab.k == kg[t])].iloc[0]
+        g, p = first_contact(gt[t]["records"], False), first_contact(con[t]["records"], True)
+        after += g >= wk.end_s
+        near += p is not None and abs(p - g) < 0.1
+        cont += any(r.get("source") == "continuation" and r["boundary_frame"] == int(wk.t1)
+                    and r["group"] in ("trunk", "head") for r in con[t]["records"])
+    print(f"falls one window late: {len(late)}; the true first contact after that window's end in {after}, the "
+          f"tracking run's within 0.1 s of it in {near}, a trunk / head contact in the continuation from that "
+          f"window's end in {cont}")
+    # the continuations with the tracking run's own future (its records within the horizon after each boundary,
+    # what the truth's continuation is) added, or instead of them
+    fps = dict(zip(idx.traj_id, idx.fps.astype(float)))
+    for name, keep in (("continuations plus the tracking run's future", True),
+                       ("the tracking run's future instead of the continuations", False)):
+        new = {}
+        for t, c in con.items():
+            inw = [r for r in c["records"] if r.get("source") == "window"]
+            fut = ideal_continuations(inw, c["meta"]["boundary_frames"], fps[t], w.physics.horizon_s)
+            kept = [r for r in c["records"] if keep or r.get("source") == "window"]
+            new[t] = dict(c, records=kept + fut)
+        y = window_labels(win, new, fall, threshold=cpu.physics.impulse_threshold,
+                          head_clearance=cpu.physics.head_clearance_m).union.reindex(lab.index)
+        sc = scores(y.to_numpy(), lab.gt_union.to_numpy(), lab.traj_id.to_numpy(), lab.traj_id.map(fall).to_numpy(bool))
+        print(f"{name}: macro-F1 {sc['macro_f1']:.3f}, Head precision {sc['head_precision']:.2f}, "
+              f"recall {sc['head_recall']:.2f}")
     by_init = pd.Series(err).groupby(pd.Series({t: init[t] for t in err}))
     print(by_init.agg(["count", "median", lambda s: float((s > 0.25).mean())]).round(3).to_string())
     for name, m in (("furniture-initiated falls", lab.furniture), ("other falls", ~lab.furniture & lab.traj_id.map(fall))):
@@ -98,12 +108,8 @@ def main(argv=None) -> int:
         print(f"{name}: {x.traj_id.nunique()} falls, T->S {cell(1, 0)}, S->T {cell(0, 1)}, H->T {cell(2, 1)}, "
               f"T->H {cell(1, 2)}")
     # the truth with its furniture contacts dropped (a diagnostic of the ground truth's definition; nothing reads it)
-    fps = dict(zip(idx.traj_id, idx.fps.astype(float)))
-    floor = {t: floor_records(g["records"], g["joints"], g["fps"]) for t, g in gt.items()}
-    dropped = sum(len(g["records"]) - len(floor[t]) for t, g in gt.items())
-    fl = window_labels(win[win.traj_id.isin(floor)], gt_contacts(floor, win, fps, w.physics.horizon_s), fall,
-                       threshold=0.0, prefix="gt_")
-    lab["gt_floor"] = fl.gt_union.reindex(lab.index)
+    floor, dropped = floor_truth(w, idx, win, fall)
+    lab["gt_floor"] = floor.reindex(lab.index)
     print(f"floor-only truth: {dropped} trunk / head records above {FLOOR_HEIGHT} m dropped; "
           f"{int((lab.gt_floor != lab.gt_union).sum())} windows change class")
     for name, x in (("all windows", lab), ("without furniture-initiated falls", lab[~lab.furniture]),

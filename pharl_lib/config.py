@@ -49,7 +49,8 @@ NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "
                         "fill_uninitialized", "malloc_keep_mib"})
 # Fields added after caches existed, left out of stage keys while they hold the value that reproduces what
 # the stage did before them, so that adding an option re-keys nothing (any other value keys the stage).
-HASHED_UNLESS_DEFAULT = {"noise_model": "default", "ik_iters": 12, "ik_iters_first": 60, "features": "z"}
+HASHED_UNLESS_DEFAULT = {"noise_model": "default", "ik_iters": 12, "ik_iters_first": 60, "features": "z",
+                         "pd_gain_scale": 1.0}
 
 
 # what evaluation.features may score: the unit-norm embedding z (paper §4.2), or the backbone's features h
@@ -139,6 +140,9 @@ class PhysicsConfig:
     # previous frame) and on the first fitted frame (from the restarts); benchmarks/physics_levers.py
     ik_iters: int = 12
     ik_iters_first: int = 60
+    # multiplies every PD actuator's kp and kv in the labeller's simulation (tracking and continuations); the
+    # perturbed runs scale it further. benchmarks/label_study.py --ceiling measured it (docs/pose.md §8)
+    pd_gain_scale: float = 1.0
     workers: int = 2
     executor: str = "local"                  # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     seed: int = 0
@@ -383,6 +387,7 @@ def validate(cfg: Config) -> Config:
     _check(int(p.ik_iters) == p.ik_iters and p.ik_iters >= 1, "physics.ik_iters", "must be a whole number >= 1")
     _check(int(p.ik_iters_first) == p.ik_iters_first and p.ik_iters_first >= 1, "physics.ik_iters_first",
            "must be a whole number >= 1")
+    _check(p.pd_gain_scale > 0, "physics.pd_gain_scale", "must be > 0")
     t = cfg.train
     _check(0 < t.width_mult <= 4, "train.width_mult", "must be in (0, 4]")
     _check(t.epochs >= 1, "train.epochs", "must be >= 1")

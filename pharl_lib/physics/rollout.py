@@ -55,16 +55,18 @@ class SimParams:
 
 def params_from_cfg(phys) -> SimParams:
     return SimParams(dt=float(phys.sim_dt), friction=float(phys.friction),
-                     solref_timeconst=float(phys.solref_timeconst))
+                     solref_timeconst=float(phys.solref_timeconst),
+                     gain_scale=float(getattr(phys, "pd_gain_scale", 1.0)))
 
 
 def perturbed_params(base: SimParams, k: int, seed: int, key: str = "") -> SimParams:
-    """The k-th (k >= 1) perturbed setting, drawn from ``rng(seed, "perturb", key, k)``."""
+    """The k-th (k >= 1) perturbed setting, drawn from ``rng(seed, "perturb", key, k)`` (its PD gains scale the
+    nominal setting's)."""
     g = make_rng(seed, "perturb", key, k)
     return replace(base, mass_scale=float(g.uniform(0.85, 1.15)),
                    friction=float(base.friction * g.uniform(0.5, 1.0)),
                    solref_timeconst=float(g.uniform(0.01, 0.03)),
-                   gain_scale=float(np.exp(g.uniform(np.log(0.5), np.log(2.0)))))
+                   gain_scale=float(base.gain_scale * np.exp(g.uniform(np.log(0.5), np.log(2.0)))))
 
 
 def build_model(stature: float, mass: float, sex: str, p: SimParams, assist: bool):
