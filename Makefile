@@ -96,7 +96,7 @@ identical: env  ## re-run every notebook into a scratch folder and compare its C
 levers: env  ## re-run the lever study that set the cpu profile (figures/03_lever_study.*; about ten training runs)
 	$(PY) -m pharl_lib.studies.levers
 
-learning: env  ## re-run the learning study that set the cpu profile's schedule (figures/03_learning_study.*; 98 rows)
+learning: env  ## re-run the learning study that set the cpu profile's schedule (figures/03_learning_study.*; 105 rows)
 	$(PY) -m pharl_lib.studies.learning
 
 lab: env  ## open JupyterLab on the notebooks (jupytext saves each .ipynb and its .py pair together)

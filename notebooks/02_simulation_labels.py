@@ -136,6 +136,25 @@ if study_csv.exists():
     display(at0[["macro_f1", "head_precision", "head_recall", "head_among_falls", "video_s_per_cpu_s"]].mean().round(3))
 
 # %% [markdown]
+# ### What the labeller reaches with the true motion
+#
+# The same selection worlds, relabelled with the `cpu` rule after giving the labeller SimFall's true 3D joints
+# instead of the estimated ones, and with PD gains 2× and 4× stiffer (`figures/02_label_ceiling.csv`, from
+# `benchmarks/label_study.py --ceiling`; docs/pose.md §8). `window_macro_f1` scores the tracking run's in-window
+# labels against the in-window truth; the `floor_` columns score against a truth without the contacts made on
+# furniture. Even with the true motion the union macro-F1 stays below 0.9 and Head recall below 0.8 against the
+# full truth: the rest of the gap is the labeller's world (no furniture) and its counterfactual continuations,
+# not the pose estimate.
+
+# %%
+ceiling_csv = paths.REPO / "figures" / "02_label_ceiling.csv"   # committed
+if ceiling_csv.exists():
+    ceiling = pd.read_csv(ceiling_csv)
+    ceiling = ceiling[ceiling.head_clearance_m == 0.2]
+    display(ceiling.groupby("sim", sort=False)[["macro_f1", "head_precision", "head_recall", "window_macro_f1",
+                                                "floor_macro_f1", "floor_head_recall"]].mean().round(3))
+
+# %% [markdown]
 # ## Fidelity against the estimator-noise level
 #
 # A subset of trajectories re-labelled from ground-truth joints passed through the noise model at several

@@ -136,7 +136,9 @@ if lever_csv.exists():
 # Stage 6 is a negative result: the six baselines stay below the untrained encoder (0.161) on the `cpu`
 # schedule (0.03-0.13), with a tenth of the lr (0.06-0.10), with the usual random resized crop (0.02-0.14) or
 # strong augmentation (0.02-0.12), and read out before the projection head (0.06-0.13, against the untrained
-# encoder's 0.175 there). `make learning` re-runs the study (`pharl_lib/studies/learning.py`).
+# encoder's 0.175 there). With three times the steps five of them fall further; only `simsiam` ends above its
+# initial weights (0.194 and 0.183 for seeds 0 and 1, against 0.161 and 0.148). `make learning` re-runs the
+# study (`pharl_lib/studies/learning.py`).
 
 # %%
 study_csv = paths.figures_dir() / "03_learning_study.csv"

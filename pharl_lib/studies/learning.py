@@ -120,6 +120,8 @@ ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
      _deep_merge(ANCHORS, {"train": {"augment": "default"}}), BASELINES),
     ("baselines: strong augmentation", "baselines", _deep_merge(ANCHORS, {"train": {"augment": "strong"}}),
      BASELINES),
+    # three times the steps (924): whether the baselines move towards their initial weights' score, or further off
+    ("baselines: 6 epochs (3x the steps)", "baselines", _deep_merge(ANCHORS, {"train": {"epochs": 6}}), BASELINES),
     # the same runs read out before the projection head (evaluation.features = "h"): re-scored, not retrained
     ("baselines: the cpu schedule, scored on the backbone features h", "baselines",
      _deep_merge(ANCHORS, {"evaluation": {"features": "h"}}), ("random",) + BASELINES + ("pharl",)),
@@ -133,7 +135,8 @@ SEED_ONE = {"start: lr 1e-4 constant, 2 epochs": ("random",), "lr 1e-3, 10% warm
             "cosine 1e-3, tau_p 0.1, lambda_phys 4": ("pharl",),
             "cosine 1e-3, tau_p 0.1, physics anchors all": ("pharl",),
             "cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 25, no warm-up": ("pharl",),
-            "cosine 1e-3, tau_p 0.1, L_physics alone, physics anchors all": ("pharl",)}
+            "cosine 1e-3, tau_p 0.1, L_physics alone, physics anchors all": ("pharl",),
+            "baselines: 6 epochs (3x the steps)": ("simsiam",)}
 # rows run with training seed 2 too: lambda_phys 25 (the `cpu` profile) against 100, which the two seeds
 # above leave level
 SEED_TWO = {"cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 25, no warm-up": ("pharl",),
