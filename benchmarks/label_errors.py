@@ -37,6 +37,14 @@ def first_contact(records, window_only: bool) -> float | None:
     return min(t) if t else None
 
 
+def report(name: str, lab: pd.DataFrame, fall: dict) -> None:
+    """Print the union labels' macro-F1 and Head precision / recall against ``gt_union`` (window rows of ``lab``)."""
+    sc = scores(lab.union.to_numpy(), lab.gt_union.to_numpy(), lab.traj_id.to_numpy(),
+                lab.traj_id.map(fall).to_numpy(bool))
+    print(f"{name}: macro-F1 {sc['macro_f1']:.3f}, Head precision {sc['head_precision']:.2f}, "
+          f"recall {sc['head_recall']:.2f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=2000, help="the selection world's generator seed")
@@ -66,12 +74,12 @@ def main(argv=None) -> int:
     print(f"first contact, pipeline - truth over {len(e)} falls: median {np.median(e):+.3f} s, quartiles "
           f"{np.percentile(e, 25):+.3f} / {np.percentile(e, 75):+.3f} s")
     lab["k"] = lab.groupby("traj_id").cumcount()
-    off = (lab[lab.union >= 1].groupby("traj_id").k.min() - lab[lab.gt_union >= 1].groupby("traj_id").k.min()).dropna()
+    kg = lab[lab.gt_union >= 1].groupby("traj_id").k.min()          # per fall: the truth's first contact window
+    off = (lab[lab.union >= 1].groupby("traj_id").k.min() - kg).dropna()
     print("first window with a contact, pipeline - truth (windows: falls):", off.value_counts().sort_index().to_dict())
     # the falls one window late: where the truth's first contact is (inside the truth's first contact window, or
     # in the 0.5 s after it, which the truth counts as that window's continuation), where the tracking run's is,
     # and whether the labeller's continuation from that window's end has a trunk / head contact
-    kg = lab[lab.gt_union >= 1].groupby("traj_id").k.min()
     late = off[off == 1].index
     after, near, cont = 0, 0, 0
     for t in late:
@@ -97,9 +105,7 @@ def main(argv=None) -> int:
             new[t] = dict(c, records=kept + fut)
         y = window_labels(win, new, fall, threshold=cpu.physics.impulse_threshold,
                           head_clearance=cpu.physics.head_clearance_m).union.reindex(lab.index)
-        sc = scores(y.to_numpy(), lab.gt_union.to_numpy(), lab.traj_id.to_numpy(), lab.traj_id.map(fall).to_numpy(bool))
-        print(f"{name}: macro-F1 {sc['macro_f1']:.3f}, Head precision {sc['head_precision']:.2f}, "
-              f"recall {sc['head_recall']:.2f}")
+        report(name, lab.assign(union=y), fall)
     by_init = pd.Series(err).groupby(pd.Series({t: init[t] for t in err}))
     print(by_init.agg(["count", "median", lambda s: float((s > 0.25).mean())]).round(3).to_string())
     for name, m in (("furniture-initiated falls", lab.furniture), ("other falls", ~lab.furniture & lab.traj_id.map(fall))):
@@ -114,9 +120,7 @@ def main(argv=None) -> int:
           f"{int((lab.gt_floor != lab.gt_union).sum())} windows change class")
     for name, x in (("all windows", lab), ("without furniture-initiated falls", lab[~lab.furniture]),
                     ("against the floor-only truth", lab.assign(gt_union=lab.gt_floor))):
-        sc = scores(x.union.to_numpy(), x.gt_union.to_numpy(), x.traj_id.to_numpy(), x.traj_id.map(fall).to_numpy(bool))
-        print(f"{name}: macro-F1 {sc['macro_f1']:.3f}, Head precision {sc['head_precision']:.2f}, "
-              f"recall {sc['head_recall']:.2f}")
+        report(name, x, fall)
     return 0
 
 

@@ -186,7 +186,8 @@ def _stage(lever: str, variant: str) -> int:
 def jobs(only: str | None = None) -> list[tuple[int, str, str, dict, str, int]]:
     """``(stage, lever, variant, overrides, method, seed)`` of every row: the optimiser stage first, then
     one lever on the chosen optimiser, then the combinations, the further levers (stage 4) and the physics
-    anchors (stage 5) and the baselines (stage 6), then the :data:`SEED_ONE` rows for seed 1 and the :data:`SEED_TWO` rows for seed 2."""
+    anchors (stage 5) and the baselines (stage 6), then the :data:`SEED_ONE` rows for seed 1 and the
+    :data:`SEED_TWO` rows for seed 2."""
     out = [(_stage(lever, v), lever, v, ov, m, 0) for v, lever, ov, ms in ROWS for m in ms if not only or only in v]
     out = sorted(out, key=lambda j: j[0])
     return out + [(7, lv, v, ov, m, seed) for seed, rows in ((1, SEED_ONE), (2, SEED_TWO))
