@@ -168,3 +168,89 @@ def test_exact_medians_of_the_person_track():
         d = g.integers(0, 766, (n, 9, 11)).astype(np.int16)
         assert pb._median_nonneg_int(d) == float(np.median(d))
         assert pb._median_nonneg_int(d.astype(np.int64)) == float(np.median(d))
+
+
+# ----------------------------------------------------------------------- boxes from a pose track's landmarks
+
+def _landmarks(truth, K=33, seed=1):
+    """Landmarks spread inside each true box (its corners among them), all visible."""
+    g = rng(seed, "landmarks")
+    T = len(truth)
+    u = g.uniform(0, 1, (T, K, 2))
+    u[:, 0], u[:, 1] = 0.0, 1.0                                   # two landmarks on opposite corners
+    xy = truth[:, None, :2] + u * (truth[:, None, 2:] - truth[:, None, :2])
+    return xy.astype(np.float32), np.ones((T, K), np.float32)
+
+
+def test_landmark_boxes_are_the_padded_landmark_extent():
+    from pharl_lib.data.person_box import LANDMARK_PAD, landmark_boxes
+
+    _, truth = _video(T=6)
+    xy, vis = _landmarks(truth)
+    det = np.ones(6, bool)
+    det[2] = False
+    xy[2] = np.nan
+    lm = landmark_boxes(xy, vis, det, 128, 96)
+    assert not lm["found"][2] and lm["found"][[0, 1, 3, 4, 5]].all()
+    side = np.maximum(truth[:, 2] - truth[:, 0], truth[:, 3] - truth[:, 1])
+    want = truth + LANDMARK_PAD * side[:, None] * np.array([-1, -1, 1, 1])
+    want[:, [0, 2]] = want[:, [0, 2]].clip(0, 128)
+    want[:, [1, 3]] = want[:, [1, 3]].clip(0, 96)
+    np.testing.assert_allclose(lm["boxes"][lm["found"]], want[lm["found"]], atol=1e-4)
+
+
+def test_landmarks_of_low_visibility_do_not_stretch_the_box():
+    from pharl_lib.data.person_box import landmark_boxes
+
+    _, truth = _video(T=3)
+    xy, vis = _landmarks(truth)
+    xy[:, 5] = [127.0, 1.0]                                       # a hallucinated landmark in a corner ...
+    vis[:, 5] = 0.1                                               # ... that BlazePose is unsure of
+    lm = landmark_boxes(xy, vis, np.ones(3, bool), 128, 96, pad=0.0)
+    np.testing.assert_allclose(lm["boxes"], truth, atol=1e-4)
+
+
+def test_merge_tracks_prefers_landmarks_then_background_then_the_nearest_frame():
+    from pharl_lib.data.person_box import merge_tracks
+
+    T = 7
+    lm = {"boxes": np.tile([10.0, 10, 20, 40], (T, 1)), "found": np.array([1, 1, 0, 0, 0, 1, 1], bool)}
+    bg = {"boxes": np.tile([0.0, 0, 30, 50], (T, 1)), "found": np.array([0, 0, 1, 0, 0, 0, 0], bool),
+          "area": np.zeros(T)}
+    m = merge_tracks(lm, bg)
+    assert m["source"].tolist() == [2, 2, 1, 0, 0, 2, 2]
+    assert m["found"].tolist() == [True, True, True, False, False, True, True]
+    np.testing.assert_array_equal(m["boxes"][2], [0, 0, 30, 50])
+    np.testing.assert_array_equal(m["boxes"][3], [0, 0, 30, 50])      # nearest found frame is 2
+    np.testing.assert_array_equal(m["boxes"][4], [10, 10, 20, 40])    # nearest found frame is 5
+    assert "area" in m
+
+
+def test_video_crops_follow_the_pose_track_where_it_has_a_pose(tmp_path):
+    from types import SimpleNamespace
+
+    from pharl_lib.data.clips import fill_video_crops
+    from pharl_lib.data.person_box import LANDMARK_PAD, window_crop_box
+    from pharl_lib.video import iter_frames, write_video
+
+    frames, truth = _video(T=30, noise=2.0)
+    path = tmp_path / "v.mp4"
+    write_video(path, frames, fps=30.0)
+    ts = np.array([t for t, _ in iter_frames(path, lazy=True)])
+    xy, vis = _landmarks(truth)
+    # a pose box far from the moving "person": the crops must follow the landmarks, not the silhouette
+    xy = xy + np.array([40.0, 0.0], np.float32)
+    pose = SimpleNamespace(image=xy, visibility=vis, detected=np.ones(len(ts), bool), timestamps=ts)
+    F, fps = 4, 4.0
+    out = np.zeros((1, F, 48, 64, 3), np.uint8)
+    crops, track = fill_video_crops(out, np.array([0]), np.array([0.0]), path, F, fps, (64, 48), 0.25, 0.35, pose=pose)
+    assert (track["source"] == 2).all()
+    from pharl_lib.data.windows import nearest_frames
+
+    k = nearest_frames(ts - ts[0], np.arange(F) / fps)
+    shifted = truth[k] + np.array([40.0, 0, 40, 0])
+    side = np.maximum(shifted[:, 2] - shifted[:, 0], shifted[:, 3] - shifted[:, 1])
+    lm_box = shifted + LANDMARK_PAD * side[:, None] * np.array([-1, -1, 1, 1])
+    lm_box[:, [0, 2]] = lm_box[:, [0, 2]].clip(0, 128)
+    lm_box[:, [1, 3]] = lm_box[:, [1, 3]].clip(0, 96)
+    np.testing.assert_allclose(crops[0], window_crop_box(lm_box, (128, 96), 64 / 48, 0.25, 0.35), atol=0.5)

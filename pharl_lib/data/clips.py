@@ -103,7 +103,7 @@ def fill_video_clips(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
 
 
 def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path: Path, F: int, fps: float,
-                     size: tuple[int, int], margin: float, min_frac: float) -> tuple[np.ndarray, dict]:
+                     size: tuple[int, int], margin: float, min_frac: float, pose=None) -> tuple[np.ndarray, dict]:
     """Person-centred clips: decode ``path`` whole, track the person (:mod:`.person_box`), cut each
     window's frames to one crop box and resize to ``size`` = (width, height), into ``out[rows[w], j]``.
 
@@ -111,8 +111,13 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     :func:`~pharl_lib.data.person_box.track_person`'s output plus the decoded ``timestamps``. When the
     track finds the person in no frame, its boxes are the whole frame and every crop is that box grown by
     ``margin`` (a crop larger than the frame is centred on it, edge pixels repeat).
+
+    ``pose`` (a :class:`~pharl_lib.pose.blazepose.PoseTrack` of the same video, or None): the boxes come from
+    its 2D landmarks (:func:`~pharl_lib.data.person_box.landmark_boxes`) where it has a pose, from the
+    background-subtraction track elsewhere (:func:`~pharl_lib.data.person_box.merge_tracks`; ``track`` then
+    also holds ``source``: 2 landmarks, 1 background subtraction, 0 the nearest frame with either).
     """
-    from .person_box import crop_resize, track_person, window_crop_box
+    from .person_box import crop_resize, landmark_boxes, merge_tracks, track_person, window_crop_box
     from .windows import nearest_frames
 
     ts, frames = [], []
@@ -126,6 +131,14 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     track = track_person(frames)
     rel = ts - ts[0]
     H0, W0 = frames.shape[1:3]
+    if pose is not None:
+        lm = landmark_boxes(pose.image, pose.visibility, pose.detected, W0, H0)
+        if len(lm["found"]) != len(ts):            # another decode of the video: match frames by time
+            pts = np.asarray(pose.timestamps, float)
+            k = nearest_frames(pts - pts[0], rel) if len(pts) else np.zeros(0, int)
+            lm = {"boxes": lm["boxes"][k], "found": lm["found"][k]} if len(pts) else \
+                {"boxes": np.zeros((len(ts), 4)), "found": np.zeros(len(ts), bool)}
+        track = merge_tracks(lm, track)
     crops = np.zeros((len(rows), 4))
     for w, (r, s0) in enumerate(zip(rows, starts)):
         idx = nearest_frames(rel, s0 + np.arange(F) / fps)               # (F,) decoded frame per sample

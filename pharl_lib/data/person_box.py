@@ -97,6 +97,65 @@ def track_person(frames: np.ndarray, k_noise: float = 4.0, min_threshold: float 
     return {"boxes": boxes, "found": found, "area": area, "threshold": threshold}
 
 
+LANDMARK_MIN_VISIBILITY = 0.5   # BlazePose landmarks below this visibility are not part of the box
+LANDMARK_PAD = 0.12             # per side, as a fraction of the landmark box's larger side: the landmarks are
+                                # joint centres (no head top, no body volume), the person's silhouette is larger
+
+
+def landmark_boxes(image: np.ndarray, visibility: np.ndarray, detected: np.ndarray, width: int, height: int,
+                   min_visibility: float = LANDMARK_MIN_VISIBILITY, pad: float = LANDMARK_PAD) -> dict:
+    """Per-frame person boxes from a pose track's 2D landmarks (:mod:`pharl_lib.pose.blazepose`).
+
+    ``image`` (T, K, 2) pixel coordinates, ``visibility`` (T, K), ``detected`` (T,). A frame's box is the
+    bounding box of its landmarks with at least ``min_visibility`` (all of them when none is that visible),
+    grown by ``pad`` of its larger side on each side and clipped to the frame. Returns ``{"boxes": (T, 4),
+    "found": (T,) bool}``; frames without a pose get a zero box and ``found`` False.
+    """
+    xy = np.asarray(image, np.float64)                                        # (T, K, 2)
+    vis = np.asarray(visibility, np.float64)                                  # (T, K)
+    det = np.asarray(detected, bool) & np.isfinite(xy).all(axis=(1, 2))        # (T,)
+    T = len(det)
+    boxes = np.zeros((T, 4))
+    found = np.zeros(T, bool)
+    for t in np.flatnonzero(det):
+        keep = vis[t] >= min_visibility
+        pts = xy[t][keep] if keep.sum() >= 2 else xy[t]
+        x0, y0 = pts.min(0)
+        x1, y1 = pts.max(0)
+        p = pad * max(x1 - x0, y1 - y0, 1.0)
+        b = np.array([x0 - p, y0 - p, x1 + p, y1 + p])
+        b[[0, 2]] = b[[0, 2]].clip(0, width)
+        b[[1, 3]] = b[[1, 3]].clip(0, height)
+        if b[2] - b[0] >= 1 and b[3] - b[1] >= 1:
+            boxes[t], found[t] = b, True
+    return {"boxes": boxes, "found": found}
+
+
+def merge_tracks(primary: dict, fallback: dict) -> dict:
+    """Per-frame boxes from ``primary`` where it found the person, else from ``fallback`` where it did,
+    else from the nearest frame either found (``found`` says where either did). Both are
+    ``{"boxes": (T, 4), "found": (T,)}`` of the same frames; ``source`` (T,) records 2 / 1 / 0 for primary /
+    fallback / nearest."""
+    pb, pf = np.asarray(primary["boxes"], float), np.asarray(primary["found"], bool)
+    fb, ff = np.asarray(fallback["boxes"], float), np.asarray(fallback["found"], bool)
+    if len(pb) != len(fb):
+        raise ValueError(f"tracks of {len(pb)} and {len(fb)} frames cannot be merged")
+    boxes = np.where(pf[:, None], pb, fb)
+    found = pf | ff
+    source = np.where(pf, 2, np.where(ff, 1, 0)).astype(np.int8)
+    if found.any() and not found.all():
+        idx = np.flatnonzero(found)
+        T = len(found)
+        pos = np.clip(np.searchsorted(idx, np.arange(T)), 0, len(idx) - 1)
+        prev = idx[np.clip(pos - 1, 0, len(idx) - 1)]
+        near = idx[pos]
+        src = np.where(np.abs(prev - np.arange(T)) < np.abs(near - np.arange(T)), prev, near)
+        boxes = np.where(found[:, None], boxes, boxes[src])
+    out = dict(fallback)
+    out.update({"boxes": boxes, "found": found, "source": source})
+    return out
+
+
 def _pixel_median(x: np.ndarray) -> np.ndarray:
     """``np.median(x, axis=0).astype(np.int16)`` of uint8 frames (n, ...), exactly, by a radix sort of each
     pixel's n values (4x faster than median's partition along the frame axis)."""
