@@ -122,7 +122,7 @@ both.round(3)
 # draws with generator seeds 2000 and 2001, 300 trajectories each), never on a world whose numbers are
 # reported. It varies the simulation (2 ms and 12 IK iterations per frame, or 4 ms and 6), the head-clearance
 # check (a head contact counts only where the input motion brings the head that close to the floor) and the
-# impulse threshold. Its table is committed (`figures/02_label_study.csv`, from `benchmarks/label_study.py`,
+# impulse threshold. Its table is committed (`figures/02_label_study.csv`, from `pharl_lib/studies/label_study.py`,
 # docs/pose.md §8). Below: union macro-F1 and Head precision and recall (means of the two worlds) at the
 # paper's 0.0 N·s threshold, and the contacts stage's seconds of video per CPU-second. The `cpu` profile
 # uses 4 ms, 6 iterations and a 0.2 m check: the best macro-F1, at 1.8× the speed.
@@ -140,7 +140,7 @@ if study_csv.exists():
 #
 # The same selection worlds, relabelled with the `cpu` rule after giving the labeller SimFall's true 3D joints
 # instead of the estimated ones, and with PD gains 2× and 4× stiffer (`figures/02_label_ceiling.csv`, from
-# `benchmarks/label_study.py --ceiling`; docs/pose.md §8). `window_macro_f1` scores the tracking run's in-window
+# `python -m pharl_lib.studies.label_study --ceiling`; docs/pose.md §8). `window_macro_f1` scores the tracking run's in-window
 # labels against the in-window truth; the `floor_` columns score against a truth without the contacts made on
 # furniture. Even with the true motion the union macro-F1 stays below 0.9 and Head recall below 0.8 against the
 # full truth: the rest of the gap is the labeller's world (no furniture) and its counterfactual continuations,

@@ -70,7 +70,7 @@ def test_the_studies_set_the_cpu_profile(monkeypatch):
     assert cpu.section_hash("physics") != cpu_then.section_hash("physics")
     for section in ("windows", "clips", "motion", "physics"):
         assert cpu_then.section_hash(section) == row.section_hash(section), section
-    chosen = learning.row_config(levers._deep_merge(learning.ANCHORS, {"train": {"checkpoint": "last_epoch"}}))
+    chosen = learning.row_config(levers.deep_merge(learning.ANCHORS, {"train": {"checkpoint": "last_epoch"}}))
     for section in ("simfall", "windows", "clips", "motion", "physics", "train"):
         assert cpu_then.section_hash(section) == chosen.section_hash(section), section
     assert row.eval_world.seed == chosen.eval_world.seed == levers.SELECTION_WORLD_SEED != cpu.eval_world.seed

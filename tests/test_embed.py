@@ -144,7 +144,7 @@ def test_folders_that_are_not_runs_say_what_embed_reads(smoke_run, tmp_path, cap
 
 
 def test_the_real_gmdcsa_fall_clip(smoke_run, shared_data, tmp_path):
-    """The code path of figures/embed_real_fall (benchmarks/embed_real_fall.py): a real fall video through the CLI."""
+    """The code path of figures/embed_real_fall (pharl_lib/studies/embed_real_fall.py): a real fall video through the CLI."""
     video = shared_data / "gmdcsa24" / "Subject 4" / "Fall" / "01.mp4"
     if not video.exists():
         pytest.skip(f"{video} not present")

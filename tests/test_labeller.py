@@ -171,10 +171,10 @@ def test_weak_assist_target_is_floor_consistent(fall):
 
     rt = RT.retarget(fall["joints"], np.ones(fall["joints"].shape[:2]), 30.0, name="f")
     p = R.SimParams(weak_assist=0.15, weak_floor=-0.05, weak_max_speed=None, lead_s=0.0)
-    run = R._Run(rt, p, 1, 0.033)
+    run = R.SettingRun(rt, p, 1, 0.033)
     assert run.m_track.neq == 2 and not run.upright.all() and run.upright.any()
     dt = 1.0 / 30.0                                    # one control step per frame
-    c = run._track_controls(dt)
+    c = run.track_controls(dt)
     nu = run.m_track.nu
     eq, pos = c[:, nu:nu + 2], c[:, nu + 2:nu + 5]
     n = min(len(c), len(run.ref))
@@ -185,8 +185,8 @@ def test_weak_assist_target_is_floor_consistent(fall):
     q[:, :3] = pos[:n][~up]
     np.testing.assert_allclose(RT.lowest_points(run.m_track, q), -0.05, atol=1e-6)
     # default SimParams: no second weld, mocap follows the reference
-    run0 = R._Run(rt, R.SimParams(lead_s=0.0), 1, 0.033)
-    c0 = run0._track_controls(dt)
+    run0 = R.SettingRun(rt, R.SimParams(lead_s=0.0), 1, 0.033)
+    c0 = run0.track_controls(dt)
     assert run0.m_track.neq == 1
     np.testing.assert_allclose(c0[:n, run0.m_track.nu + 1:run0.m_track.nu + 4], run0.ref[:n, :3])
 
@@ -207,7 +207,7 @@ def test_weak_weld_leaves_descent_to_physics(fall):
     from pharl_lib.physics import retarget as RT
 
     rt = RT.retarget(fall["joints"], np.ones(fall["joints"].shape[:2]), 30.0, name="f")
-    run = R._Run(rt, R.SimParams(weak_assist=R.WEAK_ASSIST), 1, 0.033)
+    run = R.SettingRun(rt, R.SimParams(weak_assist=R.WEAK_ASSIST), 1, 0.033)
     gate = run._weak_frames(len(run.ref), 1.0 / 30.0)
     fast = np.linalg.norm(run.vel[:, :3], axis=1) >= R.WEAK_MAX_SPEED
     assert fast.any() and not gate[fast].any() and gate[~fast].all()

@@ -21,7 +21,7 @@ For one trajectory, :func:`label_trajectory_contacts`:
    cannot hold). Descents and impacts stay unassisted. Off in ``SimParams()``, on by default in
    :func:`label_trajectory_contacts` (``weak_assist=None`` turns it off): on the cpu SimFall benchmark it
    removed most Trunk labels the unassisted body invented by collapsing out of protective postures
-   (benchmarks/label_fidelity.py; union macro-F1 0.79 -> 0.84).
+   (pharl_lib/studies/label_fidelity.py; union macro-F1 0.79 -> 0.84).
    Contacts -> records with ``source = "window"`` (times on the video clock);
 3. **continuations**: from every window boundary ``t1`` (frame) the reference state (lifted out of the floor
    if it penetrates) is simulated for ``horizon_s`` with targets frozen and no assist; boundary velocity
@@ -53,7 +53,7 @@ import numpy as np
 
 from .. import motion as motion_mod
 from . import retarget as RT
-from .rollout import WEAK_ASSIST, WEAK_FLOOR, WEAK_MAX_SPEED, SimParams, _Run, params_from_cfg, perturbed_params
+from .rollout import WEAK_ASSIST, WEAK_FLOOR, WEAK_MAX_SPEED, SettingRun, SimParams, params_from_cfg, perturbed_params
 
 
 def _as_motion(motion) -> motion_mod.Motion:
@@ -154,7 +154,7 @@ def label_trajectory_contacts(motion, window_bounds_frames, cfg, traj_id: str | 
     steps = 0
     wall = 0.0
     for k, p in enumerate(settings):
-        run = _Run(retargeted, p, phys.workers, smooth_s)
+        run = SettingRun(retargeted, p, phys.workers, smooth_s)
         win, tinfo = run.track()
         cont, cflags, cinfo = run.continuations(boundaries, horizon, vel_mode)
         warnings += run.warnings

@@ -1,7 +1,7 @@
 """The labeller's rollout core: physical settings, models, batched ``mujoco.rollout`` runs and their checks.
 
 :class:`SimParams` is one physical setting (the nominal one from ``cfg.physics``, or a perturbed one);
-:func:`build_model` compiles the humanoid for it; ``_Run`` holds one setting's models and
+:func:`build_model` compiles the humanoid for it; ``SettingRun`` holds one setting's models and
 reference-derived controls and runs the tracking simulation and the window-boundary continuations,
 retrying a diverged rollout once at half the timestep. :mod:`pharl_lib.physics.labeller` drives it.
 """
@@ -28,7 +28,7 @@ TRACK_CTRL_SPEC = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACT
 CONT_CTRL_SPEC = mujoco.mjtState.mjSTATE_CTRL
 MAX_QVEL = 500.0
 # tracking-run posture weld while the reference is not upright (label_trajectory_contacts defaults; measured
-# on the cpu SimFall benchmark, benchmarks/label_fidelity.py): solref time constant (s) and the target z of
+# on the cpu SimFall benchmark, pharl_lib/studies/label_fidelity.py): solref time constant (s) and the target z of
 # the lowest geom (m, below the floor so the floor, not the noisy estimated root height, decides the height)
 WEAK_ASSIST = 0.15
 WEAK_FLOOR = -0.10
@@ -143,8 +143,12 @@ def _descr(layout, sensordata: np.ndarray, dt: float, t_offset: float, source: s
     return contact_descriptors(forces, layout.bodies, dt, t_offset, source, bf, velocities=vel, directions=net)
 
 
-class _Run:
-    """One physical setting: models, reference-derived controls, rollouts."""
+class SettingRun:
+    """One physical setting: models, reference-derived controls, rollouts.
+
+    :meth:`track` runs the tracking simulation and :meth:`continuations` the window-boundary ones;
+    :meth:`track_controls` is the tracking run's per-step control table (the studies and benchmarks replay it
+    step by step against bare ``mj_step`` loops)."""
 
     def __init__(self, rt: RT.RetargetResult, p: SimParams, nthread: int, smooth_s: float):
         self.p = p
@@ -170,7 +174,7 @@ class _Run:
         i1 = np.minimum(i0 + 1, T - 1)
         return i0, i1, (f - i0)[:, None]
 
-    def _track_controls(self, dt: float) -> np.ndarray:
+    def track_controls(self, dt: float) -> np.ndarray:
         """Per step [hinge targets, mocap pos, mocap quat]; targets lead the reference by the PD lag
         (kv / kp) and the support weld's time constant, so the simulated body is not late."""
         T = len(self.ref)
@@ -235,7 +239,7 @@ class _Run:
             q0 = lift_out_of_floor(m, d, self.ref[0])
             s0 = make_state(m, d, q0, self.vel[0])
             d.eq_active[:] = m.eq_active0
-            ctrl = self._track_controls(dt)
+            ctrl = self.track_controls(dt)
             _reset_warnings([d])
             t = time.perf_counter()
             states, sens = mj_rollout.rollout(m, d, s0, ctrl[None], control_spec=TRACK_CTRL_SPEC)

@@ -1,6 +1,6 @@
 """Real videos end to end: per-clip pose share and first trunk/head contact against the annotated fall
 onset, and the one-fall figure (frames with landmarks, retargeted humanoid, simulated contacts, window
-labels). Used by ``benchmarks/pose_real_clips.py`` and notebook 02.
+labels). Used by ``pharl_lib/studies/pose_real_clips.py`` and notebook 02.
 """
 from __future__ import annotations
 

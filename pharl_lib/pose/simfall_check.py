@@ -19,7 +19,7 @@ track, ``<traj_id>.json`` contacts, grounding diagnostics, the truth and the pos
 (:func:`check_dir`) hashing the SimFall world, the render width, the pose settings, the physics section and
 the window boundaries. :func:`scored_windows` puts the BlazePose path's labels beside the cached noise-model
 labels of the same windows; :func:`path_summary` and :func:`grounding_table` give the tables of notebook 02
-and ``benchmarks/pose_simfall.py``.
+and ``pharl_lib/studies/pose_simfall.py``.
 """
 from __future__ import annotations
 

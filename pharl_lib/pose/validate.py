@@ -1,4 +1,4 @@
-"""Pose-stage errors against ground-truth H36M-17 joints (SimFall), used by ``benchmarks/pose_simfall.py``.
+"""Pose-stage errors against ground-truth H36M-17 joints (SimFall), used by ``pharl_lib/studies/pose_simfall.py``.
 
 - ``mpjpe_root_m``: per-frame pelvis-aligned MPJPE (the skeleton's shape and orientation error) after the
   per-trajectory yaw alignment below, over frames and joints present in the estimate; also split into

@@ -18,7 +18,7 @@ head's weight but not its momentum when the trunk lands, so a head that reaches 
 Controls are updated every 5 steps (10 ms). Which body parts strike and how hard is never scripted:
 it is measured by the humanoid's contact sensors (:class:`~pharl_lib.physics.contacts.ContactRecorder`).
 The response mix (``RESPONSE_P``) and the neck constants are calibrated with
-``benchmarks/simfall_outcomes.py --generator``: about 20-35 % of falls have a head contact, mostly
+``python -m pharl_lib.studies.simfall_outcomes --generator``: about 20-35 % of falls have a head contact, mostly
 striking at 1-5 m/s.
 
 Scene contract (``scene.Scene``): ``fps, width, height, asset_xml, worldbody_xml`` (static floor

@@ -18,7 +18,7 @@ ADL_ACTIVITIES = ("walk", "sit_down", "stand_up", "pick_up", "kneel", "crouch", 
                   "lie_down_bed", "sit_floor")
 CAUCA_FALLS = ("forward", "backward", "left", "right", "from_sitting")
 CAUCA_ADLS = ("walk", "hop", "pick_up", "sit_down", "kneel")
-# Protective-response mix per fall direction, order RESPONSES (calibrated with benchmarks/simfall_outcomes.py).
+# Protective-response mix per fall direction, order RESPONSES (calibrated with pharl_lib/studies/simfall_outcomes.py).
 RESPONSE_P = {"forward": (0.06, 0.27, 0.47, 0.20), "backward": (0.06, 0.32, 0.62, 0.0),
               "left": (0.06, 0.27, 0.52, 0.15), "right": (0.06, 0.27, 0.52, 0.15)}
 

@@ -3,7 +3,7 @@
 Every row trains one method (seed 0; the rows of :data:`SEED_ONE` also seed 1) on the paper-size training world (:data:`PAPER_COUNTS`, 550
 trajectories split 438 / 56 / 56) with one lever moved from a common starting point (:data:`STUDY_BASE`),
 and scores it on the *selection world*: a 300-trajectory SimFall draw with its own generator seed
-(:data:`~.levers.SELECTION_WORLD_SEED`), used to choose settings and never for a reported number (those
+(:data:`~.selection.SELECTION_WORLD_SEED`), used to choose settings and never for a reported number (those
 come from the evaluation world, ``eval_world.seed``). Both checkpoints are scored, so every row also
 shows what the checkpoint rule costs: ``best`` (minimum validation loss, the paper's) against ``final``
 (the last epoch's weights).
@@ -29,7 +29,7 @@ import pandas as pd
 
 from .. import paths, pipeline
 from ..config import PAPER_COUNTS, load_config
-from .levers import SELECTION_WORLD_SEED, STUDY_LABELLING, _deep_merge
+from .selection import SELECTION_WORLD_SEED, STUDY_LABELLING, deep_merge
 
 # The study's starting point, pinned so its runs keep their keys when the `cpu` profile moves on: the
 # paper's counts, two epochs (about the old profile's steps, 308), the lr and warm-ups the old profile had.
@@ -43,13 +43,13 @@ STUDY_BASE = {
     "evaluation": {"checkpoints": ["best", "final"]},
 }
 COSINE = {"train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1}}
-TAU_P = _deep_merge(COSINE, {"train": {"tau_p": 0.1}})
+TAU_P = deep_merge(COSINE, {"train": {"tau_p": 0.1}})
 
 
 def anchors_all(lambda_phys: float, warmup_epochs: int = 0) -> dict:
     """:data:`TAU_P` with every labelled window an anchor of L_physics (``train.phys_anchors = "all"``)."""
-    return _deep_merge(TAU_P, {"train": {"phys_anchors": "all", "lambda_phys": float(lambda_phys),
-                                         "warmup_epochs": int(warmup_epochs)}})
+    return deep_merge(TAU_P, {"train": {"phys_anchors": "all", "lambda_phys": float(lambda_phys),
+                                        "warmup_epochs": int(warmup_epochs)}})
 
 
 ANCHORS = anchors_all(25.0)       # the `cpu` profile's physics term (stage 5)
@@ -61,41 +61,41 @@ BASELINES = ("vanilla", "hnm", "bt", "simsiam", "cd", "mgc")      # the paper's 
 ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
     ("start: lr 1e-4 constant, 2 epochs", "start", {}, BASELINE_ROWS),
     ("lr 1e-3, 10% warm-up, cosine", "lr schedule", COSINE, ("supervised", "pharl", "vanilla", "vanilla-var")),
-    ("lr 3e-4, 10% warm-up, cosine", "lr schedule", _deep_merge(COSINE, {"train": {"lr": 3e-4}}),
+    ("lr 3e-4, 10% warm-up, cosine", "lr schedule", deep_merge(COSINE, {"train": {"lr": 3e-4}}),
      ("supervised", "pharl")),
     ("cosine 1e-3, trajectory positives within 1 s", "trajectory positives",
-     _deep_merge(COSINE, {"train": {"traj_pos_dt_s": 1.0}}), ("pharl", "vanilla", "vanilla-var")),
+     deep_merge(COSINE, {"train": {"traj_pos_dt_s": 1.0}}), ("pharl", "vanilla", "vanilla-var")),
     ("cosine 1e-3, no lambda_phys warm-up", "lambda_phys warm-up",
-     _deep_merge(COSINE, {"train": {"warmup_epochs": 0}}), ("pharl",)),
-    ("cosine 1e-3, lambda_phys 2", "lambda_phys", _deep_merge(COSINE, {"train": {"lambda_phys": 2.0}}), ("pharl",)),
+     deep_merge(COSINE, {"train": {"warmup_epochs": 0}}), ("pharl",)),
+    ("cosine 1e-3, lambda_phys 2", "lambda_phys", deep_merge(COSINE, {"train": {"lambda_phys": 2.0}}), ("pharl",)),
     ("cosine 1e-3, tau_p 0.1", "tau_p", TAU_P, ("pharl", "vanilla-var")),
     ("cosine 1e-3, L_physics as SupCon L_out", "physics form",
-     _deep_merge(COSINE, {"train": {"phys_form": "out"}}), ("pharl",)),
-    ("cosine 1e-3, 4 epochs", "steps", _deep_merge(COSINE, {"train": {"epochs": 4}}), ("supervised", "pharl")),
+     deep_merge(COSINE, {"train": {"phys_form": "out"}}), ("pharl",)),
+    ("cosine 1e-3, 4 epochs", "steps", deep_merge(COSINE, {"train": {"epochs": 4}}), ("supervised", "pharl")),
     # stage 3: the best stage-2 lever (tau_p 0.1) combined, and the steps the budget allows
     ("cosine 1e-3, tau_p 0.1, positives within 1 s", "combined",
-     _deep_merge(TAU_P, {"train": {"traj_pos_dt_s": 1.0}}), ("pharl",)),
-    ("cosine 1e-3, tau_p 0.1, 3 epochs", "steps", _deep_merge(TAU_P, {"train": {"epochs": 3}}),
+     deep_merge(TAU_P, {"train": {"traj_pos_dt_s": 1.0}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, 3 epochs", "steps", deep_merge(TAU_P, {"train": {"epochs": 3}}),
      ("pharl", "supervised", "vanilla", "vanilla-var")),
     # stage 4: what else might let the contrastive encoders learn, on the stage-3 profile
-    ("cosine 1e-3, tau_p 0.1, strong augmentation", "augmentation", _deep_merge(TAU_P, {"train": {"augment": "strong"}}),
+    ("cosine 1e-3, tau_p 0.1, strong augmentation", "augmentation", deep_merge(TAU_P, {"train": {"augment": "strong"}}),
      ("pharl", "vanilla-var", "supervised")),
     ("cosine 1e-3, tau_p 0.1, default augmentation", "augmentation",
-     _deep_merge(TAU_P, {"train": {"augment": "default"}}), ("pharl",)),
-    ("cosine 1e-3, tau_p 0.1, motion tau 0.5", "tau", _deep_merge(TAU_P, {"train": {"tau": 0.5}}),
+     deep_merge(TAU_P, {"train": {"augment": "default"}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, motion tau 0.5", "tau", deep_merge(TAU_P, {"train": {"tau": 0.5}}),
      ("pharl", "vanilla-var")),
-    ("cosine 1e-3, tau_p 0.1, bank 256", "bank", _deep_merge(TAU_P, {"train": {"bank_size": 256}}), ("pharl",)),
-    ("cosine 1e-3, tau_p 0.1, bank 4096", "bank", _deep_merge(TAU_P, {"train": {"bank_size": 4096}}),
+    ("cosine 1e-3, tau_p 0.1, bank 256", "bank", deep_merge(TAU_P, {"train": {"bank_size": 256}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, bank 4096", "bank", deep_merge(TAU_P, {"train": {"bank_size": 4096}}),
      ("pharl", "vanilla-var")),
-    ("cosine 1e-3, tau_p 0.05", "tau_p", _deep_merge(COSINE, {"train": {"tau_p": 0.05}}), ("pharl",)),
-    ("cosine 1e-3, tau_p 0.1, lambda_var 4", "lambda_var", _deep_merge(TAU_P, {"train": {"lambda_var": 4.0}}),
+    ("cosine 1e-3, tau_p 0.05", "tau_p", deep_merge(COSINE, {"train": {"tau_p": 0.05}}), ("pharl",)),
+    ("cosine 1e-3, tau_p 0.1, lambda_var 4", "lambda_var", deep_merge(TAU_P, {"train": {"lambda_var": 4.0}}),
      ("pharl", "vanilla-var")),
-    ("cosine 1e-3, tau_p 0.1, lambda_phys 4", "lambda_phys", _deep_merge(TAU_P, {"train": {"lambda_phys": 4.0}}),
+    ("cosine 1e-3, tau_p 0.1, lambda_phys 4", "lambda_phys", deep_merge(TAU_P, {"train": {"lambda_phys": 4.0}}),
      ("pharl",)),
     ("cosine 1e-3, tau_p 0.1, L_physics alone (lambda_phys 100, no warm-up)", "physics alone",
-     _deep_merge(TAU_P, {"train": {"lambda_phys": 100.0, "warmup_epochs": 0}}), ("pharl",)),
+     deep_merge(TAU_P, {"train": {"lambda_phys": 100.0, "warmup_epochs": 0}}), ("pharl",)),
     # stage 5: every labelled window an anchor of L_physics (a documented deviation), and its weight
-    ("cosine 1e-3, physics anchors all", "physics anchors", _deep_merge(COSINE, {"train": {"phys_anchors": "all"}}),
+    ("cosine 1e-3, physics anchors all", "physics anchors", deep_merge(COSINE, {"train": {"phys_anchors": "all"}}),
      ("pharl",)),
     ("cosine 1e-3, tau_p 0.1, physics anchors all", "physics anchors", anchors_all(1.0, 1), ("pharl",)),
     ("cosine 1e-3, tau_p 0.1, physics anchors all, lambda_phys 2", "physics anchors", anchors_all(2.0, 1), ("pharl",)),
@@ -113,18 +113,18 @@ ROWS: list[tuple[str, str, dict, tuple[str, ...]]] = [
     # settings), against the untrained encoder, and with a tenth of the lr, which keeps them nearer their
     # initial weights
     ("baselines: the cpu schedule (cosine 1e-3)", "baselines", ANCHORS, ("random",) + BASELINES),
-    ("baselines: cosine 1e-4", "baselines", _deep_merge(ANCHORS, {"train": {"lr": 1e-4}}), BASELINES),
+    ("baselines: cosine 1e-4", "baselines", deep_merge(ANCHORS, {"train": {"lr": 1e-4}}), BASELINES),
     # the views: every method shares PHARL's posture-preserving views (train.augment = posture); the usual
     # random resized crop, and the strong preset self-supervised methods are usually trained with
     ("baselines: default augmentation (random resized crop)", "baselines",
-     _deep_merge(ANCHORS, {"train": {"augment": "default"}}), BASELINES),
-    ("baselines: strong augmentation", "baselines", _deep_merge(ANCHORS, {"train": {"augment": "strong"}}),
+     deep_merge(ANCHORS, {"train": {"augment": "default"}}), BASELINES),
+    ("baselines: strong augmentation", "baselines", deep_merge(ANCHORS, {"train": {"augment": "strong"}}),
      BASELINES),
     # three times the steps (924): whether the baselines move towards their initial weights' score, or further off
-    ("baselines: 6 epochs (3x the steps)", "baselines", _deep_merge(ANCHORS, {"train": {"epochs": 6}}), BASELINES),
+    ("baselines: 6 epochs (3x the steps)", "baselines", deep_merge(ANCHORS, {"train": {"epochs": 6}}), BASELINES),
     # the same runs read out before the projection head (evaluation.features = "h"): re-scored, not retrained
     ("baselines: the cpu schedule, scored on the backbone features h", "baselines",
-     _deep_merge(ANCHORS, {"evaluation": {"features": "h"}}), ("random",) + BASELINES + ("pharl",)),
+     deep_merge(ANCHORS, {"evaluation": {"features": "h"}}), ("random",) + BASELINES + ("pharl",)),
 ]
 STAGES = {"augmentation": 4, "tau": 4, "bank": 4, "lambda_var": 4, "physics alone": 4, "physics anchors": 5,
           "baselines": 6}
@@ -150,11 +150,11 @@ def row_config(overrides: dict, threads: int | None = None):
     """The `cpu` profile with :data:`STUDY_BASE`, the selection world and ``overrides`` (validated: a lever
     out of its range raises :class:`~pharl_lib.config.ConfigError` naming the field). ``threads`` sets torch's
     thread count (no key reads it)."""
-    start = _deep_merge(STUDY_BASE, {"eval_world": {"seed": SELECTION_WORLD_SEED,
-                                                    "counts": copy.deepcopy(load_config("cpu").eval_world.counts)}})
+    start = deep_merge(STUDY_BASE, {"eval_world": {"seed": SELECTION_WORLD_SEED,
+                                                   "counts": copy.deepcopy(load_config("cpu").eval_world.counts)}})
     if threads:
-        start = _deep_merge(start, {"train": {"num_threads": int(threads)}})
-    return load_config("cpu", _deep_merge(start, overrides))
+        start = deep_merge(start, {"train": {"num_threads": int(threads)}})
+    return load_config("cpu", deep_merge(start, overrides))
 
 
 def _metric(m: dict, ckpt: str, target: str, key: str = "spearman_rho") -> float:

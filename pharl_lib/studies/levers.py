@@ -22,53 +22,41 @@ import pandas as pd
 from .. import pipeline
 from ..config import load_config
 from ..outcomes import CLASS_NAMES
-
-SELECTION_WORLD_SEED = 2000
-
-
-def _deep_merge(a: dict, b: dict) -> dict:
-    out = copy.deepcopy(a)
-    for k, v in b.items():
-        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
+from .selection import SELECTION_WORLD_SEED, STUDY_LABELLING, deep_merge
 
 # The study's starting point, pinned so that its runs keep their keys when the `cpu` profile moves on
 # (the profile was set from this study: docs/design.md §9). The study is cumulative: the levers after the
 # variance term build on the person crop and the variance term it chose.
 # The `cpu` profile of that time: 140 training trajectories, lr 1e-4 constant, tau_p 0.2, minimum validation loss.
 LEVER_COUNTS = {"caucafall": [13, 13], "gmdcsa24": [20, 20], "le2i": [32, 16], "urfd": [16, 10]}
-# The labelling both training studies were measured with: the dataclass defaults, from before the `cpu`
-# profile took the label study's settings (docs/pose.md §7), pinned so that their rows stay reproducible.
-STUDY_LABELLING = {"physics": {"sim_dt": 0.002, "ik_iters": 12, "ik_iters_first": 60, "head_clearance_m": 0.0}}
 STUDY_BASE = {**STUDY_LABELLING, "simfall": {"counts": LEVER_COUNTS}, "windows": {"fps": 8.0}, "clips": {"width": 64, "height": 48},
               "train": {"width_mult": 0.25, "epochs": 10, "warmup_epochs": 2, "var_on": "p",
                         "augment": "default", "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0,
                         "tau_p": 0.2, "checkpoint": "min_val_loss", "channels_last": False,
                         "lambda_phys": 1.0, "phys_anchors": "contact"}}
 CROP = {"clips": {"crop": "person"}}
-CHOSEN = _deep_merge(CROP, {"train": {"var_on": "z"}})      # person crop, L_var on sqrt(D) z
-FPS4 = _deep_merge(CHOSEN, {"windows": {"fps": 4.0}})
-CPU_COST = _deep_merge(FPS4, {"train": {"epochs": 5, "warmup_epochs": 1}})   # the cost levers' choice
-CPU = _deep_merge(CPU_COST, {"train": {"augment": "posture"}})               # the `cpu` profile this study set
+CHOSEN = deep_merge(CROP, {"train": {"var_on": "z"}})      # person crop, L_var on sqrt(D) z
+FPS4 = deep_merge(CHOSEN, {"windows": {"fps": 4.0}})
+CPU_COST = deep_merge(FPS4, {"train": {"epochs": 5, "warmup_epochs": 1}})   # the cost levers' choice
+CPU = deep_merge(CPU_COST, {"train": {"augment": "posture"}})               # the `cpu` profile this study set
 
 # (variant, lever, overrides on the study's starting point, methods)
 LEVERS: list[tuple[str, str, dict, tuple[str, ...]]] = [
     ("full frame 64x48", "input", {"clips": {"crop": "full"}}, ("pharl", "vanilla")),
     ("person crop 64x48", "input", CROP, ("pharl", "vanilla")),
     ("person crop, L_var on sqrt(D) z", "variance term", CHOSEN, ("pharl",)),
-    ("person crop 96x72", "clip resolution", _deep_merge(CHOSEN, {"clips": {"width": 96, "height": 72}}),
+    ("person crop 96x72", "clip resolution", deep_merge(CHOSEN, {"clips": {"width": 96, "height": 72}}),
      ("pharl",)),
     ("person crop, 4 frames per window", "frames per window", FPS4, ("pharl",)),
-    ("person crop, 20 epochs", "epochs", _deep_merge(CHOSEN, {"train": {"epochs": 20, "warmup_epochs": 4}}),
+    ("person crop, 20 epochs", "epochs", deep_merge(CHOSEN, {"train": {"epochs": 20, "warmup_epochs": 4}}),
      ("pharl",)),
     ("person crop, 2x training trajectories", "training trajectories",
-     _deep_merge(CHOSEN, {"simfall": {"counts": {"caucafall": [26, 26], "gmdcsa24": [40, 40], "le2i": [64, 32],
-                                                 "urfd": [32, 20]}}}), ("pharl",)),
+     deep_merge(CHOSEN, {"simfall": {"counts": {"caucafall": [26, 26], "gmdcsa24": [40, 40], "le2i": [64, 32],
+                                                "urfd": [32, 20]}}}), ("pharl",)),
     ("person crop, strong colour/crop augmentation", "appearance variety",
-     _deep_merge(CHOSEN, {"train": {"augment": "strong"}}), ("pharl",)),
+     deep_merge(CHOSEN, {"train": {"augment": "strong"}}), ("pharl",)),
     # the cost levers: what the 90-minute `make paper` can afford (42 runs on two cores)
-    ("person crop, 4 frames, width 1/8", "cost", _deep_merge(FPS4, {"train": {"width_mult": 0.125}}),
+    ("person crop, 4 frames, width 1/8", "cost", deep_merge(FPS4, {"train": {"width_mult": 0.125}}),
      ("pharl", "vanilla")),
     ("person crop, 4 frames, 5 epochs", "cost", CPU_COST, ("pharl", "vanilla")),
     # after the cost levers: views that keep the body's geometry in the crop (the `cpu` profile)
@@ -80,11 +68,11 @@ def variant_config(overrides: dict, threads: int | None = None):
     """The study's starting point (:data:`STUDY_BASE` on the `cpu` profile) with ``overrides``, scored on the
     selection world (same size as the training world). ``threads`` sets torch's thread count (not part of
     any key)."""
-    start = _deep_merge(STUDY_BASE, {"eval_world": {"seed": SELECTION_WORLD_SEED,
-                                                    "counts": copy.deepcopy(LEVER_COUNTS)}})
+    start = deep_merge(STUDY_BASE, {"eval_world": {"seed": SELECTION_WORLD_SEED,
+                                                   "counts": copy.deepcopy(LEVER_COUNTS)}})
     if threads:
-        start = _deep_merge(start, {"train": {"num_threads": int(threads)}})
-    return load_config("cpu", _deep_merge(start, overrides))
+        start = deep_merge(start, {"train": {"num_threads": int(threads)}})
+    return load_config("cpu", deep_merge(start, overrides))
 
 
 def _row(variant: str, lever: str, method: str, m: dict) -> dict:

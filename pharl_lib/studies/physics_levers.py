@@ -1,8 +1,8 @@
 """The labeller's model as its cost: what the tracking humanoid is made of, and what each cheaper setting
 would buy in speed and cost in label fidelity - measured, not adopted (no default changes here).
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/physics_levers.py                  # 5 falls + 5 ADLs per domain
-    .venv/bin/python benchmarks/physics_levers.py --per-domain 3,2 --out /tmp/prof-art/levers
+    MUJOCO_GL=egl .venv/bin/python -m pharl_lib.studies.physics_levers                  # 5 falls + 5 ADLs per domain
+    .venv/bin/python -m pharl_lib.studies.physics_levers --per-domain 3,2 --out artifacts/levers
 
 Builds (or reuses, in ``--out``) a small SimFall world of the profile (``simfall.counts`` cut to
 ``--per-domain FALLS,ADLS``) up to its motion stage, then for every trajectory runs the contacts stage's
@@ -35,14 +35,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import numpy as np  # noqa: E402
-
-import pharl_lib  # noqa: E402,F401
-import mujoco  # noqa: E402
+import mujoco
+import numpy as np
 
 # (name, kind, value): kind "opt" sets MjModel.opt fields, "dt" physics.sim_dt, "ik" fit_joints keywords
 LEVERS = [
@@ -80,7 +74,7 @@ def _parts(kind: str, value) -> tuple[dict, float | None, dict]:
 @contextlib.contextmanager
 def model_options(opt: dict):
     """Every model ``rollout.build_model`` compiles gets ``opt`` set on ``model.opt``."""
-    from pharl_lib.physics import rollout as R
+    from ..physics import rollout as R
 
     orig = R.build_model
 
@@ -99,9 +93,9 @@ def model_options(opt: dict):
 
 def retarget(mot, ik: dict):
     """What ``label_trajectory_contacts`` does before simulating: clean, then retarget (IK keywords ``ik``)."""
-    from pharl_lib import motion as M
-    from pharl_lib.physics import retarget as RT
-    from pharl_lib.physics.labeller import replace_name
+    from .. import motion as M
+    from ..physics import retarget as RT
+    from ..physics.labeller import replace_name
 
     cleaned, _ = M.prepare_motion(replace_name(mot, mot.name))
     return RT.retarget(cleaned.joints, cleaned.conf, cleaned.fps, name=mot.name, **ik)
@@ -109,10 +103,10 @@ def retarget(mot, ik: dict):
 
 def model_facts(cfg, runs) -> list[str]:
     """The tracking model's make-up, and contacts / constraint rows / solver iterations per step over the
-    tracking rollouts of ``runs`` (``_Run`` objects), replayed step by step."""
-    from pharl_lib.physics import humanoid as H
-    from pharl_lib.physics import rollout as R
-    from pharl_lib.physics import retarget as RT
+    tracking rollouts of ``runs`` (``SettingRun`` objects), replayed step by step."""
+    from ..physics import humanoid as H
+    from ..physics import rollout as R
+    from ..physics import retarget as RT
 
     m = runs[0].m_track
     hum = RT.body_geoms(m)
@@ -131,7 +125,7 @@ def model_facts(cfg, runs) -> list[str]:
         s0 = R.make_state(mt, d, q0, run.vel[0])
         mujoco.mj_setState(mt, d, s0, R.STATE_SPEC)
         d.eq_active[:] = mt.eq_active0
-        ctrl = run._track_controls(run.p.dt)
+        ctrl = run.track_controls(run.p.dt)
         for row in ctrl:
             mujoco.mj_setState(mt, d, row, R.TRACK_CTRL_SPEC)
             mujoco.mj_step(mt, d)
@@ -161,7 +155,7 @@ def model_facts(cfg, runs) -> list[str]:
 
 
 def labels_of(win, contacts, fall, cfg):
-    from pharl_lib.physics.labels import window_labels
+    from ..physics.labels import window_labels
 
     return window_labels(win, contacts, fall, threshold=cfg.physics.impulse_threshold)
 
@@ -176,13 +170,13 @@ def main(argv=None) -> None:
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="levers_"))
     os.environ["PHARL_ARTIFACTS"] = str(out)
 
-    from pharl_lib import load_config, pipeline
-    from pharl_lib.motion import load_motion, noisy_motion_from_gt
-    from pharl_lib.outcomes import CLASS_NAMES
-    from pharl_lib.physics import retarget as RT
-    from pharl_lib.physics import rollout as R
-    from pharl_lib.physics.fidelity import agreement
-    from pharl_lib.physics.labeller import label_trajectory_contacts
+    from .. import load_config, pipeline
+    from ..motion import load_motion, noisy_motion_from_gt
+    from ..outcomes import CLASS_NAMES
+    from ..physics import retarget as RT
+    from ..physics import rollout as R
+    from ..physics.fidelity import agreement
+    from ..physics.labeller import label_trajectory_contacts
 
     falls, adls = (int(x) for x in args.per_domain.split(","))
     base = load_config(args.profile)
@@ -232,7 +226,7 @@ def main(argv=None) -> None:
             fit_mm[name].append(1000 * rts[key].mean_error)
             contacts[name][tid] = json.loads(json.dumps(res))          # the stage's JSON round trip
         if len(facts_runs) < args.facts_trajectories:
-            facts_runs.append(R._Run(rts["{}"], R.params_from_cfg(cfg.physics), 1, 0.033))
+            facts_runs.append(R.SettingRun(rts["{}"], R.params_from_cfg(cfg.physics), 1, 0.033))
         print(f"\r{k + 1}/{len(tids)} trajectories", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     # the defaults must be what the contacts stage itself writes

@@ -4,7 +4,7 @@ Runs ``python -m pharl_lib embed`` (:func:`pharl_lib.embed.embed_videos`) on a G
 training run's current evaluation and copies its per-window table and score plot into ``figures/``.
 The run folder must hold a finished, evaluated run (``python -m pharl_lib train`` writes one).
 
-    python benchmarks/embed_real_fall.py --run artifacts/runs/<key>/pharl/0 \
+    python -m pharl_lib.studies.embed_real_fall --run artifacts/runs/<key>/pharl/0 \
         [--video "$PHARL_DATA_GMDCSA24/Subject 4/Fall/01.mp4"]
 """
 from __future__ import annotations
@@ -16,9 +16,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pharl_lib import paths
-from pharl_lib.embed import embed_videos
-from pharl_lib.errors import PharlError
+from .. import paths
+from ..embed import embed_videos
+from ..errors import PharlError
 
 NAME = "embed_real_fall"
 

@@ -3,9 +3,9 @@ first trunk/head contact's timing against the ground truth, the falls whose firs
 window late, the continuations with the tracking run's own future, the falls that start from furniture, and
 the scores against a floor-only truth (the true trunk / head contacts made above the floor dropped).
 
-    PHARL_ARTIFACTS=<cpu artifacts> MUJOCO_GL=egl .venv/bin/python benchmarks/label_errors.py [--seed 2000] [--sim B]
+    PHARL_ARTIFACTS=<cpu artifacts> MUJOCO_GL=egl .venv/bin/python -m pharl_lib.studies.label_errors [--seed 2000] [--sim B]
 
-Uses the contacts that ``benchmarks/label_study.py`` simulated (simulation B by default, head records annotated;
+Uses the contacts that :mod:`.label_study` simulated (simulation B by default, head records annotated;
 ``--sim B-true-motion`` gives the labeller SimFall's true motion) and labels them with the `cpu` profile's
 threshold and head check.
 """
@@ -14,19 +14,15 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
+import pandas as pd
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from label_study import FLOOR_HEIGHT, SIMS, floor_truth, scores, setting_config  # noqa: E402
-from pharl_lib import load_config, pipeline  # noqa: E402
-from pharl_lib.physics.fidelity import agreement  # noqa: E402
-from pharl_lib.physics.labels import ideal_continuations, window_labels  # noqa: E402
-from pharl_lib.pipeline.evaluation_world import eval_world_config  # noqa: E402
+from .. import load_config, pipeline
+from ..physics.fidelity import agreement
+from ..physics.labels import ideal_continuations, window_labels
+from ..pipeline.evaluation_world import eval_world_config
+from .labelling import FLOOR_HEIGHT, SIMS, floor_truth, scores, setting_config
 
 FURNITURE = ("from_chair", "from_bed", "from_sitting")
 

@@ -6,7 +6,7 @@ under ``PHARL_ARTIFACTS``. Stage folders are keyed by config, not by code: after
 delete the ``motion``, ``contacts`` and ``labels`` stage folders first (or pass ``--fresh``, which labels
 into a temporary copy of the benchmark instead).
 
-    .venv/bin/python benchmarks/label_fidelity.py --profile cpu [--by split] [--threshold 0.0]
+    .venv/bin/python -m pharl_lib.studies.label_fidelity --profile cpu [--by split] [--threshold 0.0]
 """
 from __future__ import annotations
 
@@ -18,7 +18,6 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def main(argv=None) -> int:
@@ -42,16 +41,16 @@ def main(argv=None) -> int:
 
     import pandas as pd
 
-    from pharl_lib import load_config, pipeline
-    from pharl_lib.outcomes import LABEL_MODES
-    from pharl_lib.physics.fidelity import fidelity_table
+    from .. import load_config, pipeline
+    from ..outcomes import LABEL_MODES
+    from ..physics.fidelity import fidelity_table
 
     cfg = load_config(args.profile)
     t = time.time()
     idx = pipeline.benchmark(cfg, progress=False)
     lab = pipeline.labels(cfg, idx, progress=False)
     if args.threshold is not None:
-        from pharl_lib.physics.labels import window_labels
+        from ..physics.labels import window_labels
 
         win = pipeline.windows(cfg, idx)
         cdir = pipeline.contacts(cfg, idx, win, progress=False)

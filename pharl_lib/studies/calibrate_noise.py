@@ -8,7 +8,7 @@ of its two BlazePose-like components (``down_drop_p``: whole frames lost while t
 summed absolute difference of the row-normalised matrices (0 = the same confusion). The best setting is the
 ``"blazepose"`` entry of ``pharl_lib.motion.NOISE_MODELS``.
 
-    PHARL_ARTIFACTS=<cpu artifacts with notebook 02's check> MUJOCO_GL=egl .venv/bin/python benchmarks/calibrate_noise.py
+    PHARL_ARTIFACTS=<cpu artifacts with notebook 02's check> MUJOCO_GL=egl .venv/bin/python -m pharl_lib.studies.calibrate_noise
 
 The check's trajectories are drawn from the training world, never the evaluation world.
 """
@@ -16,20 +16,16 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
+import pandas as pd
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from pharl_lib import load_config, paths, pipeline  # noqa: E402
-from pharl_lib.motion import NOISE_DEFAULTS, NOISE_MODELS  # noqa: E402
-from pharl_lib.outcomes import HEAD  # noqa: E402
-from pharl_lib.physics import fidelity  # noqa: E402
-from pharl_lib.pose import simfall_check as SC  # noqa: E402
+from .. import load_config, paths, pipeline
+from ..motion import NOISE_DEFAULTS, NOISE_MODELS
+from ..outcomes import HEAD
+from ..physics import fidelity
+from ..pose import simfall_check as SC
 
 DOWN_DROP = (0.0, 0.3, 0.6)
 TILT_SD = (0.0, 5.0, 10.0, 20.0)
@@ -62,7 +58,7 @@ def main(argv=None) -> int:
     res = SC.load_results(SC.labels_dir(cfg), ids)
     if len(res) < len(ids):
         raise SystemExit(f"{SC.labels_dir(cfg)}: {len(ids) - len(res)} of {len(ids)} trajectories have no cached "
-                         "BlazePose result; run notebook 02 (or benchmarks/pose_simfall.py --label-path) first")
+                         "BlazePose result; run notebook 02 (or python -m pharl_lib.studies.pose_simfall --label-path) first")
     win = SC.scored_windows(lab, res, SC.check_dir(cfg), cfg)
     g = win.gt_union.to_numpy()
     ref = row_normalised(fidelity.agreement(g, win.pose_union.to_numpy())["confusion"])

@@ -6,7 +6,7 @@ beside the repository), then prints the pose stage's speed and detection rate an
 and writes ``figures/pose_real_clips.csv`` / ``.md`` and ``figures/pose_real_end_to_end.{pdf,png}``
 (one real fall end to end).
 
-    PHARL_ARTIFACTS=/tmp/pose-art nice -n 19 .venv/bin/python benchmarks/pose_real_clips.py --profile cpu
+    PHARL_ARTIFACTS=artifacts/pose nice -n 19 .venv/bin/python -m pharl_lib.studies.pose_real_clips --profile cpu
 """
 from __future__ import annotations
 
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pharl_lib import paths, pipeline
-from pharl_lib.config import load_config
+from .. import paths, pipeline
+from ..config import load_config
 
 DEFAULT_ROOT = paths.REPO.parent / "shared" / "data" / "gmdcsa24"
 
@@ -34,10 +34,10 @@ def main():
     if not Path(root).is_dir():
         raise SystemExit(f"error: {root}: GMDCSA-24 root not found (set PHARL_DATA_GMDCSA24)")
     cfg = load_config(args.profile, {"data": {"datasets": ["gmdcsa24"]}})
-    from pharl_lib.data.benchmark import load_timestamps, video_path
-    from pharl_lib.pose import report as R
-    from pharl_lib.pose.blazepose import load_pose
-    from pharl_lib.pose.stage import motion_from_pose, pose_dir
+    from ..data.benchmark import load_timestamps, video_path
+    from ..pose import report as R
+    from ..pose.blazepose import load_pose
+    from ..pose.stage import motion_from_pose, pose_dir
 
     index = pipeline.benchmark(cfg, progress=False)
     t0 = time.perf_counter()

@@ -1,7 +1,7 @@
 """SimFall outcome calibration: simulate falls (no rendering) and print the outcome mix and impact speeds.
 
-Usage: python benchmarks/simfall_outcomes.py [--n 40] [--adl 10] [--seed 0] [--domains caucafall,gmdcsa24,le2i,urfd]
-       python benchmarks/simfall_outcomes.py --generator [--profile cpu] [--adl 20] [--verbose]
+Usage: python -m pharl_lib.studies.simfall_outcomes [--n 40] [--adl 10] [--seed 0] [--domains caucafall,gmdcsa24,le2i,urfd]
+       python -m pharl_lib.studies.simfall_outcomes --generator [--profile cpu] [--adl 20] [--verbose]
 
 ``--generator`` simulates the profile's own fall tasks (and the first ``--adl`` daily activities) with
 exactly the generator's seeding and scenes (generate.make_trajectory's first attempt, no rendering) and
@@ -15,20 +15,16 @@ Impact speeds are the largest approach speeds of the head's and the pelvis's con
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import pharl_lib  # noqa: E402,F401  (sets MUJOCO_GL)
-from pharl_lib.simfall.scenarios import sample_scenario  # noqa: E402
-from pharl_lib.simfall.scene import minimal_scene  # noqa: E402
-from pharl_lib.simfall.episode import SimulationUnstable, simulate  # noqa: E402
-from pharl_lib.outcomes import CLASS_NAMES, LABEL_GROUPS  # noqa: E402
-from pharl_lib.seeding import rng  # noqa: E402
+from ..simfall.scenarios import sample_scenario
+from ..simfall.scene import minimal_scene
+from ..simfall.episode import SimulationUnstable, simulate
+from ..outcomes import CLASS_NAMES, LABEL_GROUPS
+from ..seeding import rng
 
 NAMES = dict(enumerate(CLASS_NAMES))
 
@@ -70,7 +66,7 @@ def fall_direction(sc, r):
 
 def stats_outcome(contacts):
     """(class, head speed, pelvis speed) as stats.trajectory_outcomes scores a trajectory's records."""
-    from pharl_lib.simfall.stats import record_outcome  # noqa: PLC0415
+    from ..simfall.stats import record_outcome  # noqa: PLC0415
 
     out = record_outcome(contacts)
     return out["class"], out["head_speed"], out["pelvis_speed"]
@@ -117,8 +113,8 @@ def _fmt(v):
 def main_generator(a):
     """The profile's generated falls (and ADLs), seeded as the generator seeds attempt 0 (an unstable one
     is retried with the next attempt, as the generator does)."""
-    from pharl_lib.config import load_config  # noqa: PLC0415
-    from pharl_lib.simfall.generate import plan_tasks, sample_task  # noqa: PLC0415
+    from ..config import load_config  # noqa: PLC0415
+    from ..simfall.generate import plan_tasks, sample_task  # noqa: PLC0415
 
     cfg = load_config(a.profile)
     s = cfg.simfall

@@ -9,8 +9,8 @@ MPJPE (pelvis-aligned and yaw-aligned world), root-height error, and the peak do
 speed against ground truth (:mod:`pharl_lib.pose.validate`). Writes ``figures/pose_simfall.csv`` and,
 with ``--figure``, ``figures/pose_simfall_example.{pdf,png}`` (pelvis and head height of one fall).
 
-    nice -n 19 .venv/bin/python benchmarks/pose_simfall.py --per-domain 2 --width 640
-    nice -n 19 .venv/bin/python benchmarks/pose_simfall.py --label-path 40    # notebook 02's label-path tables
+    nice -n 19 .venv/bin/python -m pharl_lib.studies.pose_simfall --per-domain 2 --width 640
+    nice -n 19 .venv/bin/python -m pharl_lib.studies.pose_simfall --label-path 40    # notebook 02's label-path tables
 """
 from __future__ import annotations
 
@@ -22,15 +22,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pharl_lib import paths
-from pharl_lib.config import load_config
-from pharl_lib.simfall import generate as gen
-from pharl_lib.motion import J, prepare_motion
-from pharl_lib.pose.blazepose import load_pose
-from pharl_lib.pose.worker import run_jobs
-from pharl_lib.pose.grounding import DEFAULT_HFOV_DEG, ground_track
-from pharl_lib.pose import simfall_check as SC
-from pharl_lib.pose.validate import pose_errors
+from .. import paths
+from ..config import load_config
+from ..simfall import generate as gen
+from ..motion import J, prepare_motion
+from ..pose.blazepose import load_pose
+from ..pose.worker import run_jobs
+from ..pose.grounding import DEFAULT_HFOV_DEG, ground_track
+from ..pose import simfall_check as SC
+from ..pose.validate import pose_errors
 
 
 def rerender(task, cfg, width):
@@ -51,8 +51,8 @@ def first_impact(records) -> tuple[float, float, str]:
 
 def simulated_contacts(motion, n_frames, fps, cfg):
     """The labeller's contacts of a motion, with the run's window boundaries."""
-    from pharl_lib.data.windows import make_windows
-    from pharl_lib.physics.labeller import label_trajectory_contacts
+    from ..data.windows import make_windows
+    from ..physics.labeller import label_trajectory_contacts
 
     row = {"traj_id": motion.name, "dataset": "simfall", "fps": fps, "n_frames": n_frames, "fall": True,
            "fall_start": None, "fall_end": None, "split": "", "meta": "{}"}
@@ -125,7 +125,7 @@ def resummarize(folder: Path, width: int) -> pd.DataFrame:
 
 def label_path(cfg, n: int, width: int) -> None:
     """Notebook 02's BlazePose-path tables for ``n`` trajectories, plus the field-of-view study."""
-    from pharl_lib import pipeline
+    from .. import pipeline
 
     index = pipeline.benchmark(cfg, progress=False)
     lab = pipeline.labels(cfg, index, progress=False)
