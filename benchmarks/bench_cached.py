@@ -8,7 +8,7 @@ Times (median of ``--repeats``):
 Every run must exist already (``make runs``): a missing one would be trained inside the timing, so the script
 checks first and stops. Run it against another checkout with ``PYTHONPATH=/other/checkout``.
 
-    python benchmarks/bench_cached.py --profile cpu --method pharl --others vanilla,hnm,bt,simsiam,cd,mgc --seeds 0,1,2
+    python -m benchmarks.bench_cached --profile cpu --method pharl --others vanilla,hnm,bt,simsiam,cd,mgc --seeds 0,1,2
 """
 from __future__ import annotations
 

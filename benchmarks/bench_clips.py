@@ -1,7 +1,7 @@
 """Clip-cache throughput: decode-and-cache frames/s against a bare OpenCV decode loop on the same files.
 
-    .venv/bin/python benchmarks/bench_clips.py                      # generated videos + real GMDCSA-24 clips
-    .venv/bin/python benchmarks/bench_clips.py --repeats 5 --videos 6 --seconds 10 --profile paper
+    .venv/bin/python -m benchmarks.bench_clips                      # generated videos + real GMDCSA-24 clips
+    .venv/bin/python -m benchmarks.bench_clips --repeats 5 --videos 6 --seconds 10 --profile paper
 
 Two sets of files: videos generated with ``pharl_lib.video.write_video`` (``--videos`` × ``--seconds``
 at ``--fps``, ``--size`` WxH, textured moving content so decoding is not trivial), and the real GMDCSA-24
@@ -21,23 +21,20 @@ import argparse
 import os
 import shutil
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import cv2
+import numpy as np
+import pandas as pd
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from pharl_lib.config import load_config  # noqa: E402
-from pharl_lib.data.clips import build_clip_cache  # noqa: E402
-from pharl_lib.data.readers.common import scan_video, video_row  # noqa: E402
-from pharl_lib.video import write_video  # noqa: E402
-from pharl_lib.data.windows import make_windows  # noqa: E402
-from pharl_lib.seeding import rng  # noqa: E402
+from pharl_lib.config import load_config
+from pharl_lib.data.clips import build_clip_cache
+from pharl_lib.data.readers.common import scan_video, video_row
+from pharl_lib.video import write_video
+from pharl_lib.data.windows import make_windows
+from pharl_lib.seeding import rng
 
 REAL = Path(os.environ.get("PHARL_DATA_GMDCSA24") or "/nonexistent")   # the dataset root, as for make paper
 

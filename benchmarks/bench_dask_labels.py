@@ -3,11 +3,11 @@
 Each job is one trajectory of the ``contacts`` stage (``pipeline.contacts_job``: retarget, tracking
 simulation and window-boundary continuations, result written atomically), submitted through
 ``executors.run_jobs`` exactly as ``python -m pharl_lib contacts --executor dask://HOST:PORT`` does.
-Test motion: ``simulate.synthetic_fall`` (falls in four directions and non-falls), so no SimFall
-generation is needed. Throughput = seconds of video labelled per wall-clock second; every worker is
+Test motion: :func:`pharl_lib.physics.synthetic_fall.synthetic_fall` (falls in four directions and
+non-falls), so no SimFall generation is needed. Throughput = seconds of video labelled per wall-clock second; every worker is
 single-threaded. The outputs of both runs are compared byte for byte (the jobs' timing fields blanked).
 
-    .venv/bin/python benchmarks/bench_dask_labels.py [--trajectories 8] [--duration 4] [--workers 1,2]
+    .venv/bin/python -m benchmarks.bench_dask_labels [--trajectories 8] [--duration 4] [--workers 1,2]
 """
 from __future__ import annotations
 
@@ -19,17 +19,15 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-import pharl_lib  # noqa: E402,F401  (MUJOCO_GL before mujoco)
-from pharl_lib import load_config  # noqa: E402
-from pharl_lib.data.windows import make_windows  # noqa: E402
-from pharl_lib.executors import run_jobs  # noqa: E402
-from pharl_lib.motion import save_motion  # noqa: E402
-from pharl_lib.physics.labeller import synthetic_fall  # noqa: E402
-from pharl_lib.pipeline import contacts_job  # noqa: E402
+import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
+from pharl_lib import load_config
+from pharl_lib.data.windows import make_windows
+from pharl_lib.executors import run_jobs
+from pharl_lib.motion import save_motion
+from pharl_lib.physics.synthetic_fall import synthetic_fall
+from pharl_lib.pipeline import contacts_job
 
 DIRECTIONS = ("backward", "forward", "left", "right")
 TIMING = re.compile(rb'"(cpu_s|sim_wall_s)": [0-9.e+-]+')   # a job's own timings differ between any two runs

@@ -9,8 +9,8 @@ CPU FLOP rate. The GPU estimate divides the step's FLOPs by an assumed sustained
 peak, as small-image ResNets reach; an assumption, not a measurement), and gives windows/s and the
 time for the profile's epochs over its SimFall training windows.
 
-    .venv/bin/python benchmarks/bench_device.py --profile paper [--device cpu|cuda] [--gpu-tflops 25]
-    .venv/bin/python benchmarks/bench_device.py --profile cpu --measure-batch 32 --set train.channels_last=false
+    .venv/bin/python -m benchmarks.bench_device --profile paper [--device cpu|cuda] [--gpu-tflops 25]
+    .venv/bin/python -m benchmarks.bench_device --profile cpu --measure-batch 32 --set train.channels_last=false
 
 The encoder runs as the trainer runs it on that device (``Placement``: layout, precision, and the CPU
 settings of ``device.configure_host``); ``--set`` overrides config fields (e.g. the NCHW path above).
@@ -23,19 +23,16 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import pharl_lib  # noqa: F401  (first: OpenMP's passive wait policy, as the trainer's CLI sets it)
+import torch
+from torch.utils.flop_counter import FlopCounterMode
 
-import pharl_lib  # noqa: E402,F401  (first: OpenMP's passive wait policy, as the trainer's CLI sets it)
-import torch  # noqa: E402
-from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
-
-from pharl_lib.config import load_config  # noqa: E402
-from pharl_lib.data.windows import n_clip_frames  # noqa: E402
-from pharl_lib.learning.device import autocast, channels_last_frames, configure_host  # noqa: E402
-from pharl_lib.learning.distributed import Placement  # noqa: E402
-from pharl_lib.learning.model import PHARLEncoder  # noqa: E402
+from pharl_lib.config import load_config
+from pharl_lib.data.windows import n_clip_frames
+from pharl_lib.learning.device import autocast, channels_last_frames, configure_host
+from pharl_lib.learning.distributed import Placement
+from pharl_lib.learning.model import PHARLEncoder
 
 
 def step(model, x, dev, dtype):

@@ -1,8 +1,8 @@
 """Cost of a run's evaluation (pipeline.runs.evaluate_run) and what the probes' train subsample changes.
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_evaluation.py --profile cpu --method pharl --seed 0 \
+    MUJOCO_GL=egl .venv/bin/python -m benchmarks.bench_evaluation --profile cpu --method pharl --seed 0 \
         --variants before,after --cprofile
-    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_evaluation.py --profile cpu SETS... \
+    MUJOCO_GL=egl .venv/bin/python -m benchmarks.bench_evaluation --profile cpu SETS... \
         --method random,supervised,pharl,vanilla --variants full,after
 
 Variants of one run's evaluation (the run must be trained; its data stages are read, never built anew):
@@ -25,19 +25,16 @@ import cProfile
 import dataclasses
 import json
 import pstats
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from pharl_lib import paths  # noqa: E402
-from pharl_lib.config import load_config  # noqa: E402
-from pharl_lib.evaluation import metrics as M  # noqa: E402
-from pharl_lib.pipeline import runs  # noqa: E402
-from pharl_lib.pipeline.evaluation_world import eval_world  # noqa: E402
-from pharl_lib.pipeline.stages import benchmark, clips, labels  # noqa: E402
+from pharl_lib import paths
+from pharl_lib.config import load_config
+from pharl_lib.evaluation import metrics as M
+from pharl_lib.pipeline import runs
+from pharl_lib.pipeline.evaluation_world import eval_world
+from pharl_lib.pipeline.stages import benchmark, clips, labels
 
 SHOWN = ("spearman_rho", "poa_macro", "contact_ap", "contact_auc", "fall_auc", "pcr", "kendall_tau")
 # (label, function name, file suffix): the stages of evaluate_run in the profile table

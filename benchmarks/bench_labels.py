@@ -1,44 +1,38 @@
 """Physics-labelling speed: seconds of video labelled per CPU-second (target >= 25) and the simulation
 step rates against bare ``mj_step`` loops on the same models (target ratio >= 0.9). Medians over repeats.
 
-Test motion: ``tests/synthetic_fall.py`` (the de Leva humanoid standing, pushed, falling nearly limp, plus
-one that keeps standing), its site positions passed through the estimator-noise model - so the numbers
-do not need the SimFall generator.
+Test motion: :func:`pharl_lib.physics.synthetic_fall.synthetic_fall` (the de Leva humanoid standing, pushed,
+falling nearly limp, plus one that keeps standing), its site positions passed through the estimator-noise
+model - so the numbers do not need the SimFall generator.
 
 Measured side by side in each repeat: the whole labeller (``label_trajectory_contacts``: cleaning,
 retargeting, tracking, continuations), split into retargeting and simulation; the tracking rollout
 (``mujoco.rollout`` of the tracking controls) against a bare Python ``mj_step`` loop of the tracking
-model for as many steps; and the continuations (``_Run.continuations``: states, batched rollout, contact
+model for as many steps; and the continuations (``SettingRun.continuations``: states, batched rollout, contact
 records) against a bare ``mj_step`` loop over the same boundary states with the same frozen targets -
 the same physics, step for step. ``--workers`` (default 1, as each contacts process runs) sets the
 rollout threads; CPU time counts all of them.
 
-    .venv/bin/python benchmarks/bench_labels.py [--duration 6] [--repeats 3] [--profile cpu] [--workers 1]
+    .venv/bin/python -m benchmarks.bench_labels [--duration 6] [--repeats 3] [--profile cpu] [--workers 1]
 """
 from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
 
-import numpy as np  # noqa: E402
+import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
+import mujoco
 
-import pharl_lib  # noqa: E402,F401  (MUJOCO_GL before mujoco)
-import mujoco  # noqa: E402
-
-from pharl_lib import load_config  # noqa: E402
-from pharl_lib import motion as M  # noqa: E402
-from pharl_lib.physics import retarget as RT  # noqa: E402
-from pharl_lib.physics import reference as REF  # noqa: E402
-from pharl_lib.physics import rollout as R  # noqa: E402
-from pharl_lib.physics import labeller as S  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from synthetic_fall import synthetic_fall  # noqa: E402  (test motion, kept beside the tests)
+from pharl_lib import load_config
+from pharl_lib import motion as M
+from pharl_lib.physics import retarget as RT
+from pharl_lib.physics import reference as REF
+from pharl_lib.physics import rollout as R
+from pharl_lib.physics import labeller as S
+from pharl_lib.physics.synthetic_fall import synthetic_fall
 
 
 def windows(T: int, fps: float, length_s: float, stride_s: float):
@@ -128,8 +122,8 @@ def main() -> None:
         # step rate: the tracking rollout vs a bare mj_step loop, same model and start
         mot = motions[0]
         rt = RT.retarget(mot.joints, mot.conf, mot.fps)
-        run = R._Run(rt, R.SimParams(dt=cfg.physics.sim_dt), cfg.physics.workers, 0.033)
-        ctrl = run._track_controls(run.p.dt)
+        run = R.SettingRun(rt, R.SimParams(dt=cfg.physics.sim_dt), cfg.physics.workers, 0.033)
+        ctrl = run.track_controls(run.p.dt)
         d = mujoco.MjData(run.m_track)
         q0 = REF.lift_out_of_floor(run.m_track, d, run.ref[0])
         s0 = R.make_state(run.m_track, d, q0, run.vel[0])

@@ -1,8 +1,8 @@
 """SimFall throughput: rendering and simulation against their bare bounds, and where generation time goes.
 
-    .venv/bin/python benchmarks/bench_simfall.py                    # rendering + simulation (every domain)
-    .venv/bin/python benchmarks/bench_simfall.py --profile smoke    # + generate the smoke benchmark, timed
-    .venv/bin/python benchmarks/bench_simfall.py --profile cpu --per-domain 2   # measured subset -> estimate
+    .venv/bin/python -m benchmarks.bench_simfall                    # rendering + simulation (every domain)
+    .venv/bin/python -m benchmarks.bench_simfall --profile smoke    # + generate the smoke benchmark, timed
+    .venv/bin/python -m benchmarks.bench_simfall --profile cpu --per-domain 2   # measured subset -> estimate
 
 Rendering: the scene of each domain plus the humanoid (pharl_lib.physics.humanoid; a capsule stand-in
 if it is missing), a moving pose, median frames/s over ``--repeats`` runs of ``--frames`` frames, and
@@ -24,20 +24,16 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import tempfile
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-import pharl_lib  # noqa: E402,F401
-import mujoco  # noqa: E402
-from pharl_lib.physics.render import FrameRenderer, visual_xml  # noqa: E402
-from pharl_lib.simfall.scene import DOMAINS, sample_scene  # noqa: E402
-from pharl_lib.seeding import rng  # noqa: E402
+import pharl_lib  # noqa: F401
+import mujoco
+from pharl_lib.physics.render import FrameRenderer, visual_xml
+from pharl_lib.simfall.scene import DOMAINS, sample_scene
+from pharl_lib.seeding import rng
 
 STANDIN = ('<body name="person" pos="{x} {y} 1.0"><freejoint/>'
            '<geom type="capsule" size="0.12 0.3" rgba="0.8 0.5 0.4 1"/>'
@@ -62,8 +58,7 @@ def scene_model(domain: str, width: int, seed: int):
 def bare_render(fr: FrameRenderer, frames: int) -> None:
     """The bound of :meth:`FrameRenderer.render_trajectory`: render + read back the already-updated scene."""
     for _ in range(frames):
-        mujoco.mjr_render(fr._rect, fr._scn, fr._con)
-        mujoco.mjr_readPixels(fr._buf, None, fr._rect, fr._con)
+        fr.draw_scene()
 
 
 def bench_render(width: int, frames: int, repeats: int) -> float:

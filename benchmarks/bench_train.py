@@ -1,7 +1,7 @@
 """Training throughput of the PHARL trainer: today's CPU path against the fast path, side by side, on synthetic clips.
 
-    .venv/bin/python benchmarks/bench_train.py --profile cpu
-    .venv/bin/python benchmarks/bench_train.py --profile cpu --repeats 7 --block 4 --json
+    .venv/bin/python -m benchmarks.bench_train --profile cpu
+    .venv/bin/python -m benchmarks.bench_train --profile cpu --repeats 7 --block 4 --json
 
 Two step implementations, each in worker processes of their own (process-wide settings differ):
 
@@ -38,12 +38,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import pharl_lib  # noqa: E402,F401  (first: sets OMP_WAIT_POLICY before torch loads, as the CLI does)
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import pharl_lib  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads, as the CLI does)
+import numpy as np
+import pandas as pd
 
 PATHS = {"today": {"channels_last": False, "fill_uninitialized": True, "malloc_keep_mib": 0},
          "fast": {"channels_last": True, "fill_uninitialized": False, "malloc_keep_mib": 32}}
@@ -84,7 +81,7 @@ class Worker:
         from pharl_lib.learning.methods import get_method
         from pharl_lib.learning.model import PHARLEncoder
         from pharl_lib.learning.sampler import TrajectoryBatchSampler
-        from pharl_lib.learning.train import _prepare, make_optimizer
+        from pharl_lib.learning.train import make_optimizer, prepare_data
         from pharl_lib.learning.views import VIEW_PRESETS
         from pharl_lib.seeding import seed_torch, torch_generator
 
@@ -94,7 +91,7 @@ class Worker:
         self.clips = np.load(folder / "clips.npy", mmap_mode="r")
         windows = pd.read_csv(folder / "windows.csv")
         self.spec = get_method(method)
-        self.data = _prepare(self.cfg, self.clips, windows, self.spec)
+        self.data = prepare_data(self.cfg, self.clips, windows, self.spec)
         seed_torch(0, t.num_threads)
         self.host = configure_host(t)
         self.place = Placement.for_run(t, "cpu")
@@ -148,10 +145,10 @@ class Worker:
 
     def stages(self, n: int) -> dict:
         """Median seconds per stage of ``n`` steps, in ``train_step``'s order: ``{"wall": {...}, "cpu": {...}}``."""
-        from pharl_lib.learning.train import _check_finite, _meta, _pharl
+        from pharl_lib.learning.train import batch_meta, check_finite, default_objective
 
         torch, t, out = self.torch, self.tcfg, {"wall": {}, "cpu": {}}
-        objective = self.spec.objective or _pharl
+        objective = self.spec.objective or default_objective
         clocks = {"wall": time.perf_counter, "cpu": time.process_time}
         for rows in self._rows(n):
             rec = {c: {} for c in clocks}
@@ -169,10 +166,10 @@ class Worker:
             lap("bank")
             h, p, z = self.place.project(self.model, views, len(rows))
             lap("forward")
-            traj, label, window = (torch.cat([m, m]) for m in _meta(rows, self.data))
+            traj, label, window = (torch.cat([m, m]) for m in batch_meta(rows, self.data))
             total, terms, _ = objective(z=z, p=p, h=h, traj=traj, label=label, window=window, bank=cands, tcfg=t,
                                         lambda_phys=t.lambda_phys, spec=self.spec, extra=None, epoch=0)
-            _check_finite(total, terms, 0, 0, rows, self.data)
+            check_finite(total, terms, 0, 0, rows, self.data)
             lap("loss")
             self.opt.zero_grad(set_to_none=True)
             total.backward()

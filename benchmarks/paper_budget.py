@@ -7,7 +7,7 @@ of processes `make runs` uses side by side. It is a ledger of measured parts, no
 of `make paper`: the runs were timed under whatever load the machine had then, and the data stages and
 notebooks come on top (their own lines below).
 
-    .venv/bin/python benchmarks/paper_budget.py [--profile cpu] [--parts 2]
+    .venv/bin/python -m benchmarks.paper_budget [--profile cpu] [--parts 2]
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """How well the video-only person track finds SimFall's person: IoU against ground-truth boxes per
 domain, and the tracker's speed.
 
-    .venv/bin/python benchmarks/person_box_iou.py [--profile cpu] [--world]
+    .venv/bin/python -m benchmarks.person_box_iou [--profile cpu] [--world]
 
 Reads the clip stage's ``boxes/`` of a person-crop clip cache (building it if missing).
 """

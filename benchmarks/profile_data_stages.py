@@ -1,8 +1,8 @@
 """Data-stage profile: CPU-seconds per trajectory of every data stage and its sub-steps, on a small world.
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/profile_data_stages.py                 # 3 falls + 2 ADLs per domain
-    .venv/bin/python benchmarks/profile_data_stages.py --per-domain 4,2 --out /tmp/prof-art --digest d.txt
-    .venv/bin/python benchmarks/profile_data_stages.py --cprofile 25                  # + the top functions
+    MUJOCO_GL=egl .venv/bin/python -m benchmarks.profile_data_stages                 # 3 falls + 2 ADLs per domain
+    .venv/bin/python -m benchmarks.profile_data_stages --per-domain 4,2 --out artifacts/profile --digest d.txt
+    .venv/bin/python -m benchmarks.profile_data_stages --cprofile 25                  # + the top functions
 
 Runs the real stages in this process (``simfall.workers = physics.workers = 1``, so every sub-step is seen;
 CPU time per trajectory does not depend on the worker count) on the profile's settings with
@@ -29,14 +29,13 @@ import inspect
 import json
 import os
 import pstats
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
@@ -102,6 +101,11 @@ class CpuTimer:
         setattr(owner, attr, wrapped)
         self._undo.append((owner, attr, fn))
 
+    def replace(self, owner, attr: str, value) -> None:
+        """Set ``owner.attr`` to ``value`` until :meth:`restore`."""
+        self._undo.append((owner, attr, getattr(owner, attr)))
+        setattr(owner, attr, value)
+
     def restore(self) -> None:
         for owner, attr, fn in reversed(self._undo):
             setattr(owner, attr, fn)
@@ -152,7 +156,6 @@ def instrument(timer: CpuTimer) -> None:
     import pharl_lib.data.person_box as pb
     import pharl_lib.motion as motion_mod
     import pharl_lib.paths as paths_mod
-    import pharl_lib.physics.render as render
     import pharl_lib.physics.retarget as RT
     import pharl_lib.physics.rollout as R
     import pharl_lib.pipeline.stages as stages
@@ -166,10 +169,7 @@ def instrument(timer: CpuTimer) -> None:
     timer.wrap(backend, "simulate", "simulate")
     import mujoco
     timer.wrap_leaf(mujoco, "mj_step", "mj_step")    # only the generator steps in Python
-    timer.wrap(gen, "_load_model", "render")
-    timer.wrap(render.FrameRenderer, "__init__", "render")
-    timer.wrap(render.FrameRenderer, "render_trajectory", "render")
-    timer.wrap(render.FrameRenderer, "close", "render")
+    timer.wrap(gen, "render_task", "render")          # model compile, FrameRenderer, mjr_render + readback
     timer.wrap(cn, "add_camera_noise", "camera_noise")
     timer.wrap(video, "write_video", "encode")
     # motion
@@ -179,16 +179,15 @@ def instrument(timer: CpuTimer) -> None:
     timer.wrap(RT, "retarget", "retarget")
     timer.wrap(RT, "fit_joints", "fit_joints")
     timer.wrap(RT, "align_floor", "align_floor")
-    timer.wrap(R._Run, "__init__", "run_init")
-    timer.wrap(R._Run, "track", "track")
-    timer.wrap(R._Run, "continuations", "continuations")
+    timer.wrap(R.SettingRun, "__init__", "run_init")
+    timer.wrap(R.SettingRun, "track", "track")
+    timer.wrap(R.SettingRun, "continuations", "continuations")
 
     class _Rollout:      # R.mj_rollout.rollout, timed where it is called
         rollout = R.mj_rollout.rollout
 
     timer.wrap(_Rollout, "rollout", "mj_rollout")
-    timer._undo.append((R, "mj_rollout", R.mj_rollout))
-    R.mj_rollout = _Rollout
+    timer.replace(R, "mj_rollout", _Rollout)
     timer.wrap(paths_mod, "write_json", "write_json")
     # labels
     timer.wrap(stages, "read_contacts", "read_contacts")
@@ -210,14 +209,14 @@ def run(args) -> dict:
 
     import pharl_lib  # noqa: F401
     from pharl_lib import load_config, pipeline
-    from pharl_lib.physics.render import _gl_context
+    from pharl_lib.physics.render import gl_context
 
     falls, adls = (int(x) for x in args.per_domain.split(","))
     base = load_config(args.profile)
     counts = {d: [min(falls, c[0]), min(adls, c[1])] for d, c in base.simfall.counts.items()}
     cfg = load_config(args.profile, overrides={"simfall": {"counts": counts, "workers": 1},
                                                "physics": {"workers": 1}}, sets=args.set)
-    _gl_context()                                      # one per process, made once
+    gl_context()                                       # one per process, made once
     timer = CpuTimer()
     instrument(timer)
     prof = cProfile.Profile() if args.cprofile else None
@@ -255,8 +254,9 @@ def run(args) -> dict:
         st = pstats.Stats(prof)
         st.sort_stats("tottime").print_stats(args.cprofile)
     if args.digest:
-        from artifact_digest import digests
-        Path(args.digest).write_text("".join(f"{h}  {p}\n" for p, h in digests(out).items()))
+        tool = ROOT / "tools" / "artifact_digest.py"      # its lines: "<sha256>  <path>"
+        with open(args.digest, "w") as f:
+            subprocess.run([sys.executable, str(tool), str(out)], stdout=f, check=True)
     return res
 
 

@@ -14,7 +14,7 @@
 
 Ground truth per trajectory (``gt_by_traj``): ``{"joints" (T, 17, 3), "fps", "camera_pos" (3,), "records"
 (ground-truth contact descriptors), "fall" (bool, optional)}`` - what the SimFall generator writes, or
-the test motion of ``tests/synthetic_fall.py``.
+the test motion of :mod:`pharl_lib.physics.synthetic_fall`.
 """
 from __future__ import annotations
 

@@ -36,7 +36,8 @@ def visual_xml(width: int, height: int, scene=None) -> str:
 _GL: dict = {}   # one offscreen GL context per process, reused by every FrameRenderer (making one is slow)
 
 
-def _gl_context() -> "mujoco.GLContext":
+def gl_context() -> "mujoco.GLContext":
+    """This process's offscreen GL context, made on the first call and reused after; made current."""
     ctx = _GL.get("ctx")
     if ctx is None:
         ctx = mujoco.GLContext(64, 64)    # offscreen rendering uses the MjrContext's own framebuffer
@@ -76,7 +77,7 @@ class FrameRenderer:
             for k in ("ambient", "diffuse", "specular"):
                 if k in headlight:
                     getattr(vis.headlight, k)[:] = headlight[k]
-        _gl_context()
+        gl_context()
         self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._con)
         self._scn = mujoco.MjvScene(model, maxgeom=max(1000, 2 * model.ngeom))
@@ -90,7 +91,7 @@ class FrameRenderer:
     def _draw(self, data: "mujoco.MjData", out: np.ndarray) -> np.ndarray:
         if self._con is None:
             raise RuntimeError("FrameRenderer is closed")
-        _gl_context()
+        gl_context()
         mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL.value,
                                self._scn)
         flags = self._scn.flags
@@ -98,10 +99,16 @@ class FrameRenderer:
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._con)
+        out[:] = self.draw_scene()[::-1]              # GL rows run bottom-up
+        return out
+
+    def draw_scene(self) -> np.ndarray:
+        """Render the scene as the last update left it and read it back, nothing else (no scene update, no
+        copy): the GL work of one frame, which ``benchmarks/bench_simfall.py`` times as the bound of
+        :meth:`render_trajectory`. Returns the renderer's own buffer, uint8 (H, W, 3), rows bottom-up."""
         mujoco.mjr_render(self._rect, self._scn, self._con)
         mujoco.mjr_readPixels(self._buf, None, self._rect, self._con)
-        out[:] = self._buf[::-1]                      # GL rows run bottom-up
-        return out
+        return self._buf
 
     def render(self, data: "mujoco.MjData") -> np.ndarray:
         """Render the current state of ``data`` (kinematics already computed): RGB uint8 (H, W, 3), a new array."""
@@ -125,7 +132,7 @@ class FrameRenderer:
 
     def close(self) -> None:
         if self._con is not None:
-            _gl_context()
+            gl_context()
             self._con.free()
             self._con = None
 
