@@ -10,12 +10,13 @@ DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-.PHONY: help env pose-env test unit nbval smoke paper runs identical levers learning lab sync lock pose-lock clean
+.PHONY: help env pose-env test unit nbval smoke paper runs identical studies levers learning lab sync lock pose-lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
 	@echo "  variables: PROFILE=smoke|cpu|paper (default cpu), DATASETS=simfall,le2i,urfd,caucafall,gmdcsa24"
 	@echo "             dataset roots: PHARL_DATA_LE2I=... PHARL_DATA_URFD=... PHARL_DATA_CAUCAFALL=... PHARL_DATA_GMDCSA24=..."
+	@echo "             make studies: STUDY=name (or several, or all) ARGS=\"--flag ...\" (docs/studies.md)"
 	@echo "  notebooks: edit notebooks/NN_name.py (jupytext py:percent, paired with NN_name.ipynb), then make sync"
 
 $(VENV)/.stamp: environment.lock
@@ -92,6 +93,22 @@ identical: env  ## re-run every notebook into a scratch folder and compare its C
 	    $$nb artifacts/identical/notebooks/$$(basename $$nb) -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
 	$(PY) tools/compare_tables.py figures artifacts/identical/figures
+
+# the studies chose settings or write what no notebook writes (docs/studies.md); make paper runs none of them.
+# Without STUDY this lists them; STUDY=name runs python -m pharl_lib.studies.name $(ARGS), several names or
+# STUDY=all run in turn (all: hours), stopping at the first that fails.
+STUDY ?=
+ARGS ?=
+studies: env  ## list the studies; STUDY=name [ARGS="..."] runs one, STUDY=all each in turn
+	@if [ -z "$(STUDY)" ]; then $(PY) -m pharl_lib.studies; exit 0; fi; \
+	known=" $$($(PY) -m pharl_lib.studies --names | tr '\n' ' ')"; \
+	names="$(STUDY)"; if [ "$$names" = all ]; then names="$$known"; fi; \
+	for s in $$names; do case "$$known" in *" $$s "*) ;; \
+	  *) echo "make studies: no study '$$s' (make studies lists them)" >&2; exit 2;; esac; done; \
+	for s in $$names; do \
+	  echo "== python -m pharl_lib.studies.$$s $(ARGS) ($$(date +%T))"; \
+	  $(PY) -m pharl_lib.studies.$$s $(ARGS) || exit 1; \
+	done
 
 levers: env  ## re-run the lever study that set the cpu profile (figures/03_lever_study.*; about ten training runs)
 	$(PY) -m pharl_lib.studies.levers
