@@ -13,7 +13,10 @@ from pharl_lib.learning.baselines import BASELINES, HNM, BarlowTwins, SimSiam
 from pharl_lib.learning.model import PHARLEncoder
 from pharl_lib.learning.monitor import DimStd
 from pharl_lib.learning.methods import METHODS, MethodSpec, get_method
-from pharl_lib.learning.train import _prepare, draw_third, loss_on_views, make_optimizer, make_views, train_run
+from pharl_lib.learning.distributed import Placement
+from pharl_lib.learning.run_data import draw_third, prepare_data
+from pharl_lib.learning.step import loss_on_views, make_views
+from pharl_lib.learning.train import make_optimizer, train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import rng, torch_generator
 
@@ -82,7 +85,7 @@ def test_one_training_step_changes_weights_and_stays_finite(method):
     cfg = _cfg()
     spec = get_method(method)
     clips, windows = _data()
-    data = _prepare(cfg, clips, windows, spec)
+    data = prepare_data(cfg, clips, windows, spec)
     torch.manual_seed(0)
     model = PHARLEncoder(cfg.train.width_mult, cfg.train.embed_dim)
     extra = spec.build_extra(cfg.train, model) if spec.build_extra else None
@@ -95,7 +98,7 @@ def test_one_training_step_changes_weights_and_stays_finite(method):
         earlier = data.train_rows[8:]
         with torch.no_grad():
             *_, z0, meta0 = loss_on_views(model, make_views(clips, earlier, g, ViewConfig(), third), earlier, data,
-                                          None, spec, cfg.train, 1.0, extra, 1, third)
+                                          None, spec, cfg.train, 1.0, extra, 1, third, place=Placement())
         bank.enqueue(z0, *meta0)
         assert len(bank) > 0
     views = make_views(clips, rows, g, ViewConfig(), third)
@@ -103,7 +106,7 @@ def test_one_training_step_changes_weights_and_stays_finite(method):
     before = {k: v.detach().clone() for k, v in model.named_parameters()}
     extra_before = None if extra is None else [q.detach().clone() for q in extra.parameters()]
     total, terms, stats, z, _ = loss_on_views(model, views, rows, data, bank.candidates(), spec, cfg.train, 1.0,
-                                              extra, epoch=1, third=third)   # epoch 1: HNM mixes
+                                              extra, epoch=1, third=third, place=Placement())   # epoch 1: HNM mixes
     assert torch.isfinite(total) and all(torch.isfinite(v).all() for v in terms.values())
     opt.zero_grad()
     total.backward()
@@ -138,7 +141,7 @@ def test_phase_view_partners_share_trajectory_and_bucket():
     cfg = _cfg()
     clips, windows = _data(n_traj=3, per=7)
     spec = get_method("simsiam")
-    data = _prepare(cfg, clips, windows, spec)
+    data = prepare_data(cfg, clips, windows, spec)
     table = draw_third(spec, data, data.train_rows, 0, "train", 0)
     rows = data.train_rows
     assert (data.traj[table[rows]] == data.traj[rows]).all() and (data.phase[table[rows]] == data.phase[rows]).all()

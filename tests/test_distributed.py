@@ -16,7 +16,8 @@ import torch
 
 from pharl_lib.config import load_config
 from pharl_lib.learning import distributed as D
-from pharl_lib.learning.train import make_views, train_run
+from pharl_lib.learning.step import make_views
+from pharl_lib.learning.train import train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import rng
 

@@ -15,7 +15,9 @@ from pharl_lib.learning.distributed import Placement
 from pharl_lib.learning.methods import get_method
 from pharl_lib.learning.model import PHARLEncoder
 from pharl_lib.learning.sampler import TrajectoryBatchSampler
-from pharl_lib.learning.train import _meta, _pharl, _prepare, make_optimizer, run_hash, train_step
+from pharl_lib.learning.run_data import batch_meta, prepare_data
+from pharl_lib.learning.step import pharl_loss, train_step
+from pharl_lib.learning.train import make_optimizer, run_hash
 from pharl_lib.learning.views import VIEW_PRESETS
 from pharl_lib.seeding import rng, seed_torch, torch_generator
 
@@ -52,11 +54,11 @@ def _inputs(levers):
     t = cfg.train
     clips, windows = _data()
     spec = get_method("pharl")
-    data = _prepare(cfg, clips, windows, spec)
+    data = prepare_data(cfg, clips, windows, spec)
     rows0, rows = TrajectoryBatchSampler(data.train_rows, data.traj, data.label, batch_size=t.batch_size, seed=0,
                                          stratified=True).batches(0)[:2]
     bank = MemoryBank(t.bank_size, t.embed_dim)
-    meta0 = [torch.cat([m, m]) for m in _meta(rows0, data)]
+    meta0 = [torch.cat([m, m]) for m in batch_meta(rows0, data)]
     bank.enqueue(F.normalize(torch.randn(len(meta0[0]), t.embed_dim, generator=torch_generator(0, "bank")), dim=1),
                  *meta0)
     seed_torch(0, t.num_threads)
@@ -86,9 +88,9 @@ def _float64_grads():
     c = bank.candidates()
     cands = type(c)(c.emb.double(), c.traj, c.label, c.window, c.valid)
     _, p, z = model.project(views.double())
-    traj, label, window = (torch.cat([m, m]) for m in _meta(rows, data))
-    total, _, _ = _pharl(z=z, p=p, traj=traj, label=label, window=window, bank=cands, tcfg=t, lambda_phys=1.0,
-                         spec=spec)
+    traj, label, window = (torch.cat([m, m]) for m in batch_meta(rows, data))
+    total, _, _ = pharl_loss(z=z, p=p, traj=traj, label=label, window=window, bank=cands, tcfg=t, lambda_phys=1.0,
+                             spec=spec)
     total.backward()
     return float(total.detach()), torch.cat([q.grad.flatten() for q in model.parameters()])
 

@@ -9,8 +9,8 @@ import torch
 from pharl_lib.config import load_config
 from pharl_lib.learning.inference import embed_clips, load_encoder
 from pharl_lib.learning.methods import METHODS, MethodSpec, get_method
-from pharl_lib.learning.train import (NonFiniteLoss, RunDirMismatch, _pharl, iter_views, physics_chance_replay,
-                                      train_run)
+from pharl_lib.learning.step import NonFiniteLoss, iter_views, pharl_loss
+from pharl_lib.learning.train import RunDirMismatch, physics_chance_replay, train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import torch_generator
 from pharl_lib.seeding import rng
@@ -84,7 +84,7 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path, monkeypatch):
     assert rec["lambda_phys"] == pytest.approx(cfg.train.lambda_phys)
     assert full["history"][0]["used_physics"] > 0
     # a kill in the middle of epoch 2 (after epoch 1's checkpoint) resumes identically as well
-    import pharl_lib.learning.train as tr
+    import pharl_lib.learning.step as tr
     real, calls = tr.loss_on_views, {"n": 0}
     steps_per_epoch = full["history"][0]["step"]
 
@@ -216,8 +216,8 @@ def test_vanilla_var_is_pharl_without_physics_and_vanilla_with_the_variance_term
     z = torch.nn.functional.normalize(p, dim=1)
     traj, label, window = torch.tensor([0, 0, 1, 1] * 2), torch.tensor([2, 0, 2, 1] * 2), torch.arange(8) % 4
     tcfg = _cfg().train
-    out = {m.name: _pharl(z=z, p=p, traj=traj, label=label, window=window, bank=None, tcfg=tcfg, lambda_phys=1.0,
-                          spec=m) for m in (pharl, vanilla, vv)}
+    out = {m.name: pharl_loss(z=z, p=p, traj=traj, label=label, window=window, bank=None, tcfg=tcfg,
+                              lambda_phys=1.0, spec=m) for m in (pharl, vanilla, vv)}
     assert float(out["vanilla-var"][1]["var"]) == float(out["pharl"][1]["var"]) > 0
     assert float(out["vanilla-var"][0]) == pytest.approx(float(out["vanilla"][0])
                                                          + tcfg.lambda_var * float(out["pharl"][1]["var"]))

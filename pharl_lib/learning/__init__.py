@@ -7,7 +7,9 @@
 ``bank``        MemoryBank (FIFO with metadata, frozen mode)
 ``sampler``     TrajectoryBatchSampler (plain / physics-stratified)
 ``methods``     MethodSpec and METHODS, the table of every method and reference; get_method
-``train``       train_run, train_step, physics_chance_replay
+``run_data``    prepare_data (a run's windows as codes and splits), batch_meta
+``step``        train_step (one optimiser step), pharl_loss, check_finite, NonFiniteLoss
+``train``       train_run, physics_chance_replay
 ``inference``   load_encoder, embed_clips
 """
 from .bank import MemoryBank
@@ -17,7 +19,8 @@ from .model import PHARLEncoder, load_backbone_weights
 from .objectives import (Candidates, build_relations, lambda_phys_at, motion_loss, pharl_objective,
                          physics_chance, physics_loss, variance_loss)
 from .sampler import TrajectoryBatchSampler
-from .train import NonFiniteLoss, RunDirMismatch, physics_chance_replay, train_run, train_step
+from .step import NonFiniteLoss, train_step
+from .train import RunDirMismatch, physics_chance_replay, train_run
 from .views import ViewConfig, augment, to_model_input, two_views
 
 __all__ = ["MemoryBank", "PHARLEncoder", "load_backbone_weights", "Candidates", "build_relations",

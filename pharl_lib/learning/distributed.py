@@ -302,11 +302,13 @@ class Placement:
 
     The trainer asks it for the views of its slice of a batch (:meth:`make_views`), to encode them and
     return the whole batch's ``(h, p, z)`` (:meth:`project`), for device copies of metadata and bank
-    (:meth:`to_device`, :meth:`candidates`) and to finish gradients (:meth:`after_backward`). On one
-    CPU process every method is the identity of the plain float32 path.
+    (:meth:`to_device`, :meth:`candidates`) and to finish gradients (:meth:`after_backward`). One
+    process is a placement too (``ctx`` None): ``Placement()`` is one CPU process in float32, NCHW, on
+    which every method is the identity of the plain path; :meth:`for_run` reads a run's settings.
     """
 
-    def __init__(self, device: torch.device, dtype, channels_last: bool, ctx: DistContext | None):
+    def __init__(self, device: torch.device = torch.device("cpu"), dtype=None, channels_last: bool = False,
+                 ctx: DistContext | None = None):
         self.device, self.dtype, self.channels_last, self.ctx = device, dtype, bool(channels_last), ctx
         self.ddp: nn.Module | None = None
 
@@ -403,8 +405,8 @@ class Placement:
 
     def failed(self, run_dir: Path, exc: BaseException, where: str, resume_epoch: int) -> BaseException:
         """The exception to raise for ``exc``: :class:`RankFailed` naming the peer when a collective
-        failed, else ``exc`` itself, recorded in ``rank<R>.failed`` for the others."""
-        if isinstance(exc, RankFailed):
+        failed, else ``exc`` itself, recorded in ``rank<R>.failed`` for the others (one process: ``exc``)."""
+        if self.ctx is None or isinstance(exc, RankFailed):
             return exc
         peers = [r for r in range(self.ctx.n_ranks) if r != self.ctx.rank and failure_file(run_dir, r).exists()]
         if peers or _is_comm_error(exc):

@@ -23,14 +23,16 @@ value), so validation losses of different epochs are comparable for checkpoint s
 
 Methods are :class:`~.methods.MethodSpec` rows of :data:`.methods.METHODS` (or an ad-hoc spec passed
 as ``method``); the PHARL objective (``objectives.pharl_objective``) runs for a spec without its own
-``objective``. Loading a checkpoint and embedding clips with it is ``inference.py``.
+``objective``. The windows' codes and splits are ``learning/run_data.py``; one step (views, encoder,
+objective, backward, AdamW, bank) is ``learning/step.py``. Loading a checkpoint and embedding clips with
+it is ``inference.py``.
 
 Where it runs (``cfg.train.device``: cpu / cuda / auto; bf16 autocast on CUDA; channels-last on CUDA and
 on the CPU; the process-wide CPU settings of ``device.configure_host``) and how a step is split over
 ``torchrun`` ranks (DDP, one process per GPU, rank 0 writing every file) live in ``learning/device.py``
 and ``learning/distributed.py``; on the CPU the numbers are float32, equal to the NCHW path's to round-off.
 
-Per step (:func:`train_step`): lambda_phys ramps linearly over ``warmup_epochs`` (the log's ``lambda_phys``
+Per step (``step.train_step``): lambda_phys ramps linearly over ``warmup_epochs`` (the log's ``lambda_phys``
 is the value at the epoch's last step); the bank's masks are built before the batch is enqueued (after the
 step).
 """
@@ -43,8 +45,6 @@ import math
 import sys
 import time
 from collections import defaultdict
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -56,94 +56,25 @@ from ..config import NOT_HASHED, Config, TrainConfig
 from ..errors import PharlError
 from ..keys import digest
 from ..paths import atomic_path, read_json, relpath, write_json
-from ..seeding import rng, seed_torch, torch_generator
+from ..seeding import seed_torch, torch_generator
 from .bank import MemoryBank
 from .device import configure_host, cpu_state
 from .distributed import Placement, is_main_process
 from .methods import MethodSpec, get_method
 from .model import PHARLEncoder
 from .monitor import DimStd, collapse_report
-from .objectives import Candidates, lambda_phys_at, pharl_objective, physics_chance
-from .phase import phase_buckets, phase_partners
+from .objectives import lambda_phys_at
+from .run_data import RunData, batch_meta, draw_third, prepare_data
 from .sampler import TrajectoryBatchSampler
-from .views import ViewConfig, augment
+from .step import NonFiniteLoss, chance_of, check_finite, forward_loss, has_physics_term, iter_views, train_step
+from .views import ViewConfig
 
 
 class RunDirMismatch(PharlError, RuntimeError):
     """The run directory belongs to another config/method/seed; it is never resumed silently."""
 
 
-class NonFiniteLoss(PharlError, FloatingPointError):
-    """A loss term became NaN/inf; the message names the step, the term and the batch's window ids."""
-
-
-# ---------------------------------------------------------------------------------------- objective
-def _pharl(*, z, p, traj, label, window, bank, tcfg, lambda_phys, spec, times=None, **_):
-    """The PHARL objective of a spec without its own: the spec's switches, the config's tau and weights."""
-    return pharl_objective(z, p, traj, label, window, bank, tau=tcfg.tau, tau_p=tcfg.tau_p, mask=spec.mask,
-                           physics=spec.physics, binary=spec.binary, var=spec.var, lambda_phys=lambda_phys,
-                           lambda_var=tcfg.lambda_var, form=spec.form, var_on=spec.var_on or tcfg.var_on,
-                           phys_form=physics_form(spec, tcfg), times=times, dt_pos=tcfg.traj_pos_dt_s,
-                           phys_anchors=tcfg.phys_anchors)
-
-
-def physics_form(spec: MethodSpec, tcfg) -> str:
-    """The InfoNCE form of L_physics: a spec in SupCon's L_out form keeps it, else ``train.phys_form``."""
-    return "out" if spec.form == "out" else tcfg.phys_form
-
-
-def lr_at(step: int, total_steps: int, tcfg) -> float:
-    """The learning rate of optimiser step ``step`` (0-based) of ``total_steps``: a linear warm-up over
-    ``lr_warmup_frac`` of the steps to ``lr``, then ``lr`` (``lr_schedule="constant"``) or a cosine decay
-    towards 0 at the last step (``"cosine"``)."""
-    warm = int(round(tcfg.lr_warmup_frac * total_steps))
-    if step < warm:
-        return tcfg.lr * (step + 1) / warm
-    if tcfg.lr_schedule == "constant":
-        return float(tcfg.lr)
-    progress = (step - warm) / max(1, total_steps - warm)
-    return float(tcfg.lr) * 0.5 * (1.0 + math.cos(math.pi * progress))
-
-
-# --------------------------------------------------------------------------------------------- data
-@dataclass
-class _Data:
-    traj: np.ndarray        # (N,) int64 trajectory codes
-    label: np.ndarray       # (N,) int64 physics labels (-1 unknown)
-    window_ids: np.ndarray  # (N,) object, windows.csv window_id (for messages)
-    train_rows: np.ndarray
-    val_rows: np.ndarray
-    phase: np.ndarray | None = None   # (N,) temporal-phase bucket (phase_view methods only)
-    times: torch.Tensor | None = None  # (N,) float window start in s (the objective's time-limited positives)
-
-
-def _prepare(cfg: Config, clips, windows: pd.DataFrame, spec: MethodSpec) -> _Data:
-    w = windows.reset_index(drop=True)
-    if clips is not None and len(w) != len(clips):
-        raise ValueError(f"clips has {len(clips)} rows but windows has {len(w)} (row i must be window i)")
-    for col in ("split", "traj_id"):
-        if col not in w.columns:
-            raise ValueError(f"windows has no '{col}' column")
-    traj, _ = pd.factorize(w["traj_id"].astype(str), sort=True)
-    mode = spec.label_column(cfg.train)
-    if mode in w.columns:
-        label = pd.to_numeric(w[mode], errors="coerce").fillna(-1).astype(np.int64).to_numpy()
-    elif spec.uses_labels:
-        raise ValueError(f"method {spec.name!r} needs physics labels but windows has no '{mode}' column")
-    else:
-        label = np.full(len(w), -1, np.int64)
-    wid = (w["window_id"] if "window_id" in w.columns else pd.Series(np.arange(len(w)))).to_numpy()
-    split = w["split"].astype(str).to_numpy()
-    train_rows, val_rows = np.flatnonzero(split == "train"), np.flatnonzero(split == "val")
-    if len(train_rows) == 0:
-        raise ValueError("windows has no 'train' split rows")
-    phase = phase_buckets(w) if spec.phase_view else None
-    if cfg.train.traj_pos_dt_s > 0 and "start_s" not in w.columns:
-        raise ValueError(f"train.traj_pos_dt_s = {cfg.train.traj_pos_dt_s} needs the windows' 'start_s' column")
-    times = torch.tensor(w["start_s"].to_numpy(np.float64)) if "start_s" in w.columns else None   # (N,) copy
-    return _Data(traj.astype(np.int64), label, wid, train_rows, val_rows, phase, times)
-
-
+# ------------------------------------------------------------------------------ what a run reads
 def method_view(cfg: Config, spec: MethodSpec) -> Config:
     """``cfg`` with the train settings ``spec`` never reads set to their defaults, so they key no run of it
     (a method without the variance term does not retrain when ``train.var_on`` changes)."""
@@ -177,123 +108,17 @@ def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFr
     return digest(json.dumps(payload, sort_keys=True, default=str))
 
 
-def _meta(rows: np.ndarray, data: _Data) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(traj, label, window) codes (B,) of a batch; the window code is the clip row index."""
-    return (torch.from_numpy(data.traj[rows]), torch.from_numpy(data.label[rows]),
-            torch.from_numpy(rows.astype(np.int64)))
-
-
-def make_views(clips, rows: np.ndarray, g: torch.Generator, view_cfg: ViewConfig,
-               third: np.ndarray | None = None) -> torch.Tensor:
-    """Memmap read + two augmented views (as ``views.two_views``, stacked): (2B, F, 3, H, W). With a
-    partner table ``third`` (N,) (:func:`phase.phase_partners`) a view of each anchor's partner window
-    is appended: (3B, F, 3, H, W)."""
-    x = torch.from_numpy(np.ascontiguousarray(clips[rows]))                # (B, F, H, W, 3) uint8
-    xs = [x, x] if third is None else [x, x, torch.from_numpy(np.ascontiguousarray(clips[third[rows]]))]
-    return augment(torch.cat(xs), g, view_cfg)                             # (2B|3B, F, 3, H, W): view 1, view 2(, 3)
-
-
-def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetch: bool = False,
-               third: np.ndarray | None = None, make=None):
-    """Yield ``(rows, views)`` per batch; with ``prefetch`` one worker thread prepares the next batch's
-    views while the current step runs. The worker consumes ``g`` strictly in batch order, so the views
-    are identical with and without prefetching. ``make`` replaces :func:`make_views` (a rank's slice)."""
-    build = make or make_views
-    if not prefetch:
-        for rows in batches:
-            yield rows, build(clips, rows, g, view_cfg, third)
-        return
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        fut = pool.submit(build, clips, batches[0], g, view_cfg, third) if len(batches) else None
-        for i, rows in enumerate(batches):
-            views = fut.result()
-            if i + 1 < len(batches):
-                fut = pool.submit(build, clips, batches[i + 1], g, view_cfg, third)
-            yield rows, views
-
-
-def draw_third(spec: MethodSpec, data: _Data, rows: np.ndarray, seed: int, *key) -> np.ndarray | None:
-    """The phase-bucket partner table of ``rows`` for a ``phase_view`` method (None otherwise)."""
-    if not spec.phase_view:
-        return None
-    return phase_partners(rows, data.traj, data.phase, rng(seed, "phase-view", *key))
-
-
-def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, data: _Data, bank: Candidates | None,
-                  spec: MethodSpec, tcfg, lambda_phys: float, extra=None, epoch: int = 0,
-                  third: np.ndarray | None = None, place: Placement | None = None):
-    """Encoder + objective on stacked views (2B, F, 3, H, W) (3B with a partner table ``third``; with
-    ``place``: this rank's (2b|3b, ...) slice, encoded on its device and gathered to the whole batch;
-    ``learning/distributed.py``).
-
-    Returns ``(total, terms, stats, z, (traj, label, window))``."""
-    meta = [_meta(rows, data)] * 2 + ([] if third is None else [_meta(third[rows], data)])
-    traj, label, window = (torch.cat(t) for t in zip(*meta))               # (VB,) each, V = 2 or 3
-    if place is None:
-        h, p, z = model.project(views)                                     # (VB, C), (VB, D), (VB, D)
-    else:
-        h, p, z = place.project(model, views, len(rows))                   # (VB, .) whole batch
-        traj, label, window = place.to_device(traj, label, window)
-    objective = spec.objective or _pharl
-    total, terms, stats = objective(z=z, p=p, h=h, traj=traj, label=label, window=window, bank=bank, tcfg=tcfg,
-                                    lambda_phys=lambda_phys, spec=spec, extra=extra, epoch=epoch,
-                                    times=data.times)
-    return total, terms, stats, z, (traj, label, window)
-
-
-def forward_loss(model: PHARLEncoder, clips, rows: np.ndarray, data: _Data, bank: Candidates | None,
-                 g: torch.Generator, spec: MethodSpec, tcfg, lambda_phys: float, view_cfg: ViewConfig,
-                 extra=None, epoch: int = 0, third: np.ndarray | None = None, place: Placement | None = None):
-    """Sample -> two (or three) views -> encoder -> objective (no prefetching). Returns as :func:`loss_on_views`."""
-    views = (make_views(clips, rows, g, view_cfg, third) if place is None
-             else place.make_views(clips, rows, g, view_cfg, third))
-    return loss_on_views(model, views, rows, data, bank, spec, tcfg, lambda_phys, extra, epoch, third, place)
-
-
-def _check_finite(total, terms, step: int, epoch: int, rows: np.ndarray, data: _Data, where: str = "training") -> None:
-    for name, val in list(terms.items()) + [("total", total)]:
-        if not bool(torch.isfinite(val.detach()).all()):
-            ids = [str(i) for i in data.window_ids[rows]]
-            at = f"step {step}" if where == "training" else "a validation batch"
-            raise NonFiniteLoss(f"non-finite {where} loss at {at} (epoch {epoch}): term '{name}' = "
-                                f"{float(val.detach())}; batch window ids: {ids}")
-
-
-def has_physics_term(spec: MethodSpec) -> bool:
-    """Whether ``spec`` trains the PHARL objective with its physics term (Eq. 7)."""
-    return spec.physics and spec.objective is None
-
-
-def chance_of(spec: MethodSpec, meta, bank: Candidates | None, tcfg) -> float | None:
-    """The chance value of L_physics (``objectives.physics_chance``) on a batch's ``meta`` = (traj,
-    label, window) against ``bank``, for a spec with the physics term (None otherwise)."""
-    if not has_physics_term(spec):
-        return None
-    return float(physics_chance(*meta, bank=bank, binary=spec.binary, form=physics_form(spec, tcfg),
-                                anchors=tcfg.phys_anchors).loss)
-
-
-def train_step(model: PHARLEncoder, opt: torch.optim.Optimizer, bank: MemoryBank, views: torch.Tensor,
-               rows: np.ndarray, data: _Data, spec: MethodSpec, tcfg, lambda_phys: float, *, step: int = 0,
-               epoch: int = 0, extra=None, third: np.ndarray | None = None, place: Placement | None = None):
-    """One optimiser step as the trainer takes it, on views (2B|3B, F, 3, H, W) of batch ``rows``:
-    objective against the bank's snapshot (masks built before the enqueue) -> finite check -> backward
-    -> (rank gradient reduction) -> AdamW step -> enqueue of the batch's detached embeddings.
-
-    Returns ``(total, terms, stats, z, chance)``; ``chance``: :func:`chance_of` for this batch (None
-    for a spec without the physics term)."""
-    cands = bank.candidates() if place is None else place.candidates(bank.candidates())
-    total, terms, stats, z, meta = loss_on_views(model, views, rows, data, cands, spec, tcfg, lambda_phys, extra,
-                                                 epoch, third, place)
-    _check_finite(total, terms, step, epoch, rows, data)
-    chance = chance_of(spec, meta, cands, tcfg)
-    opt.zero_grad(set_to_none=True)
-    total.backward()
-    if place is not None:
-        place.after_backward(extra)
-    opt.step()
-    bank.enqueue(*(t.detach().cpu() for t in (z, *meta)))                 # after the masks and the step
-    return total, terms, stats, z, chance
+def lr_at(step: int, total_steps: int, tcfg) -> float:
+    """The learning rate of optimiser step ``step`` (0-based) of ``total_steps``: a linear warm-up over
+    ``lr_warmup_frac`` of the steps to ``lr``, then ``lr`` (``lr_schedule="constant"``) or a cosine decay
+    towards 0 at the last step (``"cosine"``)."""
+    warm = int(round(tcfg.lr_warmup_frac * total_steps))
+    if step < warm:
+        return tcfg.lr * (step + 1) / warm
+    if tcfg.lr_schedule == "constant":
+        return float(tcfg.lr)
+    progress = (step - warm) / max(1, total_steps - warm)
+    return float(tcfg.lr) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
 def physics_chance_replay(cfg: Config, windows: pd.DataFrame, method: str | MethodSpec, seed: int) -> list[dict]:
@@ -308,7 +133,7 @@ def physics_chance_replay(cfg: Config, windows: pd.DataFrame, method: str | Meth
     if not has_physics_term(spec):
         return []
     tcfg = cfg.train
-    data = _prepare(cfg, None, windows, spec)
+    data = prepare_data(cfg, None, windows, spec)
     sampler = TrajectoryBatchSampler(data.train_rows, data.traj[data.train_rows], data.label[data.train_rows],
                                      batch_size=tcfg.batch_size, seed=seed, stratified=spec.stratified, key="train")
     val_batches = (TrajectoryBatchSampler(data.val_rows, data.traj[data.val_rows], data.label[data.val_rows],
@@ -319,11 +144,12 @@ def physics_chance_replay(cfg: Config, windows: pd.DataFrame, method: str | Meth
     for epoch in range(tcfg.epochs):
         batches, total = sampler.batches(epoch), 0.0
         for rows in batches:
-            meta = [torch.cat([t, t]) for t in _meta(rows, data)]           # (2B,) each: view 1, view 2
+            meta = [torch.cat([t, t]) for t in batch_meta(rows, data)]      # (2B,) each: view 1, view 2
             total += chance_of(spec, meta, bank.candidates(), tcfg)
             bank.enqueue(torch.zeros(len(meta[0]), 1), *meta)
         cands = bank.candidates()
-        val = [chance_of(spec, [torch.cat([t, t]) for t in _meta(rows, data)], cands, tcfg) for rows in val_batches]
+        val = [chance_of(spec, [torch.cat([t, t]) for t in batch_meta(rows, data)], cands, tcfg)
+               for rows in val_batches]
         out.append({"epoch": epoch, "physics_chance": total / max(1, len(batches)),
                     "val_physics_chance": float(np.mean(val)) if val else None})
     return out
@@ -345,8 +171,8 @@ def _log(path: Path, record: dict) -> None:
         fh.write(json.dumps(record, sort_keys=True, default=str) + "\n")
 
 
-def _validate(model, clips, batches, data, bank: MemoryBank, spec, cfg, seed, view_cfg, epoch: int,
-              extra=None, place: Placement | None = None) -> dict:
+def _validate(model, clips, batches, data: RunData, bank: MemoryBank, spec, cfg, seed, view_cfg, epoch: int,
+              extra, place: Placement) -> dict:
     if not batches:
         return {}
     was_training = model.training
@@ -357,11 +183,12 @@ def _validate(model, clips, batches, data, bank: MemoryBank, spec, cfg, seed, vi
     third = draw_third(spec, data, data.val_rows, seed, "val")   # the same partners every epoch
     sums, z_std = defaultdict(float), DimStd()
     with torch.no_grad(), bank.frozen():
-        cands = bank.candidates() if place is None else place.candidates(bank.candidates())
+        cands = place.candidates(bank.candidates())
         for rows in batches:
             total, terms, stats, z, meta = forward_loss(model, clips, rows, data, cands, g, spec, cfg.train,
-                                                        cfg.train.lambda_phys, view_cfg, extra, epoch, third, place)
-            _check_finite(total, terms, -1, epoch, rows, data, where="validation")
+                                                        cfg.train.lambda_phys, view_cfg, extra, epoch, third,
+                                                        place=place)
+            check_finite(total, terms, -1, epoch, rows, data, where="validation")
             z_std.update(z)
             chance = chance_of(spec, meta, cands, cfg.train)
             if chance is not None:
@@ -409,7 +236,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
     tcfg = cfg.train
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    data = _prepare(cfg, clips, windows, spec)
+    data = prepare_data(cfg, clips, windows, spec)
     place = Placement.for_run(tcfg, device)
     chash = run_hash(cfg, spec, seed, clips, windows)
     info_path, ckpt_path, log_path = run_dir / "run.json", run_dir / "checkpoint.pt", run_dir / "log.jsonl"
@@ -530,8 +357,6 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
         _log(log_path, {"event": "non_finite", "message": str(err)})
         raise
     except Exception as err:
-        if place.ctx is None:
-            raise
         new = place.failed(run_dir, err, f"epoch {st['epoch']} step {st['step']}", st["epoch"])
         if new is err:
             raise
