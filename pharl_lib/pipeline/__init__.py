@@ -6,39 +6,27 @@
 - :mod:`.stages`: the data stages (benchmark, windows, motion, contacts, labels, clips), each keyed and cached;
 - :mod:`.evaluation_world`: the evaluation world every run is scored on;
 - :mod:`.runs`: training runs, their evaluation and paired comparisons;
-- :mod:`.panels`: one trajectory through every stage (Figure 1) and the box-geometry reference.
+- :mod:`.figure1`: one trajectory through every stage (the panels of Figure 1);
+- :mod:`.box_geometry`: the person track's box geometry scored as a reference without an encoder.
 
-The notebooks and the command line call the names below as ``pipeline.<name>``. Each submodule is
-imported on the first use of one of its names, so a data-stage command does not import the learning and
-evaluation libraries.
+The notebooks and the command line call the names below as ``pipeline.<name>``.
 """
 from __future__ import annotations
 
-import importlib
+from .box_geometry import box_features, box_reference
+from .evaluation_world import (EVAL_WORLD_SHARED, EvalWorldMismatch, check_eval_world, eval_world,
+                               eval_world_config, eval_world_key, eval_world_settings)
+from .figure1 import pick_trajectory, trajectory_panels
+from .runs import (EVAL_SPLITS, EVAL_TARGETS, eval_dir, eval_key, eval_settings_key, evaluate_run, is_evaluated,
+                   paired_table, run_dir, run_scores, stage_keys, train, train_seconds)
+from .stages import (benchmark, clips, clips_key, contacts, contacts_dir, contacts_job, gt_labels, labels,
+                     labels_key, motion, motion_dir, motion_source, read_contacts, read_windows,
+                     simfall_ground_truth, video_path_fn, windows)
 
-_NAMES = {
-    "stages": ("benchmark", "clips", "clips_key", "contacts", "contacts_dir", "contacts_job", "gt_labels",
-               "labels", "labels_key", "motion", "motion_dir", "motion_source", "read_contacts", "read_windows",
-               "simfall_ground_truth", "video_path_fn", "windows"),
-    "evaluation_world": ("EVAL_WORLD_SHARED", "EvalWorldMismatch", "check_eval_world", "eval_world",
-                         "eval_world_config", "eval_world_key", "eval_world_settings"),
-    "runs": ("EVAL_SPLITS", "EVAL_TARGETS", "eval_dir", "eval_key", "eval_settings_key", "evaluate_run",
-             "is_evaluated", "paired_table", "run_dir", "run_scores", "stage_keys", "train", "train_seconds"),
-    "panels": ("box_features", "box_reference", "pick_trajectory", "trajectory_panels"),
-}
-_HOME = {name: module for module, names in _NAMES.items() for name in names}
-__all__ = sorted(_HOME)
-
-
-def __getattr__(name: str):
-    if name in _NAMES:
-        return importlib.import_module(f"{__name__}.{name}")
-    if name not in _HOME:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
-    globals()[name] = value      # later look-ups skip this function
-    return value
-
-
-def __dir__():
-    return sorted([*globals(), *_HOME, *_NAMES])
+__all__ = ["EVAL_SPLITS", "EVAL_TARGETS", "EVAL_WORLD_SHARED", "EvalWorldMismatch", "benchmark", "box_features",
+           "box_reference", "check_eval_world", "clips", "clips_key", "contacts", "contacts_dir", "contacts_job",
+           "eval_dir", "eval_key", "eval_settings_key", "eval_world", "eval_world_config", "eval_world_key",
+           "eval_world_settings", "evaluate_run", "gt_labels", "is_evaluated", "labels", "labels_key", "motion",
+           "motion_dir", "motion_source", "paired_table", "pick_trajectory", "read_contacts", "read_windows",
+           "run_dir", "run_scores", "simfall_ground_truth", "stage_keys", "train", "train_seconds",
+           "trajectory_panels", "video_path_fn", "windows"]

@@ -1,5 +1,4 @@
-"""One trajectory through every stage (the paper's Figure 1), and the person track's geometry as a
-reference without any encoder."""
+"""One trajectory through every stage: the panels of the paper's Figure 1 (``evaluation.plots.pipeline_figure``)."""
 from __future__ import annotations
 
 import json
@@ -9,17 +8,12 @@ import pandas as pd
 
 from .. import paths
 from ..config import Config
-from ..data.person_box import BOX_FEATURES, window_box_features
-from ..evaluation.metrics import MetricError
-from ..evaluation.protocol import evaluate
 from ..motion import load_motion, mpjpe
 from ..physics.retarget import retarget
 from ..physics.labeller_view import render_retargeted
 from ..simfall.generate import simfall_root
 from ..video import sample_frames
-from .evaluation_world import eval_world
-from .runs import EVAL_TARGETS
-from .stages import benchmark, clips_key, contacts_dir, labels, motion_dir, video_path_fn
+from .stages import benchmark, contacts_dir, labels, motion_dir, video_path_fn
 
 
 def pick_trajectory(index: pd.DataFrame, lab: pd.DataFrame, split: str = "test") -> str:
@@ -62,46 +56,3 @@ def trajectory_panels(cfg: Config, traj_id: str | None = None, k: int = 6) -> di
             "records": paths.read_json(contacts_dir(cfg, index) / f"{traj_id}.json")["records"],
             "truth": truth, "windows": lab[lab.traj_id == traj_id], "duration_s": float(row.n_frames / row.fps),
             "info": info}
-
-
-def box_features(cfg: Config, lab: pd.DataFrame, index: pd.DataFrame | None = None) -> np.ndarray:
-    """The person track's geometry per window (:func:`pharl_lib.data.person_box.window_box_features`),
-    read from the clip stage's ``boxes/``: a reference without any encoder. Needs ``clips.crop="person"``."""
-    index = benchmark(cfg, progress=False) if index is None else index
-    folder = paths.stage_dir("clips", clips_key(cfg, index)) / "boxes"
-    if not folder.is_dir():
-        raise FileNotFoundError(f"{folder}: no person tracks (build clips with clips.crop='person')")
-    heights = index.set_index("traj_id")["height"]
-    out = np.full((len(lab), len(BOX_FEATURES)), np.nan)
-    for tid, rows in lab.groupby("traj_id", sort=False).indices.items():
-        f = folder / f"{tid}.npz"
-        if f.exists():
-            w = lab.iloc[rows]
-            out[rows] = window_box_features(np.load(f)["boxes"], w.t0, w.t1, float(heights[tid]))
-    return out
-
-
-def box_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test")) -> dict:
-    """The evaluation protocol on the person track's geometry alone (:func:`box_features`, standardised on
-    the train split), no encoder: ``{target: {split: evaluate(...) result}}``. It measures how much of the
-    ordinal signal the person crop's box already carries before any pixel is encoded."""
-    index = benchmark(cfg, progress=False)
-    lab = labels(cfg, index, progress=False)
-    wcfg, wlab, _ = eval_world(cfg, progress=False)
-    both = pd.concat([lab, wlab], ignore_index=True)
-    z = np.concatenate([box_features(cfg, lab, index), box_features(wcfg, wlab)])     # (N, F)
-    tr = (both.split == "train").to_numpy()
-    sd = z[tr].std(0)
-    z = (z - z[tr].mean(0)) / np.where(sd > 0, sd, 1.0)
-    out = {}
-    for target in [t for t in targets if t in both.columns]:
-        out[target] = {}
-        for split in splits:
-            try:
-                r = evaluate(z, both, target, cfg.evaluation, cfg.evaluation.seed, test_split=split, strict=False)
-            except MetricError as exc:
-                out[target][split] = {"error": str(exc)}
-                continue
-            r.pop("scores", None)
-            out[target][split] = r
-    return out

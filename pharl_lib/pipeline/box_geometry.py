@@ -1,0 +1,58 @@
+"""The person track's box geometry as a reference row without any encoder: the evaluation protocol on
+the clip stage's person boxes (:func:`box_reference`, the table ``03_box_geometry_reference``)."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .. import paths
+from ..config import Config
+from ..data.person_box import BOX_FEATURES, window_box_features
+from ..evaluation.metrics import MetricError
+from ..evaluation.protocol import evaluate
+from .evaluation_world import eval_world
+from .runs import EVAL_TARGETS
+from .stages import benchmark, clips_key, labels
+
+
+def box_features(cfg: Config, lab: pd.DataFrame, index: pd.DataFrame | None = None) -> np.ndarray:
+    """The person track's geometry per window (:func:`pharl_lib.data.person_box.window_box_features`),
+    read from the clip stage's ``boxes/``: a reference without any encoder. Needs ``clips.crop="person"``."""
+    index = benchmark(cfg, progress=False) if index is None else index
+    folder = paths.stage_dir("clips", clips_key(cfg, index)) / "boxes"
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: no person tracks (build clips with clips.crop='person')")
+    heights = index.set_index("traj_id")["height"]
+    out = np.full((len(lab), len(BOX_FEATURES)), np.nan)
+    for tid, rows in lab.groupby("traj_id", sort=False).indices.items():
+        f = folder / f"{tid}.npz"
+        if f.exists():
+            w = lab.iloc[rows]
+            out[rows] = window_box_features(np.load(f)["boxes"], w.t0, w.t1, float(heights[tid]))
+    return out
+
+
+def box_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test")) -> dict:
+    """The evaluation protocol on the person track's geometry alone (:func:`box_features`, standardised on
+    the train split), no encoder: ``{target: {split: evaluate(...) result}}``. It measures how much of the
+    ordinal signal the person crop's box already carries before any pixel is encoded."""
+    index = benchmark(cfg, progress=False)
+    lab = labels(cfg, index, progress=False)
+    wcfg, wlab, _ = eval_world(cfg, progress=False)
+    both = pd.concat([lab, wlab], ignore_index=True)
+    z = np.concatenate([box_features(cfg, lab, index), box_features(wcfg, wlab)])     # (N, F)
+    tr = (both.split == "train").to_numpy()
+    sd = z[tr].std(0)
+    z = (z - z[tr].mean(0)) / np.where(sd > 0, sd, 1.0)
+    out = {}
+    for target in [t for t in targets if t in both.columns]:
+        out[target] = {}
+        for split in splits:
+            try:
+                r = evaluate(z, both, target, cfg.evaluation, cfg.evaluation.seed, test_split=split, strict=False)
+            except MetricError as exc:
+                out[target][split] = {"error": str(exc)}
+                continue
+            r.pop("scores", None)
+            out[target][split] = r
+    return out
