@@ -22,17 +22,18 @@ import torch.distributed
 
 from . import pipeline
 from .config import load_config
+from .embed import RUN_LAYOUT, embed_videos
 from .errors import PharlError
 from .executors import check_executor
 from .learning.device import resolve_device
 from .learning.distributed import init_from_env, rank_device_spec
+from .learning.methods import get_method
+from .pose.stage import pose
 
 STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "data", "train")
 
 
 def embed_main(argv: list[str]) -> int:
-    from .embed import RUN_LAYOUT, embed_videos
-
     ap = argparse.ArgumentParser(prog="python -m pharl_lib embed",
                                  description="window embeddings and severity scores of video files")
     ap.add_argument("videos", nargs="+", help="video files")
@@ -113,7 +114,6 @@ def _main(argv: list[str] | None = None) -> int:
     if args.stage == "train":
         resolve_device(cfg.train.device)   # --device cuda without a GPU: say so before anything runs
     if args.stage == "train":   # a bad method name fails before any data stage runs
-        from .learning.methods import get_method
         try:
             for method, _ in args.jobs:
                 get_method(method)
@@ -156,8 +156,6 @@ def _run(args, cfg) -> int:
         w = pipeline.windows(cfg)
         print(w.groupby(["dataset", "split"]).size().unstack(fill_value=0).to_string())
     elif args.stage == "pose":
-        from .pose.stage import pose
-
         out = pose(cfg, pipeline.benchmark(cfg))
         print(out)
         print((out / "pose.csv").read_text())
@@ -172,8 +170,8 @@ def _run(args, cfg) -> int:
         arr = pipeline.clips(cfg)
         print(f"clips {arr.shape} {arr.dtype}")
     elif args.stage == "data":   # every data stage a run reads, built once before parallel training
-        index = pipeline.benchmark(cfg)
-        arr = pipeline.clips(cfg, index, pipeline.labels(cfg, index))
+        index, lab = pipeline.world(cfg)
+        arr = pipeline.clips(cfg, index, lab)
         _, wlab, warr = pipeline.eval_world(cfg)
         print(f"training benchmark: {len(index)} trajectories, clips {arr.shape}; "
               f"evaluation world: {wlab.traj_id.nunique()} trajectories, clips {warr.shape}")
@@ -185,8 +183,7 @@ def _run(args, cfg) -> int:
             if ctx is not None:
                 resolve_device(rank_device_spec(cfg.train.device, ctx))
                 if ctx.is_main:   # rank 0 builds labels and clips once; the others then read them
-                    index = pipeline.benchmark(cfg)
-                    pipeline.clips(cfg, index, pipeline.labels(cfg, index))
+                    pipeline.clips(cfg, *pipeline.world(cfg))
                 ctx.barrier()
             for method, seed in args.jobs:
                 m = pipeline.train(cfg, method, seed, progress=ctx is None or ctx.is_main)

@@ -109,7 +109,7 @@ def test_paired_table_compares_one_method_with_each_other_on_every_split(monkeyp
         return [_run(method, signal[method], s) for s in seeds]
 
     monkeypatch.setattr(pipeline.runs, "run_scores", fake_scores)
-    monkeypatch.setattr(pipeline.runs, "_training_world", lambda cfg: (None, None))
+    monkeypatch.setattr(pipeline.runs, "world", lambda cfg, progress: (None, None))
     cfg = load_config("smoke", {"evaluation": {"bootstrap": 100}})
     t = pipeline.paired_table(cfg, "pharl", ["vanilla", "bt"], seeds=[0, 1])
     assert set(t.split) == {"world", "test"} and set(t.target) == {"union"} and set(t.other) == {"vanilla", "bt"}

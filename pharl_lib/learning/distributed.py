@@ -317,7 +317,8 @@ class Placement:
         from .device import amp_dtype, configure_determinism, resolve_device, use_channels_last
 
         ctx = current()
-        dev = resolve_device(rank_device_spec(device or getattr(tcfg, "device", "auto"), ctx))
+        spec = rank_device_spec(device or getattr(tcfg, "device", "auto"), ctx)   # this rank's GPU under torchrun
+        dev = resolve_device(spec)
         configure_determinism(dev)
         return cls(dev, amp_dtype(dev, getattr(tcfg, "amp", True)),
                    use_channels_last(dev, getattr(tcfg, "channels_last", True)), ctx)

@@ -19,9 +19,9 @@ from .evaluation_world import (EVAL_WORLD_SHARED, EvalWorldMismatch, check_eval_
 from .figure1 import pick_trajectory, trajectory_panels
 from .runs import (EVAL_SPLITS, EVAL_TARGETS, eval_dir, eval_key, eval_settings_key, evaluate_run, is_evaluated,
                    paired_table, run_dir, run_scores, stage_keys, train, train_seconds)
-from .stages import (benchmark, clips, clips_key, contacts, contacts_dir, contacts_job, gt_labels, labels,
-                     labels_key, motion, motion_dir, motion_source, read_contacts, read_windows,
-                     simfall_ground_truth, video_path_fn, windows)
+from .stages import (benchmark, clips, clips_key, contacts, contacts_dir, contacts_job, gt_labels, labels, labels_key,
+                     motion, motion_dir, motion_source, read_contacts, read_windows, simfall_ground_truth,
+                     video_path_fn, windows, world)
 
 __all__ = ["EVAL_SPLITS", "EVAL_TARGETS", "EVAL_WORLD_SHARED", "EvalWorldMismatch", "benchmark", "box_features",
            "box_reference", "check_eval_world", "clips", "clips_key", "contacts", "contacts_dir", "contacts_job",
@@ -29,4 +29,4 @@ __all__ = ["EVAL_SPLITS", "EVAL_TARGETS", "EVAL_WORLD_SHARED", "EvalWorldMismatc
            "eval_world_settings", "evaluate_run", "gt_labels", "is_evaluated", "labels", "labels_key", "motion",
            "motion_dir", "motion_source", "paired_table", "pick_trajectory", "read_contacts", "read_windows",
            "run_dir", "run_scores", "simfall_ground_truth", "stage_keys", "train", "train_seconds",
-           "trajectory_panels", "video_path_fn", "windows"]
+           "trajectory_panels", "video_path_fn", "windows", "world"]

@@ -12,13 +12,13 @@ from ..evaluation.metrics import MetricError
 from ..evaluation.protocol import evaluate
 from .evaluation_world import eval_world
 from .runs import EVAL_TARGETS
-from .stages import benchmark, clips_key, labels
+from .stages import benchmark, clips_key, given, world
 
 
 def box_features(cfg: Config, lab: pd.DataFrame, index: pd.DataFrame | None = None) -> np.ndarray:
     """The person track's geometry per window (:func:`pharl_lib.data.person_box.window_box_features`),
     read from the clip stage's ``boxes/``: a reference without any encoder. Needs ``clips.crop="person"``."""
-    index = benchmark(cfg, progress=False) if index is None else index
+    index = given(index, benchmark, cfg, progress=False)
     folder = paths.stage_dir("clips", clips_key(cfg, index)) / "boxes"
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: no person tracks (build clips with clips.crop='person')")
@@ -36,8 +36,7 @@ def box_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test")) -
     """The evaluation protocol on the person track's geometry alone (:func:`box_features`, standardised on
     the train split), no encoder: ``{target: {split: evaluate(...) result}}``. It measures how much of the
     ordinal signal the person crop's box already carries before any pixel is encoded."""
-    index = benchmark(cfg, progress=False)
-    lab = labels(cfg, index, progress=False)
+    index, lab = world(cfg, progress=False)
     wcfg, wlab, _ = eval_world(cfg, progress=False)
     both = pd.concat([lab, wlab], ignore_index=True)
     z = np.concatenate([box_features(cfg, lab, index), box_features(wcfg, wlab)])     # (N, F)

@@ -14,7 +14,7 @@ import pandas as pd
 from ..config import NOT_HASHED, Config, hashed_fields
 from ..errors import PharlError
 from ..keys import stage_key
-from .stages import benchmark, clips, labels
+from .stages import clips, world
 
 
 class EvalWorldMismatch(PharlError, ValueError):
@@ -58,8 +58,7 @@ def eval_world(cfg: Config, progress: bool = True) -> tuple[Config, pd.DataFrame
     """The evaluation world of ``cfg``: ``(its config, labelled windows with split 'world', clips)``."""
     wcfg = eval_world_config(cfg)
     check_eval_world(cfg, wcfg)
-    index = benchmark(wcfg, progress)
-    lab = labels(wcfg, index, progress)
+    index, lab = world(wcfg, progress)
     arr = clips(wcfg, index, lab)
     return wcfg, lab.assign(split="world"), arr
 

@@ -13,7 +13,7 @@ from ..physics.retarget import retarget
 from ..physics.labeller_view import render_retargeted
 from ..simfall.generate import simfall_root
 from ..video import sample_frames
-from .stages import benchmark, contacts_dir, labels, motion_dir, video_path_fn
+from .stages import contacts_dir, motion_dir, video_path_fn, world
 
 
 def pick_trajectory(index: pd.DataFrame, lab: pd.DataFrame, split: str = "test") -> str:
@@ -34,8 +34,7 @@ def trajectory_panels(cfg: Config, traj_id: str | None = None, k: int = 6) -> di
     rendered from the video's camera at those times (None without a calibrated camera), the labeller's
     contact records, SimFall's ground-truth records (None off SimFall), the labelled windows, and
     ``info`` (fit error and stature; on SimFall the estimator noise, cm). Default: :func:`pick_trajectory`."""
-    index = benchmark(cfg, progress=False)
-    lab = labels(cfg, index, progress=False)
+    index, lab = world(cfg, progress=False)
     traj_id = traj_id or pick_trajectory(index, lab)
     row = index[index.traj_id == traj_id].iloc[0]
     mot = load_motion(motion_dir(cfg, index) / f"{traj_id}.npz")

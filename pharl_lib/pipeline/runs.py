@@ -26,7 +26,7 @@ from ..learning.train import method_view, train_run
 from ..learning.views import VIEW_PRESETS
 from ..provenance import provenance
 from .evaluation_world import check_eval_world, eval_world, eval_world_key
-from .stages import benchmark, clips, clips_key, contacts_dir, labels, labels_key, motion_dir
+from .stages import benchmark, clips, clips_key, contacts_dir, given, labels, labels_key, motion_dir, world
 
 EVAL_TARGETS = ("union", "gt_union")   # every run is scored against these, never its own training labels
 EVAL_SPLITS = ("test", "val", "world")
@@ -56,7 +56,7 @@ def eval_key(cfg: Config, lab: pd.DataFrame) -> str:
 def eval_dir(cfg: Config, method: str, seed: int, lab: pd.DataFrame | None = None) -> Path:
     """The folder of a run's evaluation under ``cfg``'s evaluation settings and world (``lab``: the
     training world's labels, read here when not given)."""
-    lab = labels(cfg, progress=False) if lab is None else lab
+    lab = given(lab, labels, cfg, progress=False)
     return run_dir(cfg, method, seed) / "eval" / eval_key(cfg, lab)
 
 
@@ -156,8 +156,8 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
     training world's index and labels) are read here when not given.
     """
     spec = get_method(method)
-    index = benchmark(cfg, progress) if index is None else index
-    lab = labels(cfg, index, progress) if lab is None else lab
+    index = given(index, benchmark, cfg, progress)
+    lab = given(lab, labels, cfg, index, progress)
     rdir = run_dir(cfg, method, seed)
     edir = rdir / "eval" / eval_key(cfg, lab)   # one folder per evaluation key: re-scoring never overwrites another
     dst = edir / "metrics.json"
@@ -184,18 +184,13 @@ def train(cfg: Config, method: str = "pharl", seed: int = 0, progress: bool = Tr
     return metrics
 
 
-def _training_world(cfg: Config) -> tuple[pd.DataFrame, pd.DataFrame]:
-    index = benchmark(cfg, progress=False)
-    return index, labels(cfg, index, progress=False)
-
-
 def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", target: str = "union",
                ckpt: str = "best", *, index: pd.DataFrame | None = None, lab: pd.DataFrame | None = None) -> list:
     """The stored per-window scores of a method's runs (one per seed), for
     :func:`pharl_lib.evaluation.compare.paired_difference`. Trains and evaluates what is missing."""
     seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
     if lab is None:
-        index, lab = _training_world(cfg)
+        index, lab = world(cfg, progress=False)
     for s in seeds:
         train(cfg, method, s, progress=False, index=index, lab=lab)
     return [load_run_scores(eval_dir(cfg, method, s, lab), split, target, ckpt) for s in seeds]
@@ -215,7 +210,7 @@ def paired_table(cfg: Config, method, others, seeds=None, splits=("world", "test
     pairs = list(zip(method, others)) if isinstance(method, (list, tuple)) else [(method, o) for o in others]
     if len(pairs) != len(others):
         raise ValueError(f"paired_table: {len(method)} methods for {len(others)} others")
-    index, lab = _training_world(cfg)
+    index, lab = world(cfg, progress=False)
     methods = list(dict.fromkeys(x for p in pairs for x in p))
     plan = []                                   # (split, target, a, b, runs of a, runs of b)
     for split in splits:

@@ -7,7 +7,9 @@ Each stage writes under ``artifacts/<stage>/<key>/``, where ``key`` (:func:`phar
 hashes the config sections it reads and the keys of its inputs. A stage computes its key first and
 returns its cached output before it touches its inputs, so a fully cached call reads one file per stage.
 Per-trajectory work is resumable (finished files are skipped); a stage that ran to the end writes
-``stage.complete``, and bad items are recorded in its ``report.csv``.
+``stage.complete``, and bad items are recorded in its ``report.csv``. A stage may be handed the inputs
+its caller already has (``index``, ``win``); one it is not handed it builds by calling the stage that
+makes it (:func:`given`). :func:`world` is a benchmark with its labelled windows, as runs read it.
 """
 from __future__ import annotations
 
@@ -53,6 +55,12 @@ def _mark_complete(out_dir: Path, n: int, n_reported: int) -> None:
     paths.write_json(out_dir / COMPLETE, {"trajectories": int(n), "reported": int(n_reported)})
 
 
+def given(value, stage, cfg: Config, *inputs, **options):
+    """``value`` when the caller handed it over, else what ``stage(cfg, *inputs, **options)`` builds: how a
+    stage takes an input it may be given (``index = given(index, benchmark, cfg)``)."""
+    return stage(cfg, *inputs, **options) if value is None else value
+
+
 # ---------------------------------------------------------------- benchmark and windows (paper §4.1)
 
 def benchmark(cfg: Config, progress: bool = True) -> pd.DataFrame:
@@ -79,7 +87,7 @@ def clips_key(cfg: Config, index: pd.DataFrame) -> str:
 
 def windows(cfg: Config, index: pd.DataFrame | None = None) -> pd.DataFrame:
     """Fixed-length overlapping windows of every trajectory (docs/design.md §8 base columns)."""
-    index = benchmark(cfg) if index is None else index
+    index = given(index, benchmark, cfg)
     bdir = index.attrs.get("benchmark_dir")
     require("windows", len(index), "the trajectory index has no trajectories",
             Path(bdir) / "index.csv" if bdir else None)
@@ -124,7 +132,7 @@ def motion(cfg: Config, index: pd.DataFrame | None = None) -> Path:
     file, unreadable video, no person found) is reported; its windows get no contacts and are flagged
     ``no_contacts`` (and ``no_pose`` by :func:`labels`).
     """
-    index = benchmark(cfg) if index is None else index
+    index = given(index, benchmark, cfg)
     out = motion_dir(cfg, index)
     if _is_complete(out):
         return out
@@ -191,11 +199,11 @@ def contacts_job(args):
 def contacts(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame | None = None,
              progress: bool = True) -> Path:
     """Per trajectory ``contacts/<id>.json``: tracking simulation + window-boundary continuations."""
-    index = benchmark(cfg) if index is None else index
+    index = given(index, benchmark, cfg)
     out = contacts_dir(cfg, index)
     if _is_complete(out):
         return out
-    win = windows(cfg, index) if win is None else win
+    win = given(win, windows, cfg, index)
     mdir = motion(cfg, index)
     workers = max(1, int(cfg.physics.workers))
     executor = getattr(cfg.physics, "executor", "local")
@@ -275,7 +283,7 @@ def labels_key(contacts_folder: Path) -> str:
 
 def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True) -> pd.DataFrame:
     """``windows.csv`` with every label mode (docs/design.md §8), and ``gt_<mode>`` for SimFall windows."""
-    index = benchmark(cfg, progress) if index is None else index
+    index = given(index, benchmark, cfg, progress)
     out_dir = paths.stage_dir("labels", labels_key(contacts_dir(cfg, index)))
     dst = out_dir / "windows.csv"
     if dst.exists():
@@ -296,6 +304,12 @@ def labels(cfg: Config, index: pd.DataFrame | None = None, progress: bool = True
     return lab
 
 
+def world(cfg: Config, progress: bool = True) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """A world of ``cfg``: its benchmark's trajectory index and labelled windows, ``(index, labels)``."""
+    index = benchmark(cfg, progress)
+    return index, labels(cfg, index, progress)
+
+
 def read_windows(path: Path | str) -> pd.DataFrame:
     df = pd.read_csv(path, dtype={"traj_id": str, "split": str, "label_flag": str, "gt_label_flag": str})
     df["fall"] = df["fall"].astype(str).str.lower().isin(["true", "1", "1.0"])
@@ -309,9 +323,9 @@ def read_windows(path: Path | str) -> pd.DataFrame:
 
 def clips(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame | None = None):
     """The memory-mapped clip cache (N, F, H, W, 3) uint8, row i = window i."""
-    index = benchmark(cfg) if index is None else index
+    index = given(index, benchmark, cfg)
     out_dir = paths.stage_dir("clips", clips_key(cfg, index))
     if (out_dir / CLIPS_FILE).exists() and (out_dir / "clips.json").exists():
         return load_clips(out_dir)
-    win = windows(cfg, index) if win is None else win
+    win = given(win, windows, cfg, index)
     return load_clips(build_clip_cache(win, index, cfg, out_dir, video_path_fn(cfg)))
