@@ -81,7 +81,8 @@ class Worker:
         from pharl_lib.learning.methods import get_method
         from pharl_lib.learning.model import PHARLEncoder
         from pharl_lib.learning.sampler import TrajectoryBatchSampler
-        from pharl_lib.learning.train import make_optimizer, prepare_data
+        from pharl_lib.learning.run_data import prepare_data
+        from pharl_lib.learning.train import make_optimizer
         from pharl_lib.learning.views import VIEW_PRESETS
         from pharl_lib.seeding import seed_torch, torch_generator
 
@@ -122,7 +123,7 @@ class Worker:
     def steps(self, n: int) -> dict:
         """``n`` consecutive training steps as the trainer runs them: seconds (wall, CPU) per step."""
         from pharl_lib.learning.objectives import lambda_phys_at
-        from pharl_lib.learning.train import iter_views, train_step
+        from pharl_lib.learning.step import iter_views, train_step
 
         t = self.tcfg
         rows_list = self._rows(n)
@@ -145,10 +146,11 @@ class Worker:
 
     def stages(self, n: int) -> dict:
         """Median seconds per stage of ``n`` steps, in ``train_step``'s order: ``{"wall": {...}, "cpu": {...}}``."""
-        from pharl_lib.learning.train import batch_meta, check_finite, default_objective
+        from pharl_lib.learning.run_data import batch_meta
+        from pharl_lib.learning.step import check_finite, pharl_loss
 
         torch, t, out = self.torch, self.tcfg, {"wall": {}, "cpu": {}}
-        objective = self.spec.objective or default_objective
+        objective = self.spec.objective or pharl_loss
         clocks = {"wall": time.perf_counter, "cpu": time.process_time}
         for rows in self._rows(n):
             rec = {c: {} for c in clocks}
