@@ -1,4 +1,5 @@
-"""Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.simulate` and :mod:`.falls`).
+"""Scripted PD control of the de Leva humanoid for SimFall (used by :mod:`.episode`, :mod:`.falls`
+and :mod:`.scripts`).
 
 A :class:`ScriptedMotion` is a list of keyframes (time, pelvis pose in the person's frame, joint targets in
 degrees) interpolated with smoothstep, plus an optional walking overlay (pelvis advances, gait joint
