@@ -10,6 +10,14 @@ imported by every module, so edges into it never close a cycle.
     python tools/import_graph.py            # room -> rooms it imports
     python tools/import_graph.py --modules  # module -> pharl_lib modules it imports
     python tools/import_graph.py --cycles   # the import cycles between rooms and between modules (exit 1 if any)
+    python tools/import_graph.py --drawing  # the rooms by layer and their arrows, as docs/architecture.md shows them
+    python tools/import_graph.py --write    # redraw that section of docs/architecture.md (after moving modules)
+    python tools/import_graph.py --check    # exit 1 when docs/architecture.md's drawing is not the code's graph
+
+The drawing puts each room in a layer: layer 0 imports nothing of ``pharl_lib``, and every other room
+sits one above the highest room it imports, so every arrow points down. It lives in docs/architecture.md
+between the two marker lines :data:`BEGIN` and :data:`END`; tests/test_architecture.py compares it with the
+graph of the code.
 """
 from __future__ import annotations
 
@@ -20,6 +28,9 @@ from pathlib import Path
 
 PACKAGE = "pharl_lib"
 ROOT = Path(__file__).resolve().parents[1] / PACKAGE
+DOC = ROOT.parent / "docs" / "architecture.md"
+BEGIN = "<!-- import graph: drawn by `python tools/import_graph.py --write`; do not edit by hand -->"
+END = "<!-- import graph: end -->"
 
 
 def module_name(path: Path, root: Path = ROOT) -> str:
@@ -133,12 +144,102 @@ def _cycle_in(start: str, comp: set[str], edges: dict[str, list[str]]) -> list[s
     raise AssertionError(f"{start} is on no cycle of its component")
 
 
+def layers(rooms: dict[str, set[str]]) -> dict[str, int]:
+    """``{room: layer}``: 0 for a room that imports no other room, else one above its highest import
+    (the graph must be acyclic)."""
+    out: dict[str, int] = {}
+
+    def layer(r: str, seen: tuple = ()) -> int:
+        if r not in out:
+            if r in seen:
+                raise ValueError(f"import cycle through {r}: {' -> '.join([*seen, r])}")
+            out[r] = 1 + max((layer(d, (*seen, r)) for d in rooms.get(r, ())), default=-1)
+        return out[r]
+
+    for r in sorted(rooms):
+        layer(r)
+    return out
+
+
+def shown_room(r: str, root: Path = ROOT) -> str:
+    """How the drawing names a room: ``physics/`` for a package, ``config.py`` for a module, and the root
+    package (its ``__init__.py``) as ``pharl_lib``."""
+    if r == root.name:
+        return r
+    return f"{r}/" if (root / r).is_dir() else f"{r}.py"
+
+
+def drawing(graph: dict[str, set[str]], root: Path = ROOT) -> str:
+    """The Markdown section docs/architecture.md shows between :data:`BEGIN` and :data:`END`: the rooms of
+    ``graph`` (a :func:`module_graph`) by layer, top layer first, then every room's arrows. The root package
+    stands apart: every module may import it (it sets MUJOCO_GL), so edges into it are not layered."""
+    rooms = room_graph(graph)
+    top_name = root.name
+    root_imports = sorted(rooms.pop(top_name, set()))
+    users = sorted(r for r, deps in rooms.items() if top_name in deps)
+    rooms = {r: deps - {top_name} for r, deps in rooms.items()}
+    level = layers(rooms)
+
+    def order(r: str) -> tuple:
+        return -level[r], shown_room(r, root)
+
+    def named(rs) -> str:
+        return ", ".join(f"`{shown_room(r, root)}`" for r in rs) or "nothing"
+
+    lines = [BEGIN, "", f"Rooms of `{top_name}` by layer: each imports only rooms in layers below its own.", "",
+             "```text"]
+    for k in range(max(level.values()), -1, -1):
+        lines.append(f"layer {k:<2} " + "  ".join(shown_room(r, root) for r in sorted(rooms, key=order)
+                                                  if level[r] == k))
+    lines += ["```", "", "| room | layer | imports |", "|---|---|---|"]
+    lines += [f"| `{shown_room(r, root)}` | {level[r]} | {named(sorted(rooms[r], key=order))} |"
+              for r in sorted(rooms, key=order)]
+    lines += ["", f"Not layered: `{top_name}` itself (its `__init__.py` sets `MUJOCO_GL` and imports "
+              f"{named(root_imports)}), which any module may import before mujoco; {named(users)} do.", "", END]
+    return "\n".join(lines)
+
+
+def drawn_section(text: str, where: str = "docs/architecture.md") -> str:
+    """The part of ``text`` from the :data:`BEGIN` line to the :data:`END` line, both included."""
+    if text.count(BEGIN) != 1 or text.count(END) != 1 or text.index(BEGIN) > text.index(END):
+        raise ValueError(f"{where}: expected one import-graph section, from the line {BEGIN!r} to {END!r}")
+    return text[text.index(BEGIN): text.index(END) + len(END)]
+
+
+def redraw(doc: Path = DOC, root: Path = ROOT) -> bool:
+    """Replace the drawn section of ``doc`` with the graph of the code under ``root``; True if it changed."""
+    text = doc.read_text()
+    old = drawn_section(text, str(doc))
+    new = drawing(module_graph(root), root)
+    if new != old:
+        doc.write_text(text.replace(old, new))
+    return new != old
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--modules", action="store_true", help="module-level edges instead of rooms")
     ap.add_argument("--cycles", action="store_true", help="print the import cycles (rooms, then modules)")
+    ap.add_argument("--drawing", action="store_true", help="print the rooms by layer, as docs/architecture.md shows them")
+    ap.add_argument("--write", action="store_true", help="redraw the import-graph section of docs/architecture.md")
+    ap.add_argument("--check", action="store_true", help="exit 1 if docs/architecture.md's drawing is not the graph's")
     args = ap.parse_args()
     graph = module_graph()
+    if args.drawing:
+        print(drawing(graph))
+        return 0
+    if args.write:       # a doc without the section stops with the same message as --check
+        print(f"{DOC.relative_to(ROOT.parent)}: {'redrawn' if redraw() else 'already the graph of the code'}")
+        return 0
+    if args.check:
+        try:
+            same = drawn_section(DOC.read_text()) == drawing(graph)
+        except ValueError as exc:
+            print(exc)
+            return 1
+        print(f"{DOC.relative_to(ROOT.parent)}: " + ("the graph of the code" if same else
+              "differs from the graph of the code; run python tools/import_graph.py --write"))
+        return 0 if same else 1
     if args.cycles:
         found = [("rooms", c) for c in cycles(room_graph(graph))] + [("modules", c) for c in cycles(graph)]
         for level, cycle in found:
