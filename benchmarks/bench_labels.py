@@ -33,7 +33,7 @@ import mujoco  # noqa: E402
 from pharl_lib import load_config  # noqa: E402
 from pharl_lib import motion as M  # noqa: E402
 from pharl_lib.physics import retarget as RT  # noqa: E402
-from pharl_lib.physics import reference as REF  # noqa: E402
+from pharl_lib.physics import reference_motion as REF  # noqa: E402
 from pharl_lib.physics import rollout as R  # noqa: E402
 from pharl_lib.physics import labeller as S  # noqa: E402
 

@@ -10,7 +10,7 @@ from pharl_lib import load_config
 from pharl_lib import motion as M
 from pharl_lib.physics import humanoid as H
 from pharl_lib.physics import labels as L
-from pharl_lib.physics import reference as REF
+from pharl_lib.physics import reference_motion as REF
 from pharl_lib.physics import rollout as R
 from pharl_lib.physics import labeller as S
 from synthetic_fall import synthetic_fall

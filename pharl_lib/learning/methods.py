@@ -1,7 +1,7 @@
 """Every method the trainer knows, in one table (paper §4.3-§4.5, docs/design.md §9).
 
 A method is a :class:`MethodSpec`: the switches of the PHARL objective, or its own ``objective`` (and
-``build_extra``) from ``objectives``, ``baselines/`` or ``references``. :data:`METHODS` is read-only;
+``build_extra``) from ``objectives``, ``baselines/`` or ``supervised``. :data:`METHODS` is read-only;
 an ad-hoc method (a test, an experiment) is a ``MethodSpec`` passed to ``train.train_run`` directly.
 
 - ``pharl``: L_motion with the Eq. (4) mask + lambda_phys L_physics (exact class, Eq. 6-7) +
@@ -14,8 +14,8 @@ an ad-hoc method (a test, an experiment) is a ``MethodSpec`` passed to ``train.t
 - the §4.3 baselines (``baselines/``): ``vanilla-out`` (Eq. 1 in SupCon's L_out form), ``hnm``, ``bt``,
   ``simsiam``, ``cd``, ``mgc``. ``bank=False`` methods keep no memory bank; ``phase_view=True`` (SimSiam)
   adds a third view per anchor from the same trajectory's temporal-phase bucket (``phase.py``).
-- reference rows that bound the scale, never one of the paper's methods (``references``): ``random``,
-  ``supervised``, and ``pharl-gt``: PHARL on SimFall's ground-truth labels (what label noise costs).
+- reference rows that bound the scale, never one of the paper's methods: ``random`` (the untrained
+  encoder), ``supervised`` (its loss and head in ``supervised.py``), and ``pharl-gt``: PHARL on SimFall's ground-truth labels (what label noise costs).
 - the control row ``vanilla-var`` (``reference=True``, kept apart like the references): ``vanilla`` plus
   PHARL's variance term, applied exactly as PHARL applies it (``var_on`` and ``lambda_var`` from the
   config); it differs from ``pharl`` only in the physics switches (mask, physics term, stratified
@@ -33,7 +33,7 @@ from types import MappingProxyType
 from typing import Callable, Mapping
 
 from .baselines import HNM, BarlowTwins, ContrastiveDisentangling, MultiGrainedContrast, SimSiam
-from .references import build_classifier, supervised_objective
+from .supervised import build_classifier, supervised_objective
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """MuJoCo simulation of retargeted motion -> contact descriptors on the video clock (paper §3.4; docs/design.md §7).
 
-This module is the front door; reference preparation lives in :mod:`pharl_lib.physics.reference` and the
+This module is the front door; reference motion preparation lives in :mod:`pharl_lib.physics.reference_motion` and the
 rollout core (settings, models, batched rollouts, divergence checks) in :mod:`pharl_lib.physics.rollout`.
 
 For one trajectory, :func:`label_trajectory_contacts`:

@@ -20,7 +20,7 @@ from ..seeding import rng as make_rng
 from . import humanoid as H
 from . import retarget as RT
 from .contacts import contact_descriptors
-from .reference import hinge_targets, lift_out_of_floor, reference_velocity, smooth, smooth_reference, upright_frames
+from .reference_motion import hinge_targets, lift_out_of_floor, reference_velocity, smooth, smooth_reference, upright_frames
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 TRACK_CTRL_SPEC = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACTIVE

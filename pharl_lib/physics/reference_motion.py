@@ -1,4 +1,4 @@
-"""Reference preparation for the labeller's simulation: the retargeted motion as a clean rollout target.
+"""Reference motion for the labeller's simulation: the retargeted motion prepared as a clean rollout target.
 
 Smoothing (root position, hinge angles, sign-aligned root quaternion), finite-difference velocities,
 the frames where the root may be assisted (:func:`upright_frames`), PD hinge targets, and moving a pose

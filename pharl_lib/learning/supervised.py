@@ -1,17 +1,16 @@
-"""Reference rows that bound the scale of the comparison (docs/design.md §9); never one of the paper's methods.
+"""The ``supervised`` reference row's loss and head (docs/design.md §9): an upper reference, never one of the
+paper's methods.
 
-- ``random``: the untrained encoder (its seeded initial weights): what the architecture and the input
-  give with no learning at all.
-- ``supervised``: the same encoder with a linear classifier on the pre-normalisation projection ``p``,
-  trained with class-weighted cross-entropy on the physics labels (weights ``n / (C n_c)`` over the
-  batch's labelled windows, so the rare Head class counts as much as Supported). An upper reference
-  for what the labels can teach this encoder on this data: PHARL uses the same labels only as
-  geometric constraints.
-- ``pharl-gt`` (a PHARL spec in :mod:`.methods`): PHARL trained on SimFall's ground-truth labels
-  (``gt_union``): the distance to ``pharl`` is what label noise costs.
+``supervised`` is the same encoder with a linear classifier on the pre-normalisation projection ``p``,
+trained with class-weighted cross-entropy on the physics labels (weights ``n / (C n_c)`` over the batch's
+labelled windows, so the rare Head class counts as much as Supported): what the labels can teach this
+encoder on this data, where PHARL uses the same labels only as geometric constraints. The embedding
+evaluated is always the normalised ``z``; the classifier is discarded after training.
 
-The embedding evaluated is always the normalised ``z``; the classifier is discarded after training.
-The specs are rows of :data:`.methods.METHODS`; this module holds the supervised row's loss and head.
+The other reference rows need no code of their own: ``random`` is the untrained encoder (its seeded
+initial weights: what the architecture and the input give with no learning at all), and ``pharl-gt`` is
+PHARL trained on SimFall's ground-truth labels (``gt_union``: the distance to ``pharl`` is what label
+noise costs). All three are rows of :data:`.methods.METHODS`.
 """
 from __future__ import annotations
 
