@@ -31,7 +31,7 @@ def test_later_sets_win_and_defaults_stay():
 
 
 def test_bool_values():
-    from pharl_lib.config import _parse_value
+    from pharl_lib.config.sets import _parse_value
 
     assert _parse_value("yes", False, "x.y", "x.y=yes") is True
     assert _parse_value("0", True, "x.y", "x.y=0") is False

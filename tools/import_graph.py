@@ -162,7 +162,7 @@ def layers(rooms: dict[str, set[str]]) -> dict[str, int]:
 
 
 def shown_room(r: str, root: Path = ROOT) -> str:
-    """How the drawing names a room: ``physics/`` for a package, ``config.py`` for a module, and the root
+    """How the drawing names a room: ``physics/`` for a package, ``paths.py`` for a module, and the root
     package (its ``__init__.py``) as ``pharl_lib``."""
     if r == root.name:
         return r
