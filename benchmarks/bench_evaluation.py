@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pharl_lib import paths  # noqa: E402
 from pharl_lib.config import load_config  # noqa: E402
-from pharl_lib.evaluation import metrics as M  # noqa: E402
+from pharl_lib.evaluation import probes as PR  # noqa: E402
 from pharl_lib.pipeline import runs  # noqa: E402
 from pharl_lib.pipeline.evaluation_world import eval_world  # noqa: E402
 from pharl_lib.pipeline.stages import benchmark, clips, labels  # noqa: E402
@@ -42,8 +42,8 @@ from pharl_lib.pipeline.stages import benchmark, clips, labels  # noqa: E402
 SHOWN = ("spearman_rho", "poa_macro", "contact_ap", "contact_auc", "fall_auc", "pcr", "kendall_tau")
 # (label, function name, file suffix): the stages of evaluate_run in the profile table
 STAGES = [("embed (training world + evaluation world)", "embed", "learning/inference.py"),
-          ("probes: grouped CV (select_probe_C)", "select_probe_C", "evaluation/metrics.py"),
-          ("probes: all (CV + refit)", "fit_linear_probe", "evaluation/metrics.py"),
+          ("probes: grouped CV (select_probe_C)", "select_probe_C", "evaluation/probes.py"),
+          ("probes: all (CV + refit)", "fit_linear_probe", "evaluation/probes.py"),
           ("severity axis", "severity_axis", "evaluation/metrics.py"),
           ("PCR block sums (O(n^2), every split)", "block_distance_sums", "evaluation/metrics.py"),
           ("k-NN consistency", "knn_consistency", "evaluation/metrics.py"),
@@ -110,8 +110,8 @@ def main() -> None:
                 m = paths.read_json(stored)
                 got[v] = {"res": m["best"], "seconds": m["seconds"]["evaluate"], "source": "stored"}
                 continue
-            threads = M.PROBE_BLAS_THREADS
-            M.PROBE_BLAS_THREADS = None if v == "before" else threads   # None: threadpoolctl limits nothing
+            threads = PR.PROBE_BLAS_THREADS
+            PR.PROBE_BLAS_THREADS = None if v == "before" else threads   # None: threadpoolctl limits nothing
             prof = cProfile.Profile() if args.cprofile else None
             try:
                 t0 = time.perf_counter()
@@ -123,7 +123,7 @@ def main() -> None:
                     prof.disable()
                 secs = time.perf_counter() - t0
             finally:
-                M.PROBE_BLAS_THREADS = threads
+                PR.PROBE_BLAS_THREADS = threads
             got[v] = {"res": json.loads(json.dumps(res["best"])), "seconds": secs, "source": "computed"}
             if prof:
                 print(f"\n{method} / {v}: cProfile, cumulative seconds (calls)")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pharl_lib.config import ConfigError, EvalConfig, PROBE_MIN_WINDOWS, load_config
-from pharl_lib.evaluation import metrics as M
+from pharl_lib.evaluation import probes as PR
 from pharl_lib.evaluation import protocol as P
 from pharl_lib.seeding import rng
 
@@ -19,22 +19,22 @@ def _strata(n, seed=0):
 def test_probe_subsample_keeps_everything_at_or_below_the_cap():
     s = _strata(800)
     for cap in (0, 800, 5000):
-        assert np.array_equal(M.probe_subsample(s, cap, 0), np.arange(800))
+        assert np.array_equal(PR.probe_subsample(s, cap, 0), np.arange(800))
 
 
 def test_probe_subsample_is_stratified_seeded_and_exact_in_size():
     s = _strata(3000)
-    idx = M.probe_subsample(s, 700, seed=3)
+    idx = PR.probe_subsample(s, 700, seed=3)
     assert idx.size == 700 and np.all(np.diff(idx) > 0) and idx.max() < 3000      # sorted, unique
     n_all = np.bincount(s, minlength=6)
     n_sub = np.bincount(s[idx], minlength=6)
     assert np.all(n_sub >= 1)
     assert np.all(np.abs(n_sub - n_all * 700 / 3000) <= 1.0)                    # largest-remainder shares
-    assert np.array_equal(idx, M.probe_subsample(s, 700, seed=3))                 # deterministic
-    assert not np.array_equal(idx, M.probe_subsample(s, 700, seed=4))             # the seed matters
+    assert np.array_equal(idx, PR.probe_subsample(s, 700, seed=3))                 # deterministic
+    assert not np.array_equal(idx, PR.probe_subsample(s, 700, seed=4))             # the seed matters
     rare = np.zeros(3000, dtype=int)
     rare[:2] = 1                                                                  # a stratum of 2 in 3000
-    assert (rare[M.probe_subsample(rare, 500, 0)] == 1).sum() >= 1
+    assert (rare[PR.probe_subsample(rare, 500, 0)] == 1).sum() >= 1
 
 
 def _big_toy():
@@ -70,8 +70,8 @@ def test_evaluate_above_the_cap_fits_the_probes_on_the_subsample():
     assert a["scores"]["contact"] != full["scores"]["contact"]                      # the probes did change
     # the probe is the one fitted on exactly the stratified subsample
     y, fall = df["union"].to_numpy(), df["fall"].to_numpy().astype(int)
-    rows = np.flatnonzero(tr)[M.probe_subsample(y[tr] * 2 + fall[tr], 500, 0)]
-    p = M.fit_linear_probe(z[rows], (y[rows] > 0).astype(int), groups=df.traj_id.astype(str).to_numpy()[rows])
+    rows = np.flatnonzero(tr)[PR.probe_subsample(y[tr] * 2 + fall[tr], 500, 0)]
+    p = PR.fit_linear_probe(z[rows], (y[rows] > 0).astype(int), groups=df.traj_id.astype(str).to_numpy()[rows])
     te = (df.split == "test").to_numpy()
     assert np.array_equal(p.scores(z[te]), np.asarray(a["scores"]["contact"]))
     assert p.C == a["settings"]["probe"]["contact_C"]
@@ -93,8 +93,8 @@ def test_probe_fits_run_on_one_blas_thread(monkeypatch):
     monkeypatch.setattr(LogisticRegression, "fit", spy)
     z, df = toy(seed=2)
     tr = (df.split == "train").to_numpy()
-    M.fit_linear_probe(z[tr], df["fall"].to_numpy()[tr].astype(int), groups=df.traj_id.to_numpy()[tr])
-    assert len(seen) > len(M.PROBE_CS)          # the CV path's fits and the refit
+    PR.fit_linear_probe(z[tr], df["fall"].to_numpy()[tr].astype(int), groups=df.traj_id.to_numpy()[tr])
+    assert len(seen) > len(PR.PROBE_CS)          # the CV path's fits and the refit
     assert all(s == {1} for s in seen)
 
 

@@ -10,6 +10,7 @@ from sklearn.metrics import average_precision_score, roc_auc_score
 
 from pharl_lib.config import EvalConfig
 from pharl_lib.evaluation import metrics as M
+from pharl_lib.evaluation import probes as PR
 from pharl_lib.evaluation import protocol as P
 from pharl_lib.evaluation.metrics import MetricError
 from pharl_lib.seeding import rng
@@ -217,15 +218,15 @@ def test_evaluate_end_to_end_against_sklearn():
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
     probe = res["settings"]["probe"]
-    assert probe["contact_C"] in M.PROBE_CS and probe["fall_C"] in M.PROBE_CS    # chosen by grouped CV
+    assert probe["contact_C"] in PR.PROBE_CS and probe["fall_C"] in PR.PROBE_CS    # chosen by grouped CV
     assert probe["contact_C"] == max(probe["contact_cv_auc"], key=lambda c: (probe["contact_cv_auc"][c], -c))
-    pipe = make_pipeline(StandardScaler(), LogisticRegression(**{**M.PROBE_SETTINGS, "C": probe["contact_C"]})
+    pipe = make_pipeline(StandardScaler(), LogisticRegression(**{**PR.PROBE_SETTINGS, "C": probe["contact_C"]})
                          ).fit(z[tr], y[tr] > 0)
     cs = pipe.decision_function(z[te])
     assert res["metrics"]["contact_auc"] == pytest.approx(roc_auc_score(y[te] > 0, cs), abs=1e-6)
     assert res["metrics"]["contact_ap"] == pytest.approx(average_precision_score(y[te] > 0, cs), abs=1e-6)
     fall = df["fall"].to_numpy()
-    pipe_f = make_pipeline(StandardScaler(), LogisticRegression(**{**M.PROBE_SETTINGS, "C": probe["fall_C"]})
+    pipe_f = make_pipeline(StandardScaler(), LogisticRegression(**{**PR.PROBE_SETTINGS, "C": probe["fall_C"]})
                            ).fit(z[tr], fall[tr])
     assert res["metrics"]["fall_auc"] == pytest.approx(
         roc_auc_score(fall[te], pipe_f.decision_function(z[te])), abs=1e-6)
@@ -338,13 +339,13 @@ def test_probe_C_path_matches_independent_fits_per_C():
     groups = np.repeat(np.arange(30), 12)
     x = g.normal(size=(groups.size, 16)) + g.normal(size=(30, 16))[groups] * 0.8    # trajectory identity
     t = (x[:, 0] + 0.7 * g.normal(size=groups.size) > 0).astype(int)
-    C, scores = M.select_probe_C(x, t, groups)
+    C, scores = PR.select_probe_C(x, t, groups)
     ref = {}
-    for c in M.PROBE_CS:
+    for c in PR.PROBE_CS:
         aucs = []
-        for a, b in GroupKFold(n_splits=M.PROBE_FOLDS).split(x, t, groups):
+        for a, b in GroupKFold(n_splits=PR.PROBE_FOLDS).split(x, t, groups):
             mu, sd = x[a].mean(0), x[a].std(0)
-            m = LogisticRegression(**{**M.PROBE_SETTINGS, "C": c}).fit((x[a] - mu) / sd, t[a])
+            m = LogisticRegression(**{**PR.PROBE_SETTINGS, "C": c}).fit((x[a] - mu) / sd, t[a])
             aucs.append(roc_auc_score(t[b], m.decision_function((x[b] - mu) / sd)))
         ref[c] = np.mean(aucs)
     assert set(scores) == set(ref)

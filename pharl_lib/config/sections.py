@@ -204,7 +204,7 @@ class EvalConfig:
     knn_k: int = 10
     seed: int = 0
     # The probes are fitted on at most this many train windows: a seeded subsample stratified by class and
-    # fall, every trajectory kept as a CV group (metrics.probe_subsample), so the probes' cost does not grow
+    # fall, every trajectory kept as a CV group (probes.probe_subsample), so the probes' cost does not grow
     # with the training world. Above the `cpu` profile's 1,232 train windows; 0 = the whole train split.
     probe_max_windows: int = 1500
     workers: int = 2             # processes for the paired bootstrap (pipeline.paired_table); not hashed

@@ -1,6 +1,7 @@
 """Post-hoc evaluation (paper §4.2, §4.6): metrics, the evaluation protocol, results tables, figures.
 
-``metrics``   the metric definitions (severity axis, Spearman/Kendall, POA, probes, PCR, k-NN consistency)
+``metrics``   the metric definitions (severity axis, Spearman/Kendall, POA, AP/AUC, PCR, k-NN consistency)
+``probes``    the linear probes of the contact and fall metrics (grouped-CV choice of C, the train subsample)
 ``resample``  the bootstrap's fast path (ResampleMetrics, percentile_ci)
 ``protocol``  evaluate, metrics_row, knn_by_split, probe_sensitivity
 ``compare``   paired trajectory-bootstrap differences of two methods

@@ -15,10 +15,10 @@ import pandas as pd
 
 from ..outcomes import CLASS_NAMES
 from ..seeding import rng
-from .metrics import (METRIC_LABELS, METRICS, PROBE_CS, PROBE_FOLDS, PROBE_SETTINGS, MetricError, as_bool,
-                      as_labels, block_distance_sums, category_means, fit_linear_probe, knn_consistency,
-                      need_two_classes, pcr_from_blocks, poa_macro_sampled, poa_pairwise, probe_subsample, roc_auc,
+from .metrics import (METRIC_LABELS, METRICS, MetricError, as_bool, as_labels, block_distance_sums, category_means,
+                      knn_consistency, need_two_classes, pcr_from_blocks, poa_macro_sampled, poa_pairwise, roc_auc,
                       severity_axis, severity_scores, split_metrics)
+from .probes import PROBE_CS, PROBE_FOLDS, PROBE_SETTINGS, fit_linear_probe, probe_subsample
 from .resample import ResampleMetrics, percentile_ci
 
 
@@ -39,7 +39,7 @@ def evaluate(emb, windows_df: pd.DataFrame, label_col: str = "union", cfg_eval=N
     """All seven §4.2 metrics on ``test_split`` (+ bootstrap CIs), category means, k-NN consistency, counts.
 
     ``emb`` row i is ``windows_df`` row i. The axis is fitted on the whole ``train_split``; the probes on at
-    most ``probe_max_windows`` of its windows (:func:`~.metrics.probe_subsample`, strata ``label_col`` class x
+    most ``probe_max_windows`` of its windows (:func:`~.probes.probe_subsample`, strata ``label_col`` class x
     ``fall_col``, seeded by ``seed``; the whole split when it is smaller or the cap is 0; probes already in
     ``probes`` are reused as they are). ``cfg_eval`` is an :class:`~pharl_lib.config.EvalConfig`, a whole
     ``Config`` or a mapping, giving ``bootstrap``, ``poa_pairs``, ``knn_k``, ``probe_max_windows`` and ``seed``
