@@ -1,10 +1,11 @@
-"""Motion contract, estimator-noise model, adapters, gap filling and bone checks."""
+"""Motion contract, estimator-noise model, skeleton adapters, gap filling and bone checks."""
 import warnings
 
 import numpy as np
 import pytest
 
 from pharl_lib import motion as M
+from pharl_lib.pose import skeletons as SK
 
 REST = np.array([[0, 0, .95], [-.1, 0, .93], [-.1, 0, .5], [-.1, 0, .08], [.1, 0, .93], [.1, 0, .5], [.1, 0, .08],
                  [0, 0, 1.2], [0, 0, 1.45], [0, 0, 1.55], [0, 0, 1.72], [.18, 0, 1.42], [.2, 0, 1.15], [.2, 0, .9],
@@ -81,21 +82,21 @@ def test_noise_deterministic():
 def test_adapters_map_joint_counts():
     T = 4
     smpl = np.random.default_rng(0).normal(size=(T, 24, 3))
-    j, c = M.smpl24_to_h36m(smpl)
+    j, c = SK.smpl24_to_h36m(smpl)
     assert j.shape == (T, 17, 3) and c.shape == (T, 17)
-    S = {n: i for i, n in enumerate(M.SMPL24_JOINTS)}
+    S = {n: i for i, n in enumerate(SK.SMPL24_JOINTS)}
     np.testing.assert_allclose(j[:, M.J["r_knee"]], smpl[:, S["r_knee"]], rtol=1e-6)
     np.testing.assert_allclose(j[:, M.J["l_wrist"]], smpl[:, S["l_wrist"]], rtol=1e-6)
     bp = np.random.default_rng(1).normal(size=(T, 33, 3))
     vis = np.full((T, 33), 0.9)
     vis[:, 23] = 0.2
-    j, c = M.blazepose33_to_h36m(bp, vis)
+    j, c = SK.blazepose33_to_h36m(bp, vis)
     assert j.shape == (T, 17, 3)
     np.testing.assert_allclose(j[:, M.J["pelvis"]], (bp[:, 23] + bp[:, 24]) / 2, rtol=1e-5)
     assert c[0, M.J["pelvis"]] == pytest.approx(0.2) and c[0, M.J["r_knee"]] == pytest.approx(0.9)
-    assert M.to_h36m(bp)[0].shape == (T, 17, 3) and M.to_h36m(smpl)[0].shape == (T, 17, 3)
+    assert SK.to_h36m(bp)[0].shape == (T, 17, 3) and SK.to_h36m(smpl)[0].shape == (T, 17, 3)
     with pytest.raises(M.MotionError):
-        M.to_h36m(np.zeros((T, 20, 3)))
+        SK.to_h36m(np.zeros((T, 20, 3)))
 
 
 def test_gaps_interpolated_or_flagged():

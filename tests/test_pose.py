@@ -6,10 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pharl_lib.motion import BLAZEPOSE33_JOINTS, J, prepare_motion
+from pharl_lib.motion import J, prepare_motion
 from pharl_lib.pose import blazepose as BP
 from pharl_lib.pose import grounding as G
 from pharl_lib.pose import stage as ST
+from pharl_lib.pose.skeletons import BLAZEPOSE33_JOINTS
 from pharl_lib.pose.worker import backend_available
 
 REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "gmdcsa24"
@@ -210,7 +211,7 @@ def test_validation_errors_ignore_heading_and_origin():
 
     tr, Xw, _ = synthetic_track()
     m, _ = G.ground_track(tr, smooth_frames=1)
-    from pharl_lib.motion import blazepose33_to_h36m
+    from pharl_lib.pose.skeletons import blazepose33_to_h36m
 
     gt, _ = blazepose33_to_h36m(Xw)
     a = np.radians(70)

@@ -15,7 +15,7 @@
    0.5 m x 0.3 m (the person walked); the floor is the median over standing frames of the lowest foot
    landmark. Without a standing frame the camera is assumed level and the floor is the 5th percentile
    of the lowest foot landmark (flagged ``no_standing_frames``).
-4. **Adapter**: :func:`pharl_lib.motion.blazepose33_to_h36m` with the visibilities as confidence.
+4. **Adapter**: :func:`pharl_lib.pose.skeletons.blazepose33_to_h36m` with the visibilities as confidence.
    Frames without a pose, or whose solve fails, are NaN with conf 0; the labeller's
    :func:`pharl_lib.motion.prepare_motion` fills gaps up to 0.25 s and flags longer ones.
 5. **Sanity** (:func:`sanity_flags`): a camera height outside :data:`CAMERA_HEIGHT_RANGE_M` or a standing
@@ -32,8 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..motion import BLAZEPOSE33_JOINTS, Motion, blazepose33_to_h36m, validate_motion
+from ..motion import Motion, validate_motion
 from .blazepose import PoseTrack
+from .skeletons import BLAZEPOSE33_JOINTS, blazepose33_to_h36m
 
 DEFAULT_HFOV_DEG = 60.0
 DEFAULT_SMOOTH_FRAMES = 5

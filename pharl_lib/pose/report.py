@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from .. import paths
-from ..motion import BLAZEPOSE33_JOINTS
+from .skeletons import BLAZEPOSE33_JOINTS
 
 # BlazePose-33 skeleton edges drawn over the frames
 _B = {n: i for i, n in enumerate(BLAZEPOSE33_JOINTS)}
