@@ -8,8 +8,8 @@ import pharl_lib  # noqa: F401
 import mujoco
 from pharl_lib.physics.render import FrameRenderer, visual_xml
 from pharl_lib.simfall.camera_noise import add_camera_noise
-from pharl_lib.simfall.scene import (DOMAINS, PATH_AHEAD, PATH_BEHIND, Scene, _free_run, _rect_dist,
-                                         sample_scene, scene_xml)
+from pharl_lib.simfall.framing import PATH_AHEAD, PATH_BEHIND, free_run, rect_dist
+from pharl_lib.simfall.scene import DOMAINS, Scene, sample_scene, scene_xml
 from pharl_lib.seeding import rng
 
 # a stand-in person (the real humanoid comes from pharl_lib.physics.humanoid)
@@ -59,7 +59,7 @@ def test_scene_contract():
     for name, f in sc.furniture.items():
         assert f["type"] in ("chair", "bed", "sofa", "table")
         assert len(f["pos"]) == 3 and len(f["size"]) == 3 and isinstance(f["yaw"], float)
-        assert _rect_dist(np.array(sc.area[:2]), np.array(f["pos"][:2]), f["yaw"], f["size"][:2]) >= 0.3
+        assert rect_dist(np.array(sc.area[:2]), np.array(f["pos"][:2]), f["yaw"], f["size"][:2]) >= 0.3
         gids = [g for g in range(m.ngeom) if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(name + "_")]
         assert gids and all(m.geom_bodyid[g] == 0 and m.geom_contype[g] for g in gids)
     assert sc.lighting in ("day", "night") and sc.camera_noise > 0
@@ -196,8 +196,8 @@ def test_start_leaves_room_to_walk_and_fall():
             u = np.array([math.cos(h), math.sin(h)])
             fps = [(np.array(f["pos"][:2]), f["yaw"], f["size"][:2]) for f in sc.furniture.values()]
             hx, hy = sc.meta["room_half"]
-            ahead = _free_run(np.array([x, y]), u, hx, hy, fps, wall_margin=0.3, furn_margin=0.2)
-            behind = _free_run(np.array([x, y]), -u, hx, hy, fps, wall_margin=0.3, furn_margin=0.2)
+            ahead = free_run(np.array([x, y]), u, hx, hy, fps, wall_margin=0.3, furn_margin=0.2)
+            behind = free_run(np.array([x, y]), -u, hx, hy, fps, wall_margin=0.3, furn_margin=0.2)
             ok += ahead >= PATH_AHEAD - 0.5 and behind >= PATH_BEHIND - 0.5
             n += 1
     assert ok >= 0.85 * n, f"{ok}/{n}"
