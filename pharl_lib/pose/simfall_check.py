@@ -5,7 +5,7 @@ SimFall's labels come from its ground-truth joints degraded by the estimator-noi
 runs the second path on SimFall trajectories, where the truth is known:
 
 1. :func:`render_trajectory` re-simulates a generator task (the generator's own seeding,
-   :func:`pharl_lib.simfall.generate.sample_task`) and renders it at real-video resolution (default
+   :func:`pharl_lib.simfall.tasks.sample_task`) and renders it at real-video resolution (default
    :data:`DEFAULT_WIDTH` px, with the generator's camera noise), then writes it as an mp4 so BlazePose
    decodes it like any real video;
 2. BlazePose runs on the video (:func:`pharl_lib.pose.worker.run_jobs`: here or in ``.venv-pose``);

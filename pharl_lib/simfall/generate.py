@@ -13,20 +13,18 @@ Output under ``paths.stage_dir("simfall", cfg.section_hash("simfall"))``::
                               last attempt); only when some failed
     timing.csv                per trajectory seconds spent in simulation, rendering (+ noise) and encoding
 
-Trajectory ids are ``simfall-<domain>-NNNN`` (falls first, then daily activities); synthetic subjects
-group 5 falls + 5 daily activities (like CAUCAFall) and share a room. The index's ``meta`` JSON holds the
-domain, scenario kind / activity / direction / initiation / response, lighting, room, camera, noise level,
-``in_view`` (share of frames with pelvis, head and ankles inside the image) and the attempt used.
+Which trajectories a world holds, and their ids, subjects, rooms and seeding, are set by :mod:`.tasks`. The index's
+``meta`` JSON holds the domain, scenario kind / activity / direction / initiation / response, lighting,
+room, camera, noise level, ``in_view`` (share of frames with pelvis, head and ankles inside the image) and
+the attempt used.
 
-Each trajectory is seeded by ``seeding.rng(cfg.simfall.seed, domain, index, attempt)``; an unstable
-simulation (``SimulationUnstable``) is retried with ``attempt + 1`` up to ``cfg.simfall.max_retries``
+An unstable simulation (``SimulationUnstable``) is retried with ``attempt + 1`` up to ``cfg.simfall.max_retries``
 times. Any other error inside one trajectory's work (sampling, simulation, rendering, writing, or the
 task itself) fails that trajectory only: it is listed in ``failures.csv``, its partial files are
 removed, the index holds the others, and one warning names them. When no trajectory at all could be
 generated the generator stops with :class:`~pharl_lib.guards.EmptyStageInput` naming the world (its
 folder and ``simfall.seed``), the first failure (traj id and reason) and ``report.csv``, and writes no
 ``index.csv`` (so the next call tries again).
-The room of a synthetic subject comes from ``seeding.rng(seed, domain, "room", subject_index)``.
 Every file is written atomically and the contacts JSON last, so a trajectory whose three files exist is
 complete and a re-run skips it (resume). Work is spread over ``cfg.simfall.workers`` spawned processes,
 or the workers of a Dask cluster with ``cfg.simfall.executor = "dask://HOST:PORT"`` (pharl_lib/executors.py),
@@ -35,9 +33,7 @@ each building its own models and renderers (EGL contexts are not shared across p
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from functools import partial
-import inspect
 import json
 import time
 import warnings
@@ -51,12 +47,9 @@ import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
 from pharl_lib import paths, seeding
 from pharl_lib.executors import run_jobs
 from pharl_lib.guards import EmptyStageInput, check_main_guard, require, shown
-from pharl_lib.simfall.scene import aim_camera, focus_point, sample_scene
+from pharl_lib.simfall.tasks import DEFAULT_BACKEND, plan_tasks, resolve_backend, sample_task
 
 DATASET = "simfall"
-DEFAULT_BACKEND = "pharl_lib.simfall.backend"
-SUBJECT_DOMAINS = ("caucafall", "gmdcsa24")
-SUBJECT_GROUP = 5            # like CAUCAFall: 5 falls + 5 daily activities per subject
 INDEX_COLUMNS = ["traj_id", "dataset", "subject", "video", "fps", "n_frames", "width", "height", "fall",
                  "fall_start", "fall_end", "split", "meta", "head_contact"]
 REPORT_COLUMNS = ["traj_id", "attempt", "reason", "action"]
@@ -70,47 +63,9 @@ def simfall_root(cfg) -> Path:
     return paths.stage_dir(DATASET, cfg.section_hash("simfall"))
 
 
-def traj_id(domain: str, index: int) -> str:
-    return f"simfall-{domain}-{index:04d}"
-
-
-def plan_tasks(cfg) -> list[dict]:
-    """One task per trajectory: falls get indices 0..n_fall-1, daily activities n_fall..n_fall+n_adl-1."""
-    s = cfg.simfall
-    tasks = []
-    for domain in sorted(s.counts):
-        n_fall, n_adl = s.counts[domain]
-        for k in range(n_fall + n_adl):
-            fall = k < n_fall
-            j = k if fall else k - n_fall                # rank within its class
-            # CAUCAFall and GMDCSA-24 film subjects (5 falls + 5 activities each here); Le2i and URFD
-            # record no subject identities, so their twins give every trajectory its own actor
-            subj = j // SUBJECT_GROUP if domain in SUBJECT_DOMAINS else k
-            tasks.append({"traj_id": traj_id(domain, k), "domain": domain, "index": k, "fall": fall,
-                          "subject": f"simfall-{domain}-s{subj:02d}", "subject_index": subj,
-                          "slot": j % SUBJECT_GROUP})
-    return tasks
-
-
-def site_of(domain: str, task: dict, seed: int) -> tuple[int, int]:
-    """(room, camera mount) of a trajectory: rooms recur across a domain's trajectories (or one per
-    subject), and each room has a few fixed mounts, as in the real datasets."""
-    from pharl_lib.simfall.scene import DOMAINS  # noqa: PLC0415
-
-    dom = DOMAINS[domain]
-    n_rooms = dom.get("n_rooms")
-    room = task["subject_index"] if n_rooms is None else task["subject_index"] % int(n_rooms)
-    mount = int(seeding.rng(seed, domain, "mount-pick", task["index"]).integers(int(dom.get("n_mounts", 1))))
-    return int(room), mount
-
-
 def _files(root: Path, tid: str) -> dict[str, Path]:
     return {"video": root / "videos" / f"{tid}.mp4", "joints": root / "joints" / f"{tid}.npz",
             "contacts": root / "contacts" / f"{tid}.json"}
-
-
-def _resolve_backend(backend):
-    return importlib.import_module(backend) if isinstance(backend, str) else backend
 
 
 def _to_dict(obj) -> dict:
@@ -144,21 +99,6 @@ def _load_model(backend, xml: str):
     return loader(xml)
 
 
-def _call_sample_scenario(fn, domain, fall, r, scene, optional: dict):
-    """``fn(domain, fall, rng, scene, **those optional keywords its signature accepts)``.
-
-    Optional keywords offered: ``duration_s`` (cfg.simfall.duration_s), ``subject_rng`` (a generator per
-    synthetic subject, for a body that stays the same across the subject's trajectories) and ``slot``
-    (the trajectory's rank within its subject and class, 0..4, e.g. CAUCAFall's five falls / five ADLs).
-    """
-    try:
-        params = inspect.signature(fn).parameters
-    except (TypeError, ValueError):
-        params = {}
-    kw = {k: v for k, v in optional.items() if k in params}
-    return fn(domain, fall, r, scene, **kw)
-
-
 def _cached(root: Path, tid: str) -> dict | None:
     f = _files(root, tid)
     if not all(p.exists() for p in f.values()):
@@ -171,27 +111,6 @@ def _cached(root: Path, tid: str) -> dict | None:
         return None                                    # unreadable: regenerate
 
 
-def sample_task(task: dict, seed: int, width: int, duration_s: float, attempt: int = 0, backend=DEFAULT_BACKEND):
-    """(scene, scenario) of one task's attempt, seeded exactly as the generator seeds it.
-
-    The room and camera mount come from :func:`site_of`; a person acting at a chair, bed or sofa gets
-    the camera re-aimed at it."""
-    backend = _resolve_backend(backend)
-    domain = task["domain"]
-    r = seeding.rng(seed, domain, task["index"], attempt)
-    room, mount = site_of(domain, task, seed)
-    scene = sample_scene(domain, width, r, room_rng=seeding.rng(seed, domain, "room", room),
-                         camera_rng=seeding.rng(seed, domain, "mount", room, mount))
-    scene.meta["duration_s"] = float(duration_s)
-    optional = {"duration_s": float(duration_s), "slot": task["slot"],
-                "subject_rng": seeding.rng(seed, domain, "subject", task["subject_index"])}
-    scenario = _call_sample_scenario(backend.sample_scenario, domain, task["fall"], r, scene, optional)
-    focus = focus_point(scene, getattr(scenario, "furniture", None))
-    if focus is not None:                      # the person acts at a chair / bed / sofa: keep it in view
-        aim_camera(scene, *focus)
-    return scene, scenario
-
-
 def simulate_task(task: dict, seed: int, width: int, duration_s: float, sim_dt: float, max_retries: int,
                   backend=DEFAULT_BACKEND):
     """Sample and simulate one task, retrying an unstable simulation with ``attempt + 1``.
@@ -199,7 +118,7 @@ def simulate_task(task: dict, seed: int, width: int, duration_s: float, sim_dt: 
     Returns ``(scene, scenario, result, attempt, report, sim_s)``: ``result`` is None when every attempt
     failed; ``report`` lists the failed attempts; ``sim_s`` is the successful simulation's seconds.
     """
-    backend = _resolve_backend(backend)
+    backend = resolve_backend(backend)
     report: list[dict] = []
     for attempt in range(max_retries + 1):
         try:
@@ -224,7 +143,7 @@ def render_task(result, scene, backend=DEFAULT_BACKEND):
 
     from pharl_lib.physics.render import FrameRenderer
 
-    model = _load_model(_resolve_backend(backend), result.model_xml)
+    model = _load_model(resolve_backend(backend), result.model_xml)
     data = mujoco.MjData(model)
     renderer = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
     try:
@@ -248,7 +167,7 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
     cached = _cached(root, tid)
     if cached is not None:
         return cached
-    backend = _resolve_backend(ctx["backend"])
+    backend = resolve_backend(ctx["backend"])
     seed = int(ctx["seed"])
     t_start = time.perf_counter()
     scene, scenario, result, attempt, report, sim_s = simulate_task(
