@@ -1,11 +1,18 @@
 """PHARL: physically aligned representations for fall risk analysis (reference implementation).
 
-Where each part of the paper lives:
-  data/        §4.1 datasets: SimFall generator, real-dataset readers, splits, windows, clip cache
+Where each part of the paper lives (docs/architecture.md has the table and the import graph):
+  simfall/     §4.1 SimFall, the built-in synthetic benchmark: scenes, scenarios, fall dynamics, the generator
+  data/        §4.1 datasets: real-dataset readers, the unified index, splits, windows, person crops, clip cache
+  motion.py    §3.4 the 3D motion contract, its input checks and the estimator-noise model (docs/design.md §6)
+  pose/        §3.4 3D motion from real videos: BlazePose, world grounding, skeleton adapters, the pose stage
   physics/     §3.4 outcome extraction: humanoid, retargeting, simulation, contact descriptors, window labels
-  motion.py    3D motion contract and skeleton adapters (docs/design.md §6)
-  learning/    §3.3 objectives, encoder, views, memory bank, sampler, trainer
-  evaluation/  §4.2 metrics, §4.6 representation analysis, tables and figures
+  learning/    §3.3, §4.3-4.4 objectives, encoder, views, memory bank, sampler, method table, baselines, trainer
+  evaluation/  §4.2, §4.6 metrics, probes, bootstrap, tables and figures
+  pipeline/    §3.5 the stages chained and cached: data stages, evaluation world, training runs
+  studies/     §4.4 the studies that chose the cpu profile's settings
+  config/      §4.4 the profiles smoke / cpu / paper and their sections
+  __main__.py  the command line (python -m pharl_lib STAGE); embed.py its embed command for any video
+and the shared helpers paths, seeding, keys, outcomes, errors, guards, video, executors, provenance.
 """
 import os as _os
 import warnings as _warnings

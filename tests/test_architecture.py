@@ -72,3 +72,12 @@ def test_learning_and_evaluation_stay_off_the_simulation_side(ig):
     rooms = ig.room_graph(ig.module_graph())
     assert not {r: rooms[r] & {"physics", "simfall", "data", "pose"} for r in ("learning", "evaluation")
                 if rooms[r] & {"physics", "simfall", "data", "pose"}}
+
+
+def test_the_package_docstring_names_every_room(ig):
+    import pharl_lib
+
+    doc = pharl_lib.__doc__
+    rooms = sorted(r for r in ig.room_graph(ig.module_graph()) if r != "pharl_lib")
+    missing = [r for r in rooms if not re.search(rf"(?<![\w.]){re.escape(r)}(/|\.py|\b)", doc)]
+    assert not missing, f"pharl_lib/__init__.py's docstring leaves out {missing}"
