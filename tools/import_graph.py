@@ -228,17 +228,18 @@ def main() -> int:
     if args.drawing:
         print(drawing(graph))
         return 0
-    if args.write:       # a doc without the section stops with the same message as --check
-        print(f"{DOC.relative_to(ROOT.parent)}: {'redrawn' if redraw() else 'already the graph of the code'}")
-        return 0
-    if args.check:
+    if args.write or args.check:
+        doc = DOC.relative_to(ROOT.parent)
         try:
+            if args.write:
+                print(f"{doc}: {'redrawn' if redraw() else 'already the graph of the code'}")
+                return 0
             same = drawn_section(DOC.read_text()) == drawing(graph)
-        except ValueError as exc:
+        except ValueError as exc:        # no section to compare or redraw, or an import cycle
             print(exc)
             return 1
-        print(f"{DOC.relative_to(ROOT.parent)}: " + ("the graph of the code" if same else
-              "differs from the graph of the code; run python tools/import_graph.py --write"))
+        print(f"{doc}: " + ("the graph of the code" if same else
+                            "differs from the graph of the code; run python tools/import_graph.py --write"))
         return 0 if same else 1
     if args.cycles:
         found = [("rooms", c) for c in cycles(room_graph(graph))] + [("modules", c) for c in cycles(graph)]
