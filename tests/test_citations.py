@@ -7,9 +7,9 @@ library, a Sphinx role whose target starts with a dot, resolved in the citing fi
 ``pharl_lib/simfall/backend.py`` a ``:mod:`` role on ``.scenarios`` names ``pharl_lib.simfall.scenarios``).
 A path is looked up from the repository root, from ``pharl_lib/``, and from the citing file's folder and
 the folders above it; a bare file name on a Markdown line that names folders (a row of
-docs/architecture.md) also in those folders. Markdown pages are read whole, Python
-files by their comments and docstrings (code that imports a missing module fails on its own). Figure
-stems, artifact paths and config fields (``train.epochs``) are none of these, so they are not checked.
+docs/architecture.md) also in those folders. Markdown pages are read whole, Python files by their
+comments and docstrings (code that imports a missing module fails on its own). Figure stems, artifact
+paths and config fields (``train.epochs``) are none of these, so they are not checked.
 """
 import ast
 import io
@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "pharl_lib"
 PAGES = [ROOT / "README.md", ROOT / "benchmarks" / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
-# benchmarks/*.py is not read: its scripts are moving into pharl_lib/studies/ (read there)
+# benchmarks/*.py is not read yet: its studies are moving to pharl_lib/studies/ (read there); add it after
 PY_DIRS = ("pharl_lib", "tools", "tests", "notebooks")
 
 PATH = re.compile(r"(?<![\w/.<>-])((?:[A-Za-z_][\w-]*/)*[A-Za-z_]\w*\.py)(?![\w/])")   # a path ending in .py
