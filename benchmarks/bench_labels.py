@@ -29,7 +29,7 @@ import mujoco
 from pharl_lib import load_config
 from pharl_lib import motion as M
 from pharl_lib.physics import retarget as RT
-from pharl_lib.physics import reference as REF
+from pharl_lib.physics import reference_motion as REF
 from pharl_lib.physics import rollout as R
 from pharl_lib.physics import labeller as S
 from pharl_lib.physics.synthetic_fall import synthetic_fall

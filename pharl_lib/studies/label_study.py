@@ -10,7 +10,7 @@ the contacts stage's seconds of video per CPU-second (its own ``meta.cpu_s``), a
     PHARL_ARTIFACTS=<cpu artifacts> MUJOCO_GL=egl .venv/bin/python -m pharl_lib.studies.label_study \
         [--seeds 2000,2001] [--sims A,B] [--out CSV]
 
-The chosen row is the `cpu` profile's (pharl_lib/config.py; docs/pose.md §8). ``--sims`` also takes the
+The chosen row is the `cpu` profile's (pharl_lib/config/profiles.py; docs/pose.md §8). ``--sims`` also takes the
 tracking levers of :data:`LEVERS` on top of B; ``--levers`` runs B and all of them and writes
 ``figures/02_label_levers.csv``. ``--ceiling`` runs B and the settings of :data:`CEILING` (the labeller given
 SimFall's true motion, stiffer PD tracking) with the `cpu` head check and without, and adds the in-window

@@ -19,7 +19,7 @@ import torch
 
 from ..objectives import Candidates
 
-# MethodSpec switches that only the PHARL objective reads (train._pharl)
+# MethodSpec switches that only the PHARL objective reads (step.pharl_loss)
 PHARL_ONLY = ("mask", "physics", "binary", "stratified", "var")
 
 
