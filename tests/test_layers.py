@@ -77,3 +77,13 @@ def test_rooms_form_no_cycle(ig, graph):
 def test_modules_form_no_cycle(ig, graph):
     found = ig.cycles(graph)                    # lazy imports inside functions count too
     assert not found, _shown(found)
+
+
+MAX_MODULE_LINES = 450     # a module larger than this has two jobs; split it along the seam it already has
+
+
+def test_no_library_module_is_over_the_size_limit():
+    root = TOOLS.parent / "pharl_lib"
+    big = {str(p.relative_to(root.parent)): n for p in sorted(root.rglob("*.py"))
+           if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert not big, f"modules over {MAX_MODULE_LINES} lines: {big}"
