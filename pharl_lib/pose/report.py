@@ -1,6 +1,6 @@
 """Real videos end to end: per-clip pose share and first trunk/head contact against the annotated fall
 onset, and the one-fall figure (frames with landmarks, retargeted humanoid, simulated contacts, window
-labels). Used by ``benchmarks/pose_real_clips.py`` and notebook 02.
+labels). Used by ``pharl_lib/studies/pose_real_clips.py`` and notebook 02.
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from .. import paths
-from ..motion import BLAZEPOSE33_JOINTS
+from .skeletons import BLAZEPOSE33_JOINTS
 
 # BlazePose-33 skeleton edges drawn over the frames
 _B = {n: i for i, n in enumerate(BLAZEPOSE33_JOINTS)}
