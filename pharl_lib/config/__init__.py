@@ -17,7 +17,7 @@ Every name is imported from here: ``from pharl_lib.config import Config, load_co
 """
 from .checks import validate
 from .profiles import load_config, resolve_profile
-from .sections import (AUGMENT_PRESETS, CHECKPOINT_RULES, CLIP_CROPS, DATASETS, DEFAULT_PROFILE, EMBED_FEATURES,
+from .sections import (AUGMENT_PRESETS, CHECKPOINT_RULES, CLIP_CROPS, CROP_FITS, DATASETS, PERSON_SOURCES, SIMFALL_LOOKS, DEFAULT_PROFILE, EMBED_FEATURES,
                        HASHED_UNLESS_DEFAULT, LOSS_FORMS, LR_SCHEDULES, NOT_HASHED, PAPER_COUNTS, PHYS_ANCHORS,
                        PROBE_MIN_WINDOWS, PROFILES, SECTIONS, SIMFALL_DOMAINS, TRAIN_LABEL_COLUMNS, ClipConfig,
                        Config, ConfigError, DataConfig, EvalConfig, EvalWorldConfig, MotionConfig, PhysicsConfig,
@@ -25,7 +25,7 @@ from .sections import (AUGMENT_PRESETS, CHECKPOINT_RULES, CLIP_CROPS, DATASETS, 
 from .sets import parse_set
 
 __all__ = ["AUGMENT_PRESETS", "CHECKPOINT_RULES", "CLIP_CROPS", "DATASETS", "DEFAULT_PROFILE", "EMBED_FEATURES",
-           "HASHED_UNLESS_DEFAULT", "LOSS_FORMS", "LR_SCHEDULES", "NOT_HASHED", "PAPER_COUNTS", "PHYS_ANCHORS",
+           "HASHED_UNLESS_DEFAULT", "CROP_FITS", "PERSON_SOURCES", "SIMFALL_LOOKS", "LOSS_FORMS", "LR_SCHEDULES", "NOT_HASHED", "PAPER_COUNTS", "PHYS_ANCHORS",
            "PROBE_MIN_WINDOWS", "PROFILES", "SECTIONS", "SIMFALL_DOMAINS", "TRAIN_LABEL_COLUMNS", "ClipConfig",
            "Config", "ConfigError", "DataConfig", "EvalConfig", "EvalWorldConfig", "MotionConfig", "PhysicsConfig",
            "SimFallConfig", "TrainConfig", "WindowConfig", "hashed_fields", "load_config", "parse_set",

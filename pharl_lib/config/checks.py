@@ -6,8 +6,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from .sections import (AUGMENT_PRESETS, CHECKPOINT_RULES, CLIP_CROPS, DATASETS, EMBED_FEATURES, LOSS_FORMS,
-                       LR_SCHEDULES, PHYS_ANCHORS, PROBE_MIN_WINDOWS, PROFILES, SECTIONS, SIMFALL_DOMAINS,
+from .sections import (AUGMENT_PRESETS, CHECKPOINT_RULES, CLIP_CROPS, CROP_FITS, DATASETS, EMBED_FEATURES, LOSS_FORMS,
+                       LR_SCHEDULES, PERSON_SOURCES, PHYS_ANCHORS, PROBE_MIN_WINDOWS, PROFILES, SECTIONS, SIMFALL_DOMAINS, SIMFALL_LOOKS,
                        TRAIN_LABEL_COLUMNS, Config, ConfigError)
 
 
@@ -43,6 +43,8 @@ def validate(cfg: Config) -> Config:
     _check(s.duration_s >= 2.0, "simfall.duration_s", "must be at least 2 s")
     _check(0 < s.sim_dt <= 0.01, "simfall.sim_dt", "must be in (0, 0.01] s")
     _check(s.workers >= 1, "simfall.workers", "must be >= 1")
+    for name, allowed in SIMFALL_LOOKS.items():
+        _check(getattr(s, name) in allowed, f"simfall.{name}", f"{getattr(s, name)!r} is not one of {allowed}")
     for name, spec in (("simfall.executor", s.executor), ("physics.executor", cfg.physics.executor)):
         _check(spec == "local" or spec.startswith("dask://"), name, f"{spec!r} is not 'local' or 'dask://HOST:PORT'")
     d = cfg.data
@@ -67,6 +69,9 @@ def validate(cfg: Config) -> Config:
     _check(cfg.clips.crop in CLIP_CROPS, "clips.crop", f"{cfg.clips.crop!r} is not one of {CLIP_CROPS}")
     _check(0 <= cfg.clips.crop_margin <= 2, "clips.crop_margin", "must be in [0, 2]")
     _check(0 < cfg.clips.crop_min_frac <= 1, "clips.crop_min_frac", "must be in (0, 1]")
+    _check(cfg.clips.person_source in PERSON_SOURCES, "clips.person_source",
+           f"{cfg.clips.person_source!r} is not one of {PERSON_SOURCES}")
+    _check(cfg.clips.crop_fit in CROP_FITS, "clips.crop_fit", f"{cfg.clips.crop_fit!r} is not one of {CROP_FITS}")
     _check(set(cfg.eval_world.counts) <= set(SIMFALL_DOMAINS), "eval_world.counts", f"domains must be among {SIMFALL_DOMAINS}")
     _check(cfg.eval_world.seed != cfg.simfall.seed, "eval_world.seed",
            f"the evaluation world needs its own generator seed (simfall.seed is also {cfg.simfall.seed})")

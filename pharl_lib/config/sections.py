@@ -32,7 +32,13 @@ PAPER_COUNTS = {"caucafall": [50, 50], "gmdcsa24": [79, 81], "le2i": [130, 60], 
 # a run trains on a pipeline label mode, or on SimFall's ground truth (the `pharl-gt` reference)
 TRAIN_LABEL_COLUMNS = LABEL_MODES + tuple(f"gt_{m}" for m in LABEL_MODES)
 CLIP_CROPS = ("full", "person")
-AUGMENT_PRESETS = ("default", "strong", "posture")   # the presets of learning.views.VIEW_PRESETS
+PERSON_SOURCES = ("background", "pose")             # clips.person_source: data.clips, data.person_box
+CROP_FITS = ("pad", "inside")                       # clips.crop_fit: data.person_box.window_crop_box
+# SimFall's looks (simfall.camera / people / textures / lighting / degrade): "v1" / "none" render as SimFall
+# always did; the others are the transfer study's levers (docs/transfer.md)
+SIMFALL_LOOKS = {"camera": ("v1", "matched"), "people": ("v1", "everyday"), "textures": ("v1", "patterned"),
+                 "lighting": ("v1", "varied"), "degrade": ("none", "video")}
+AUGMENT_PRESETS = ("default", "strong", "posture", "posture-colour")   # learning.views.VIEW_PRESETS
 LR_SCHEDULES = ("constant", "cosine")                 # learning.train.lr_at
 LOSS_FORMS = ("sum", "out")                           # objectives.multi_positive_nce
 PHYS_ANCHORS = ("contact", "all")                     # objectives.build_relations (train.phys_anchors)
@@ -44,7 +50,8 @@ NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "
 # Fields added after caches existed, left out of stage keys while they hold the value that reproduces what
 # the stage did before them, so that adding an option re-keys nothing (any other value keys the stage).
 HASHED_UNLESS_DEFAULT = {"noise_model": "default", "ik_iters": 12, "ik_iters_first": 60, "features": "z",
-                         "pd_gain_scale": 1.0}
+                         "pd_gain_scale": 1.0, "camera": "v1", "people": "v1", "textures": "v1", "lighting": "v1",
+                         "degrade": "none", "person_source": "background", "crop_fit": "pad"}
 
 
 # what evaluation.features may score: the unit-norm embedding z (paper §4.2), or the backbone's features h
@@ -70,6 +77,15 @@ class SimFallConfig:
     executor: str = "local"     # "local" processes or "dask://HOST:PORT" (pharl_lib/executors.py)
     max_retries: int = 3        # unstable simulations are retried with a new seed
     seed: int = 0
+    # the look of the renders (SIMFALL_LOOKS; each lever draws from its own random stream, so one lever
+    # moves nothing the others draw): the gmdcsa24 domain's camera as the real clips' grounding measures it;
+    # everyday clothing, skin tones and builds; patterned floors, walls, fabrics and wall fittings; exposure
+    # and colour casts; a camera's focus blur, white balance and compression
+    camera: str = "v1"
+    people: str = "v1"
+    textures: str = "v1"
+    lighting: str = "v1"
+    degrade: str = "none"
 
 
 @dataclass
@@ -101,6 +117,12 @@ class ClipConfig:
     crop: str = "person"        # "person": a per-window box around the person (the lever study); "full": the frame
     crop_margin: float = 0.25   # person crop: margin around the window's union box, per side (fraction)
     crop_min_frac: float = 0.35  # person crop: at least this fraction of the frame height
+    # person crop: where the person's boxes come from on real video ("pose": the pose stage's 2D landmarks,
+    # background subtraction where a frame has no pose; SimFall, which has no pose stage, always uses
+    # background subtraction), and what a crop larger than the frame does ("pad": it stays centred and edge
+    # pixels repeat; "inside": it shrinks to fit the frame)
+    person_source: str = "background"
+    crop_fit: str = "pad"
 
 
 @dataclass

@@ -103,14 +103,16 @@ def fill_video_clips(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
 
 
 def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path: Path, F: int, fps: float,
-                     size: tuple[int, int], margin: float, min_frac: float, pose=None) -> tuple[np.ndarray, dict]:
+                     size: tuple[int, int], margin: float, min_frac: float, pose=None,
+                     fit: str = "pad") -> tuple[np.ndarray, dict]:
     """Person-centred clips: decode ``path`` whole, track the person (:mod:`.person_box`), cut each
     window's frames to one crop box and resize to ``size`` = (width, height), into ``out[rows[w], j]``.
 
     Returns ``(crop_boxes (W, 4) in source pixels, track)`` where ``track`` is
     :func:`~pharl_lib.data.person_box.track_person`'s output plus the decoded ``timestamps``. When the
     track finds the person in no frame, its boxes are the whole frame and every crop is that box grown by
-    ``margin`` (a crop larger than the frame is centred on it, edge pixels repeat).
+    ``margin`` (a crop larger than the frame is centred on it, edge pixels repeat; with ``fit="inside"`` it
+    shrinks to the frame instead, :func:`~pharl_lib.data.person_box.window_crop_box`).
 
     ``pose`` (a :class:`~pharl_lib.pose.blazepose.PoseTrack` of the same video, or None): the boxes come from
     its 2D landmarks (:func:`~pharl_lib.data.person_box.landmark_boxes`) where it has a pose, from the
@@ -142,7 +144,7 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     crops = np.zeros((len(rows), 4))
     for w, (r, s0) in enumerate(zip(rows, starts)):
         idx = nearest_frames(rel, s0 + np.arange(F) / fps)               # (F,) decoded frame per sample
-        crops[w] = window_crop_box(track["boxes"][idx], (W0, H0), size[0] / size[1], margin, min_frac)
+        crops[w] = window_crop_box(track["boxes"][idx], (W0, H0), size[0] / size[1], margin, min_frac, fit)
         for j, k in enumerate(idx):
             out[r, j] = crop_resize(frames[k], crops[w], size)
     track["timestamps"] = ts
@@ -161,11 +163,24 @@ def window_person_share(track: dict, starts: np.ndarray, F: int, fps: float) -> 
                     dtype=float).reshape(-1)
 
 
-def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, video_path_fn) -> Path:
+def crop_settings(clips_cfg) -> tuple:
+    """The crop settings a clip cache is cut with (part of its key): ``("full",)`` or ``("person", margin,
+    min_frac)``, plus the person source and fit where they are not the defaults that cut older caches."""
+    crop = str(getattr(clips_cfg, "crop", "full"))
+    if crop == "full":
+        return ("full",)
+    out = (crop, float(clips_cfg.crop_margin), float(clips_cfg.crop_min_frac))
+    source, fit = getattr(clips_cfg, "person_source", "background"), getattr(clips_cfg, "crop_fit", "pad")
+    return out + ((str(source), str(fit)) if (source, fit) != ("background", "pad") else ())
+
+
+def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, video_path_fn, pose_tracks=None) -> Path:
     """Fill ``out_dir/clips.npy`` for ``windows`` (see the module docstring); returns its path.
 
     ``video_path_fn(index_row) -> path`` locates a trajectory's video (e.g.
-    ``lambda r: benchmark.video_path(r, cfg)``).
+    ``lambda r: benchmark.video_path(r, cfg)``). ``pose_tracks(traj_id)``: that video's pose track
+    (:class:`~pharl_lib.pose.blazepose.PoseTrack`) or None; with ``clips.person_source = "pose"`` its 2D
+    landmarks place the person crops (a video without one falls back to background subtraction).
     """
     from tqdm.auto import tqdm
 
@@ -177,7 +192,9 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
     windows = windows.reset_index(drop=True)
     N = len(windows)
     crop = str(getattr(cfg.clips, "crop", "full"))
-    crop_args = ("full",) if crop == "full" else (crop, float(cfg.clips.crop_margin), float(cfg.clips.crop_min_frac))
+    crop_args = crop_settings(cfg.clips)
+    fit = str(getattr(cfg.clips, "crop_fit", "pad"))
+    use_pose = crop != "full" and getattr(cfg.clips, "person_source", "background") == "pose" and pose_tracks is not None
     key = _key(windows, F, H, W, crop_args)
     final = out_dir / CLIPS_FILE
     info_path = out_dir / "clips.json"
@@ -230,8 +247,9 @@ def build_clip_cache(windows: pd.DataFrame, index: pd.DataFrame, cfg, out_dir, v
             if crop == "full":
                 fill_video_clips(mm, rows, starts, path, F, fps, (W, H))
             else:
+                pose = pose_tracks(tid) if use_pose else None
                 crops[rows], track = fill_video_crops(mm, rows, starts, path, F, fps, (W, H),
-                                                      *crop_args[1:])
+                                                      *crop_args[1:3], pose=pose, fit=fit)
                 boxes_dir.mkdir(exist_ok=True)
                 np.savez(boxes_dir / f"{tid}.npz", **track)
                 person[rows] = window_person_share(track, starts, F, fps)

@@ -184,12 +184,13 @@ def _median_nonneg_int(x: np.ndarray) -> float:
 
 
 def window_crop_box(boxes: np.ndarray, frame_size: tuple[int, int], aspect: float, margin: float = 0.25,
-                    min_frac: float = 0.35) -> np.ndarray:
+                    min_frac: float = 0.35, fit: str = "pad") -> np.ndarray:
     """One crop (x0, y0, x1, y1) for a window from its frames' boxes (K, 4).
 
     The union of the boxes, grown by ``margin`` of its size on each side, widened or heightened to
     ``aspect`` = width / height, at least ``min_frac`` of the frame height tall, then shifted inside the
-    frame (a crop larger than the frame is centred on it and padded at sampling time).
+    frame. A crop larger than the frame is centred on it and padded at sampling time (``fit="pad"``), or
+    shrunk, keeping its aspect, to the largest crop the frame holds (``fit="inside"``: no invented pixels).
     """
     W, H = frame_size
     b = np.asarray(boxes, float).reshape(-1, 4)
@@ -198,6 +199,10 @@ def window_crop_box(boxes: np.ndarray, frame_size: tuple[int, int], aspect: floa
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     bw, bh = max(x1 - x0, 1.0) * (1 + 2 * margin), max(y1 - y0, 1.0) * (1 + 2 * margin)
     bh = max(bh, bw / aspect, min_frac * H)
+    if fit == "inside":
+        bh = min(bh, H, W / aspect)
+    elif fit != "pad":
+        raise ValueError(f"crop fit {fit!r} is not 'pad' or 'inside'")
     bw = bh * aspect
     x0, y0 = cx - bw / 2, cy - bh / 2
 
@@ -296,3 +301,44 @@ def track_iou_table(index, boxes_dir, joints_dir) -> "pd.DataFrame":
                      "iou_median": float(np.median(iou)), "iou_q10": float(np.quantile(iou, 0.1)),
                      "found": float(tr["found"][:n].mean())})
     return pd.DataFrame(rows)
+
+
+def crop_statistics(clip_windows, index, boxes_dir=None) -> "pd.DataFrame":
+    """How large the window crops are in their frames, per dataset: median, 10th and 90th percentile of
+    crop width / frame width and crop height / frame height, and (with ``boxes_dir``, the clip stage's
+    ``boxes/``) of the person's share of the crop height (the mean box height over the window's frames /
+    the crop height). ``clip_windows``: the clip stage's ``clips_windows.csv`` (crop boxes in source pixels);
+    ``index``: the trajectory index (frame sizes)."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    w = clip_windows[clip_windows.get("clip_ok", True).astype(bool)] if "clip_ok" in clip_windows else clip_windows
+    size = index.set_index("traj_id")[["width", "height", "dataset"]]
+    w = w.join(size, on="traj_id", rsuffix="_index")
+    ds = w["dataset_index"] if "dataset_index" in w else w["dataset"]
+    cw = (w.crop_x1 - w.crop_x0) / w.width
+    ch = (w.crop_y1 - w.crop_y0) / w.height
+    fill = pd.Series(np.nan, index=w.index)
+    if boxes_dir is not None:
+        for tid, rows in w.groupby("traj_id").groups.items():
+            f = Path(boxes_dir) / f"{tid}.npz"
+            if not f.exists():
+                continue
+            with np.load(f) as z:
+                b, ts = z["boxes"], z["timestamps"]
+            rel = ts - ts[0]
+            for r in rows:
+                sel = (rel >= w.at[r, "start_s"]) & (rel < w.at[r, "end_s"]) if "end_s" in w else slice(None)
+                bh = (b[sel, 3] - b[sel, 1]).mean() if np.any(sel) else np.nan
+                fill[r] = bh / (w.at[r, "crop_y1"] - w.at[r, "crop_y0"])
+    out = []
+    for d in sorted(set(ds)):
+        m = (ds == d).to_numpy()
+        row = {"dataset": d, "windows": int(m.sum())}
+        for name, v in (("crop_w_frac", cw[m]), ("crop_h_frac", ch[m]), ("person_h_in_crop", fill[m])):
+            v = v.dropna()
+            for q, tag in ((0.5, "median"), (0.1, "p10"), (0.9, "p90")):
+                row[f"{name}_{tag}"] = float(v.quantile(q)) if len(v) else np.nan
+        out.append(row)
+    return pd.DataFrame(out)

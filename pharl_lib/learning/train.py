@@ -52,7 +52,7 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from ..config import NOT_HASHED, Config, TrainConfig
+from ..config import NOT_HASHED, Config, TrainConfig, hashed_fields
 from ..errors import PharlError
 from ..keys import digest
 from ..paths import atomic_path, read_json, relpath, write_json
@@ -103,7 +103,7 @@ def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFr
     w = windows.reset_index(drop=True)
     cols = [c for c in ("window_id", "traj_id", "split", spec.label_column(cfg.train)) if c in w.columns]
     data_sig = digest(w[cols].astype(str).to_csv(index=False), n=16)
-    payload = {"train": train, "clips": dataclasses.asdict(cfg.clips), "windows": dataclasses.asdict(cfg.windows),
+    payload = {"train": train, "clips": hashed_fields(dataclasses.asdict(cfg.clips)), "windows": dataclasses.asdict(cfg.windows),
                "method": spec.describe(), "seed": int(seed), "clips_shape": list(np.shape(clips)), "data": data_sig}
     return digest(json.dumps(payload, sort_keys=True, default=str))
 

@@ -15,6 +15,8 @@ forces; a ``framelinvel`` sensor gives the body's CoM velocity. Sites mark the 1
 """
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -150,10 +152,13 @@ _DEFAULT_XML = ('<default class="pharl_body">'
                 '<site group="4" rgba="1 0 0 1"/></default>')
 
 
-def build_humanoid(stature: float, mass: float, sex: str = "male", rgba: dict | None = None) -> HumanoidSpec:
+def build_humanoid(stature: float, mass: float, sex: str = "male", rgba: dict | None = None,
+                   girth: float = 1.0) -> HumanoidSpec:
     """Build the de Leva humanoid for ``stature`` (m, 1.0-2.3) and ``mass`` (kg, 30-200).
 
     ``rgba`` optionally maps "shirt" / "pants" / "skin" / "shoes" to RGBA tuples (clothing colours).
+    ``girth`` > 1 wraps every capsule and sphere in a render-only shell that much wider (massless, never
+    colliding: ``contype`` / ``conaffinity`` 0, ``group`` 1), so the body looks fuller and moves the same.
     """
     if not (isinstance(stature, (int, float)) and np.isfinite(stature) and 1.0 <= stature <= 2.3):
         raise ValueError(f"stature must be in [1.0, 2.3] m, got {stature!r}")
@@ -189,7 +194,13 @@ def build_humanoid(stature: float, mass: float, sex: str = "male", rgba: dict | 
 
     def geom(b, extra, share=1.0, name=None):
         nm = name or b
-        return (f'<geom name="{nm}" {extra} mass="{seg_mass[b] * share:.5g}" rgba="{rgba_of(b)}"/>')
+        out = f'<geom name="{nm}" {extra} mass="{seg_mass[b] * share:.5g}" rgba="{rgba_of(b)}"/>'
+        if girth != 1.0 and ('type="capsule"' in extra or 'type="sphere"' in extra):
+            size = re.search(r'size="([^"]+)"', extra)
+            wide = re.sub(r'size="[^"]+"', f'size="{float(size.group(1)) * girth:.4g}"', extra)
+            out += (f'<geom name="{nm}_shell" {wide} mass="0" contype="0" conaffinity="0" group="1" '
+                    f'rgba="{rgba_of(b)}"/>')
+        return out
 
     r = {"pelvis": 0.06 * H, "abdomen": 0.055 * H, "thorax": 0.06 * H, "head": 0.045 * H,
          "upper_arm": 0.022 * H, "forearm": 0.019 * H, "hand": 0.016 * H, "thigh": 0.036 * H,

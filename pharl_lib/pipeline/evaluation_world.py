@@ -11,7 +11,7 @@ import copy
 import numpy as np
 import pandas as pd
 
-from ..config import NOT_HASHED, Config, hashed_fields
+from ..config import Config, hashed_fields
 from ..errors import PharlError
 from ..keys import stage_key
 from .stages import clips, world
@@ -39,7 +39,7 @@ def eval_world_settings(cfg: Config | dict) -> dict:
     """What an evaluation world's windows and labels depend on besides its own seed and counts."""
     d = cfg if isinstance(cfg, dict) else cfg.to_dict()
     out = {k: hashed_fields(d[k]) for k in EVAL_WORLD_SHARED}
-    out["simfall"] = {k: v for k, v in d["simfall"].items() if k not in _SIMFALL_OWN + tuple(NOT_HASHED)}
+    out["simfall"] = {k: v for k, v in hashed_fields(d["simfall"]).items() if k not in _SIMFALL_OWN}
     return out
 
 

@@ -24,7 +24,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from .. import paths
-from ..config import NOT_HASHED, Config
+from ..config import Config, hashed_fields
 from ..data.benchmark import build_benchmark, video_path
 from ..data.clips import CLIPS_FILE, build_clip_cache, load_clips
 from ..data.windows import make_windows
@@ -76,13 +76,23 @@ def video_key(cfg: Config) -> dict:
     """What the video files depend on beyond the index: SimFall's generator settings (its render width
     changes every frame but no index column) and the real datasets' roots."""
     d = cfg.to_dict()
-    sim = ({k: v for k, v in d["simfall"].items() if k not in NOT_HASHED}
+    sim = (hashed_fields(d["simfall"])
            if "simfall" in cfg.data.datasets else None)
     return {"simfall": sim, "roots": {k: v for k, v in sorted(cfg.data.roots.items()) if k in cfg.data.datasets}}
 
 
+def _pose_crops(cfg: Config, index: pd.DataFrame) -> list[str]:
+    """The datasets whose person crops come from the pose stage (``clips.person_source = "pose"``)."""
+    if cfg.clips.crop == "full" or cfg.clips.person_source != "pose":
+        return []
+    return _pose_datasets(cfg, index)
+
+
 def clips_key(cfg: Config, index: pd.DataFrame) -> str:
-    return stage_key(index_key(index), video_key(cfg), cfg.section_hash("windows", "clips"))
+    parts = [index_key(index), video_key(cfg), cfg.section_hash("windows", "clips")]
+    if _pose_crops(cfg, index):     # crops placed by BlazePose's landmarks depend on its settings
+        parts.append(("pose", pose_stage.settings_key()))
+    return stage_key(*parts)
 
 
 def windows(cfg: Config, index: pd.DataFrame | None = None) -> pd.DataFrame:
@@ -328,4 +338,9 @@ def clips(cfg: Config, index: pd.DataFrame | None = None, win: pd.DataFrame | No
     if (out_dir / CLIPS_FILE).exists() and (out_dir / "clips.json").exists():
         return load_clips(out_dir)
     win = given(win, windows, cfg, index)
-    return load_clips(build_clip_cache(win, index, cfg, out_dir, video_path_fn(cfg)))
+    tracks = None
+    pose_ds = _pose_crops(cfg, index)
+    if pose_ds:                     # real videos: crops from BlazePose's 2D landmarks (the pose stage)
+        pdir = pose_stage.pose(cfg, index, datasets=pose_ds)
+        tracks = lambda tid: pose_stage.track_or_none(pdir, tid)   # noqa: E731
+    return load_clips(build_clip_cache(win, index, cfg, out_dir, video_path_fn(cfg), pose_tracks=tracks))

@@ -280,7 +280,7 @@ def simulate(scenario: Scenario, scene, sim_dt: float = 0.002, frame_fps: float 
     wall0 = _time.perf_counter()
     sc = scenario
     fps = float(frame_fps or getattr(scene, "fps", 30.0))
-    spec = build_humanoid(sc.stature, sc.mass, sc.sex, sc.rgba or None)
+    spec = build_humanoid(sc.stature, sc.mass, sc.sex, sc.rgba or None, girth=float(getattr(sc, "girth", 1.0)))
     w, h = int(getattr(scene, "width", 320)), int(getattr(scene, "height", 240))
     visual = getattr(scene, "visual_xml", None) or (
         f'<visual><global offwidth="{max(w, 64)}" offheight="{max(h, 64)}"/><quality shadowsize="0"/></visual>')

@@ -28,7 +28,11 @@ def seg_rect_dist(a: np.ndarray, b: np.ndarray, centre: np.ndarray, yaw: float, 
     return min(rect_dist(a + t * (b - a), centre, yaw, half) for t in np.linspace(0.0, 1.0, 24))
 
 
-def place_camera(dom: dict, rng: np.random.Generator, hx: float, hy: float, area: np.ndarray) -> dict:
+def place_camera(dom: dict, rng: np.random.Generator, hx: float, hy: float, area: np.ndarray,
+                 aspect: float | None = None) -> dict:
+    """A camera mount of the domain's ``dom["camera"]`` spec, aimed at the start ``area``. A level camera
+    with a ``pitch_deg`` range looks that many degrees down; a spec with an ``hfov`` range (horizontal
+    degrees) gets the vertical field of view of the frame's ``aspect``."""
     cam = dom["camera"]
     mode = cam["mode"]
     margin = 0.2
@@ -52,14 +56,22 @@ def place_camera(dom: dict, rng: np.random.Generator, hx: float, hy: float, area
     pos[1] = np.clip(pos[1], -hy + margin, hy - margin)
     pos[:2] += rng.uniform(-0.1, 0.1, 2)                     # pose jitter
     pos[:2] = np.clip(pos[:2], [-hx + 0.1, -hy + 0.1], [hx - 0.1, hy - 0.1])
-    if mode == "level":
+    if mode == "level" and "pitch_deg" in cam:
+        pitch = -math.radians(float(rng.uniform(*cam["pitch_deg"])))
+        horiz = float(np.linalg.norm(area[:2] - pos[:2]))
+        target = np.array([area[0], area[1], z + horiz * math.tan(pitch)])
+    elif mode == "level":
         pitch = math.radians(float(rng.uniform(-1, 1) * cam.get("pitch_jitter_deg", 2.0)))
         horiz = float(np.linalg.norm(area[:2] - pos[:2]))
         target = np.array([area[0], area[1], z + horiz * math.tan(pitch)])
     else:
         target = np.array([area[0], area[1], cam["target_z"]])
     target[:2] += rng.uniform(-0.25, 0.25, 2)                # aim jitter
-    fovy = float(rng.uniform(*cam["fovy"]))
+    if "hfov" in cam:
+        h = math.radians(float(rng.uniform(*cam["hfov"])))
+        fovy = math.degrees(2 * math.atan(math.tan(h / 2) / float(aspect or 4 / 3)))
+    else:
+        fovy = float(rng.uniform(*cam["fovy"]))
     xax, yax = look_at(pos, target)
     return {"mode": mode, "pos": pos, "target": target, "fovy": fovy, "xaxis": xax, "yaxis": yax}
 

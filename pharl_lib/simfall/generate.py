@@ -47,6 +47,7 @@ import pharl_lib  # noqa: F401  (MUJOCO_GL before mujoco)
 from pharl_lib import paths, seeding
 from pharl_lib.executors import run_jobs
 from pharl_lib.guards import EmptyStageInput, check_main_guard, require, shown
+from pharl_lib.simfall.looks import look_of
 from pharl_lib.simfall.tasks import DEFAULT_BACKEND, plan_tasks, resolve_backend, sample_task
 
 DATASET = "simfall"
@@ -112,7 +113,7 @@ def _cached(root: Path, tid: str) -> dict | None:
 
 
 def simulate_task(task: dict, seed: int, width: int, duration_s: float, sim_dt: float, max_retries: int,
-                  backend=DEFAULT_BACKEND):
+                  backend=DEFAULT_BACKEND, look: dict | None = None):
     """Sample and simulate one task, retrying an unstable simulation with ``attempt + 1``.
 
     Returns ``(scene, scenario, result, attempt, report, sim_s)``: ``result`` is None when every attempt
@@ -122,7 +123,7 @@ def simulate_task(task: dict, seed: int, width: int, duration_s: float, sim_dt: 
     report: list[dict] = []
     for attempt in range(max_retries + 1):
         try:
-            scene, scenario = sample_task(task, seed, width, duration_s, attempt, backend)
+            scene, scenario = sample_task(task, seed, width, duration_s, attempt, backend, look=look)
             t0 = time.perf_counter()
             result = backend.simulate(scenario, scene, sim_dt=sim_dt)
         except Exception as exc:  # noqa: BLE001  (recorded, never stops the batch)
@@ -143,7 +144,13 @@ def render_task(result, scene, backend=DEFAULT_BACKEND):
 
     from pharl_lib.physics.render import FrameRenderer
 
-    model = _load_model(resolve_backend(backend), result.model_xml)
+    textures = getattr(scene, "textures", None)
+    if textures:                       # simfall.textures: the room's procedural pixels go in at compile
+        from pharl_lib.simfall.looks import textured_model
+
+        model = textured_model(result.model_xml, textures)
+    else:
+        model = _load_model(resolve_backend(backend), result.model_xml)
     data = mujoco.MjData(model)
     renderer = FrameRenderer(model, scene.width, scene.height, camera="cam", headlight=scene.meta.get("headlight"))
     try:
@@ -170,8 +177,9 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
     backend = resolve_backend(ctx["backend"])
     seed = int(ctx["seed"])
     t_start = time.perf_counter()
+    look = dict(ctx.get("look") or {})
     scene, scenario, result, attempt, report, sim_s = simulate_task(
-        task, seed, ctx["width"], ctx["duration_s"], ctx["sim_dt"], int(ctx["max_retries"]), backend)
+        task, seed, ctx["width"], ctx["duration_s"], ctx["sim_dt"], int(ctx["max_retries"]), backend, look=look)
     if result is None:
         return {"status": "failed", "row": None, "timing": None, "report": report}
 
@@ -186,6 +194,11 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
         t0 = time.perf_counter()
         frames = add_camera_noise(frames, seeding.rng(seed, domain, index, attempt, "noise"), scene.camera_noise,
                                   night=scene.lighting == "night")
+        degraded = None
+        if look.get("degrade") == "video":       # a camera's processing after its sensor noise
+            from pharl_lib.simfall.looks import degrade_video, look_rng
+
+            frames, degraded = degrade_video(frames, look_rng(seed, "degrade", domain, index, attempt))
         noise_s = time.perf_counter() - t0
         # ---- encode
         f = _files(root, tid)
@@ -201,6 +214,8 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
                         fps=np.float64(scene.fps), source=np.array("simfall-gt"))
         records = _jsonable(list(result.contacts))
         scen = _jsonable(_to_dict(scenario))
+        if scen.get("girth") == 1.0:             # the default build: the scenario as before simfall.people
+            scen.pop("girth")
         interval = result.fall_interval
         fall_start, fall_end = (None, None) if interval is None else (int(interval[0]), int(interval[1]))
         cam = scene.meta["camera"]
@@ -208,6 +223,8 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
                     "lighting": scene.lighting, "room": scene.meta["room"],
                     "camera": {"mode": cam["mode"], "pos": cam["pos"], "target": cam["target"], "fovy": cam["fovy"]},
                     "camera_noise": round(scene.camera_noise, 4), "in_view": round(in_view, 3), "attempt": attempt}
+        if look:                                 # the levers key the index (and so the labels) of a world drawn with them
+            row_meta["look"] = {**look, **({"degrade_settings": degraded} if degraded else {})}
         row = {"traj_id": tid, "dataset": DATASET, "subject": task["subject"], "video": f"videos/{tid}.mp4",
                "fps": float(scene.fps), "n_frames": int(n), "width": int(scene.width), "height": int(scene.height),
                "fall": bool(fall), "fall_start": fall_start, "fall_end": fall_end, "split": "",
@@ -225,7 +242,7 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
                         "sim_dt": float(ctx["sim_dt"]), "warnings": _jsonable(list(result.warnings or [])),
                         **_jsonable(dict(getattr(result, "meta", None) or {}))},
                 "scene": _jsonable({k: v for k, v in dataclasses.asdict(scene).items()
-                                    if k not in ("asset_xml", "worldbody_xml")}),
+                                    if k not in ("asset_xml", "worldbody_xml", "textures")}),
                 "fall_interval": [fall_start, fall_end] if interval is not None else None,
                 "timing": timing, "attempts": report, "index_row": row}
         paths.write_json(f["contacts"], {"records": records, "meta": meta})   # last: marks completion
@@ -245,7 +262,8 @@ def generate_simfall(cfg, backend=DEFAULT_BACKEND, progress: bool = True) -> pd.
     s = cfg.simfall
     root = simfall_root(cfg)
     ctx = {"root": str(root), "seed": int(s.seed), "width": int(s.width), "sim_dt": float(s.sim_dt),
-           "duration_s": float(s.duration_s), "max_retries": int(s.max_retries), "backend": backend}
+           "duration_s": float(s.duration_s), "max_retries": int(s.max_retries), "backend": backend,
+           "look": look_of(s)}
     tasks = plan_tasks(cfg)
     results = []
     todo = []

@@ -53,6 +53,7 @@ class Scenario:
     push_s: float = 0.15            # pulse length, s
     slip_mu: float = 0.08           # slip friction
     collapse_s: float = 0.4         # collapse gain ramp, s
+    girth: float = 1.0              # render-only build: shell radius / collision radius (simfall.people)
 
 
 def _u(rng, lo, hi) -> float:

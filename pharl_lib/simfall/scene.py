@@ -109,6 +109,7 @@ class Scene:
     lighting: str = "day"           # "day" | "night"
     camera_noise: float = 0.01      # sensor-noise std as a fraction of full scale
     meta: dict = field(default_factory=dict)
+    textures: dict = field(default_factory=dict)    # texture name -> RGB uint8 pixels (simfall.textures; not JSON)
 
 
 def _even(x: float) -> int:
@@ -117,12 +118,20 @@ def _even(x: float) -> int:
 
 def sample_scene(domain: str, width: int, rng: np.random.Generator,
                  room_rng: np.random.Generator | None = None,
-                 camera_rng: np.random.Generator | None = None) -> Scene:
+                 camera_rng: np.random.Generator | None = None,
+                 look: dict | None = None, look_rngs: dict | None = None) -> Scene:
     """Draw one scene of ``domain`` rendered ``width`` px wide (height from the domain's aspect ratio).
 
     ``room_rng`` (default: ``rng``) draws the room: kind, size, textures and furniture; ``camera_rng``
-    (default: ``rng``) the camera mount; ``rng`` the start area, aim, lighting and noise level.
+    (default: ``rng``) the camera mount; ``rng`` the start area, aim, lighting and noise level. ``look``
+    (:func:`pharl_lib.simfall.looks.look_of`) moves the render levers, each drawing from its generator in
+    ``look_rngs`` (``"textures"``: per room, ``"lighting"``: per trajectory); every draw of ``rng`` and
+    ``room_rng`` stays as it is without them.
     """
+    from . import looks as LK
+
+    look = look or {}
+    look_rngs = look_rngs or {}
     if domain not in DOMAINS:
         raise ValueError(f"unknown SimFall domain {domain!r}; expected one of {sorted(DOMAINS)}")
     dom = DOMAINS[domain]
@@ -132,7 +141,7 @@ def sample_scene(domain: str, width: int, rng: np.random.Generator,
     room = str(rr.choice(dom["rooms"]))
     hx = float(rr.uniform(*dom["room_half"][0]))
     hy = float(rr.uniform(*dom["room_half"][1]))
-    asset_xml, look = room_textures(rr)
+    asset_xml, room_look = room_textures(rr)
     kinds = list(dom["furniture"][room])
     furn_slots = [(k, (float(rr.uniform(*FURNITURE[k]["half"][0])), float(rr.uniform(*FURNITURE[k]["half"][1]))),
                    float(rr.uniform(*FURNITURE[k]["top"])), int(rr.integers(4))) for k in kinds]
@@ -144,7 +153,8 @@ def sample_scene(domain: str, width: int, rng: np.random.Generator,
     height = _even(width * ah / aw)
     area = np.array([rng.uniform(-0.4, 0.4) * hx / 3, rng.uniform(-0.4, 0.4) * hy / 3])
     heading = float(rng.uniform(-np.pi, np.pi))
-    cam = place_camera(dom, rng if camera_rng is None else camera_rng, hx, hy, area)
+    cam = place_camera({**dom, "camera": LK.camera_spec(domain, dom, look)}, rng if camera_rng is None else camera_rng,
+                       hx, hy, area, aspect=width / height)
     night = bool(rng.random() < dom["night_p"])
     lighting = "night" if night else "day"
     fps = float(dom.get("night_fps", dom["fps"]) if night else dom["fps"])
@@ -226,6 +236,21 @@ def sample_scene(domain: str, width: int, rng: np.random.Generator,
         headlight = {"active": 1, "ambient": [round(amb, 4)] * 3, "diffuse": [round(float(rng.uniform(0.25, 0.4)), 4)] * 3,
                      "specular": [0.05, 0.05, 0.05]}
 
+    textures: dict = {}
+    fittings: list[str] = []
+    if look.get("lighting") == "varied" and not night:     # the draws above stay: the rest of the world is the same
+        lights, headlight = LK.varied_daylight(look_rngs["lighting"], hx, hy, WALL_HEIGHT)
+    if look.get("textures") == "patterned":
+        trng = look_rngs["textures"]
+        dressed = LK.patterned_room(trng)
+        textures = dressed["textures"]
+        asset_xml = LK.patterned_assets(textures, dressed["floor_tile_m"], asset_xml)
+        fit_assets, fittings = LK.wall_fittings(trng, hx, hy, WALL_HEIGHT)
+        asset_xml += "\n" + fit_assets
+        look_info = dressed["info"]
+    else:
+        look_info = None
+
     # ---- worldbody
     t = 0.05
     wh = WALL_HEIGHT / 2
@@ -237,12 +262,14 @@ def sample_scene(domain: str, width: int, rng: np.random.Generator,
         box_geom("wall_ny", (0, -hy - t, wh), (hx, t, wh), 0.0, "mat_wall"),
         box_geom("ceiling", (0, 0, WALL_HEIGHT + t), (hx + 2 * t, hy + 2 * t, t), 0.0, "mat_ceiling", collide=False),
         *geoms,
+        *fittings,
         *lights,
         f'<camera name="cam" pos="{mjcf_vec(cam["pos"])}" xyaxes="{mjcf_vec(cam["xaxis"])} {mjcf_vec(cam["yaxis"])}" '
         f'fovy="{mjcf_num(cam["fovy"])}"/>',
     ]
     meta = {
-        "room": room, "room_half": [round(hx, 4), round(hy, 4)], "wall_height": WALL_HEIGHT, "look": look,
+        "room": room, "room_half": [round(hx, 4), round(hy, 4)], "wall_height": WALL_HEIGHT,
+        "look": room_look if look_info is None else {"patterned": look_info},
         "camera": {"mode": cam["mode"], "pos": cam["pos"].round(4).tolist(), "target": cam["target"].round(4).tolist(),
                    "fovy": round(cam["fovy"], 3)},
         "headlight": headlight, "n_lights": len(lights), "aspect": f"{aw}:{ah}", "clear_radius": CLEAR_RADIUS,
@@ -250,7 +277,7 @@ def sample_scene(domain: str, width: int, rng: np.random.Generator,
     return Scene(domain=domain, fps=fps, width=width, height=height, asset_xml=asset_xml,
                  worldbody_xml="\n".join(wb), furniture=furniture,
                  area=(round(float(area[0]), 4), round(float(area[1]), 4), round(heading, 4)),
-                 lighting=lighting, camera_noise=noise, meta=meta)
+                 lighting=lighting, camera_noise=noise, meta=meta, textures=textures)
 
 
 def scene_xml(scene: Scene, body_xml: str = "", visual: str = "", extra: str = "") -> str:

@@ -74,21 +74,32 @@ def _call_sample_scenario(fn, domain, fall, r, scene, optional: dict):
     return fn(domain, fall, r, scene, **kw)
 
 
-def sample_task(task: dict, seed: int, width: int, duration_s: float, attempt: int = 0, backend=DEFAULT_BACKEND):
+def sample_task(task: dict, seed: int, width: int, duration_s: float, attempt: int = 0, backend=DEFAULT_BACKEND,
+                look: dict | None = None):
     """(scene, scenario) of one task's attempt, seeded exactly as the generator seeds it.
 
     The room and camera mount come from :func:`site_of`; a person acting at a chair, bed or sofa gets
-    the camera re-aimed at it."""
+    the camera re-aimed at it. ``look`` (:func:`pharl_lib.simfall.looks.look_of`) moves the render levers:
+    a room's textures are drawn per room, its lighting per attempt, a person's clothes and build per
+    synthetic subject, each from its own stream (:func:`pharl_lib.simfall.looks.look_rng`)."""
+    from .looks import everyday_person, look_rng
+
     backend = resolve_backend(backend)
     domain = task["domain"]
+    look = look or {}
     r = seeding.rng(seed, domain, task["index"], attempt)
     room, mount = site_of(domain, task, seed)
+    rngs = {"textures": look_rng(seed, "textures", domain, room),
+            "lighting": look_rng(seed, "lighting", domain, task["index"], attempt)} if look else None
     scene = sample_scene(domain, width, r, room_rng=seeding.rng(seed, domain, "room", room),
-                         camera_rng=seeding.rng(seed, domain, "mount", room, mount))
+                         camera_rng=seeding.rng(seed, domain, "mount", room, mount), look=look, look_rngs=rngs)
     scene.meta["duration_s"] = float(duration_s)
     optional = {"duration_s": float(duration_s), "slot": task["slot"],
                 "subject_rng": seeding.rng(seed, domain, "subject", task["subject_index"])}
     scenario = _call_sample_scenario(backend.sample_scenario, domain, task["fall"], r, scene, optional)
+    if look.get("people") == "everyday" and hasattr(scenario, "rgba"):
+        person = everyday_person(look_rng(seed, "people", domain, task["subject_index"]))
+        scenario.rgba, scenario.girth = person["rgba"], person["girth"]
     focus = focus_point(scene, getattr(scenario, "furniture", None))
     if focus is not None:                      # the person acts at a chair / bed / sofa: keep it in view
         aim_camera(scene, *focus)
