@@ -1,5 +1,6 @@
 """Encoder: torchvision ResNet-18 parameter names, parameter count, shapes, weight loading; views."""
 import pytest
+import numpy as np
 import torch
 from torch import nn
 
@@ -139,3 +140,48 @@ def test_view_presets_match_the_config_names_and_posture_keeps_geometry():
     assert set(VIEW_PRESETS) == set(AUGMENT_PRESETS)
     p = VIEW_PRESETS["posture"]
     assert p.crop_ratio == (1.0, 1.0) and p.crop_scale[0] >= 0.85
+
+
+def test_views_blur_equals_a_plain_gaussian_filter():
+    """The blur of the "posture-colour" views: each blurred clip equals a plain 7-tap Gaussian filter with
+    replicated edges; clips drawn without blur are untouched."""
+    from scipy.ndimage import correlate1d
+
+    from pharl_lib.learning.views import _blur
+
+    x = torch.rand(3, 6, 10, 12)
+    sigma = torch.tensor([0.5, 1.2, 0.8])
+    on = torch.tensor([True, True, False])
+    y = _blur(x, sigma, on)
+    t = np.arange(-3, 4)
+    for i in range(3):
+        if not on[i]:
+            assert torch.equal(y[i], x[i])
+            continue
+        k = np.exp(-0.5 * (t / float(sigma[i])) ** 2)
+        k /= k.sum()
+        ref = correlate1d(correlate1d(x[i].double().numpy(), k, axis=-1, mode="nearest"), k, axis=-2, mode="nearest")
+        np.testing.assert_allclose(y[i].numpy(), ref, atol=1e-5)
+
+
+def test_views_hue_rotation_keeps_gray_and_brightness():
+    """A hue rotation turns colours about the gray axis: gray stays gray, and R+G+B is kept."""
+    from pharl_lib.learning.views import _hue_matrix
+
+    M = _hue_matrix(torch.tensor([0.0, 0.7, -2.0]))
+    assert torch.allclose(M[0], torch.eye(3), atol=1e-6)
+    rgb = torch.rand(3, 50)
+    out = M @ rgb
+    assert torch.allclose(out.sum(1), rgb.sum(0, keepdim=True).expand(3, 50), atol=1e-5)
+    assert torch.allclose(M @ torch.ones(3), torch.ones(3, 3), atol=1e-6)
+    assert not torch.allclose(out[1], rgb, atol=1e-2)
+
+
+def test_posture_colour_views_draw_more_but_leave_the_other_presets_as_they_were():
+    from pharl_lib.learning.views import VIEW_PRESETS, n_params
+
+    assert n_params(VIEW_PRESETS["posture-colour"]) == 14
+    assert all(n_params(VIEW_PRESETS[k]) == 11 for k in ("default", "strong", "posture"))
+    clips = torch.randint(0, 256, (4, 2, 12, 16, 3), dtype=torch.uint8)
+    v = augment(clips, torch_generator(0, "pc"), VIEW_PRESETS["posture-colour"])
+    assert v.shape == (4, 2, 3, 12, 16) and torch.isfinite(v).all()

@@ -41,6 +41,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from ..errors import PharlError
+from .views import n_params
 
 DEFAULT_TIMEOUT_S = 2 * 3600   # rank 0 may build labels and clips while the others wait at a barrier
 
@@ -361,7 +362,7 @@ class Placement:
             return augment(stack(rows), g, view_cfg)                       # (2B|3B, F, 3, H, W)
         n, v = len(rows), 2 if third is None else 3
         lo, hi = shard_bounds(n, self.ctx.n_ranks)[self.ctx.rank]
-        r = torch.rand(v * n, 11, generator=g)                             # the whole batch's draw (VB, 11)
+        r = torch.rand(v * n, n_params(view_cfg), generator=g)              # the whole batch's draw (VB, 11 | 14)
         return augment(stack(rows[lo:hi]), g, view_cfg, params=r[shard_view_index(n, lo, hi, v)])
 
     def project(self, model: nn.Module, views: torch.Tensor, n_rows: int):

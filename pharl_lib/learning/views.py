@@ -37,6 +37,14 @@ class ViewConfig:
     p_jitter: float = 0.8
     p_gray: float = 0.2
     temporal_jitter: int = 1             # max frame shift (each way), edges clamped
+    hue: float = 0.0                     # max hue rotation, as a fraction of a turn (each way)
+    p_blur: float = 0.0                  # probability of a Gaussian blur of the clip
+    blur_sigma: tuple = (0.1, 1.5)       # its standard deviation range, in clip pixels
+
+
+def n_params(cfg: ViewConfig) -> int:
+    """How many random numbers one clip's view draws (11; 14 with hue rotation or blur)."""
+    return 14 if (cfg.hue > 0 or cfg.p_blur > 0) else 11
 
 
 # ``train.augment`` presets. "strong" widens colour and crop variety, so that two views of a window
@@ -47,6 +55,10 @@ VIEW_PRESETS = {
     "default": ViewConfig(),
     "strong": ViewConfig(crop_scale=(0.25, 1.0), brightness=0.8, contrast=0.8, saturation=0.8, p_gray=0.5),
     "posture": ViewConfig(crop_scale=(0.85, 1.0), crop_ratio=(1.0, 1.0)),
+    # "posture-colour": posture's geometry, and the colour, hue and focus variety that separates SimFall's
+    # renders from real video (the transfer study), so two views of a window agree on the body, not its look
+    "posture-colour": ViewConfig(crop_scale=(0.85, 1.0), crop_ratio=(1.0, 1.0), brightness=0.6, contrast=0.6,
+                                 saturation=0.7, p_gray=0.3, hue=0.15, p_blur=0.5),
 }
 
 
@@ -79,7 +91,7 @@ def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig(), params: t
     x = _as_tensor(clips)
     b, f, h, w, _ = x.shape
     # every random number in one draw (deterministic per generator): column j of r is one parameter
-    r = torch.rand(b, 11, generator=g) if params is None else params                          # (B, 11)
+    r = torch.rand(b, n_params(cfg), generator=g) if params is None else params              # (B, 11 | 14)
     k = cfg.temporal_jitter
     shift = (r[:, 0] * (2 * k + 1)).floor().long().clamp_(max=2 * k) - k                      # (B,) in [-k, k]
     area = cfg.crop_scale[0] + (cfg.crop_scale[1] - cfg.crop_scale[0]) * r[:, 1]              # (B,)
@@ -92,6 +104,12 @@ def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig(), params: t
     con = 1 + do_jit * cfg.contrast * (2 * r[:, 8] - 1)                                       # (B,)
     sat = 1 + do_jit * cfg.saturation * (2 * r[:, 9] - 1)                                     # (B,)
     gray = r[:, 10] < cfg.p_gray                                                              # (B,)
+    if r.shape[1] > 11:
+        hue = cfg.hue * (2 * r[:, 11] - 1) * 2 * math.pi                                      # (B,) radians
+        blur = r[:, 12] < cfg.p_blur                                                          # (B,)
+        sigma = cfg.blur_sigma[0] + (cfg.blur_sigma[1] - cfg.blur_sigma[0]) * r[:, 13]        # (B,)
+    else:
+        hue = blur = sigma = None
 
     # temporal jitter: frame index t -> clamp(t + shift)
     if cfg.temporal_jitter > 0 and f > 1:
@@ -113,7 +131,10 @@ def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig(), params: t
     theta[:, 0, 0], theta[:, 0, 2], theta[:, 1, 1], theta[:, 1, 2] = sx, cx, sh, cy          # (B, 2, 3)
     grid = F.affine_grid(theta, [b, f * 3, h, w], align_corners=False)                        # (B, H, W, 2)
     x = F.grid_sample(x.reshape(b, f * 3, h, w), grid, mode="bilinear", padding_mode="border",
-                      align_corners=False).view(b, f, 3, h * w)                               # (B, F, 3, HW)
+                      align_corners=False)                                                    # (B, F*3, H, W)
+    if blur is not None and bool(blur.any()):
+        x = _blur(x, sigma, blur)
+    x = x.view(b, f, 3, h * w)                                                                # (B, F, 3, HW)
 
     # colour jitter + grayscale as one affine colour map per clip (brightness b, contrast c, saturation
     # s; no clamping between the three): x -> c*b*S x + (1-c)*b*m0, with S = s*I + (1-s)*1 luma^T
@@ -121,6 +142,8 @@ def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig(), params: t
     luma = torch.tensor(_LUMA)                                                                # (3,)
     gray_mat = torch.ones(3, 1) * luma.view(1, 3)                                             # (3, 3) rows = luma
     sat_mat = sat.view(b, 1, 1) * torch.eye(3) + (1 - sat).view(b, 1, 1) * gray_mat           # (B, 3, 3)
+    if hue is not None:          # rotation about the gray axis, before saturation (a hue shift)
+        sat_mat = sat_mat @ _hue_matrix(hue)                                                  # (B, 3, 3)
     sat_mat = torch.where(gray.view(b, 1, 1), gray_mat.expand(b, 3, 3), sat_mat)
     m0 = (x.mean(dim=(1, 3)) @ luma) / 255.0                                                  # (B,) mean gray in [0, 1]
     # fold the ImageNet normalisation in: rows of the map scaled by 1/std, bias shifted by -mean/std,
@@ -135,6 +158,28 @@ def augment(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig(), params: t
     for c in range(3):   # per-channel scalar clamps (a broadcast tensor clamp is ~2x slower on CPU)
         x[:, c].clamp_(lo[c], hi[c])
     return x.view(b, f, 3, h, w)                                                              # (B, F, 3, H, W)
+
+
+def _hue_matrix(theta: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) rotations of RGB about the gray axis (1, 1, 1) by ``theta`` (B,) radians (Rodrigues)."""
+    k = torch.full((3,), 1 / math.sqrt(3.0))
+    K = torch.tensor([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])             # (3, 3)
+    c, s = torch.cos(theta).view(-1, 1, 1), torch.sin(theta).view(-1, 1, 1)
+    return torch.eye(3) + s * K + (1 - c) * (K @ K)                                           # (B, 3, 3)
+
+
+def _blur(x: torch.Tensor, sigma: torch.Tensor, on: torch.Tensor) -> torch.Tensor:
+    """Separable Gaussian blur of the clips ``x`` (B, C, H, W) where ``on`` (B,), each with its ``sigma``
+    (B,) in pixels (a 7-tap kernel, edges replicated)."""
+    b, c, h, w = x.shape
+    t = torch.arange(-3, 4, dtype=x.dtype)                                                    # (7,)
+    k = torch.exp(-0.5 * (t.view(1, 7) / sigma.clamp(min=1e-3).view(b, 1)) ** 2)            # (B, 7)
+    k = torch.where(on.view(b, 1), k / k.sum(1, keepdim=True), (t == 0).to(x.dtype).expand(b, 7))
+    y = F.pad(x.reshape(1, b * c, h, w), (3, 3, 3, 3), mode="replicate")                     # (1, BC, H+6, W+6)
+    kk = k.repeat_interleave(c, 0)                                                            # (BC, 7)
+    y = F.conv2d(y, kk.view(b * c, 1, 1, 7), groups=b * c)                                    # along W
+    y = F.conv2d(y, kk.view(b * c, 1, 7, 1), groups=b * c)                                    # along H
+    return y.view(b, c, h, w)
 
 
 def two_views(clips, g: torch.Generator, cfg: ViewConfig = ViewConfig()) -> tuple[torch.Tensor, torch.Tensor]:
