@@ -21,3 +21,11 @@ def deep_merge(a: dict, b: dict) -> dict:
     for k, v in b.items():
         out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
+
+
+# The real selection set: the GMDCSA-24 clips transfer settings may be chosen on (a data root of its own,
+# ``PHARL_DATA_GMDCSA24``): every clip of subjects 1, 2 and 4 in the sample, and subject 3's ADL 19. Every
+# other real clip is held out, to check what was chosen here.
+REAL_SELECTION_CLIPS = tuple(f"gmdcsa24-Subject_{s}-{c}" for s, c in (
+    (1, "ADL-10"), (1, "ADL-16"), (1, "Fall-13"), (1, "Fall-14"), (1, "Fall-15"), (2, "ADL-23"), (2, "Fall-12"),
+    (2, "Fall-13"), (2, "Fall-14"), (3, "ADL-19"), (4, "ADL-19"), (4, "Fall-01"), (4, "Fall-02"), (4, "Fall-03")))

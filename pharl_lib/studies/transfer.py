@@ -1,0 +1,159 @@
+"""The transfer study: what makes encoders trained on SimFall order real falls the right way (docs/transfer.md).
+
+Every row starts from the `cpu` profile, moves one lever of the input or of SimFall's look (the levers a row
+keeps are carried into the next stage's rows), trains on that SimFall training world, and is scored twice,
+on selection sets only (never on the evaluation world, never on real clips outside the selection set):
+
+- on the SimFall *selection world* (:data:`~.selection.SELECTION_WORLD_SEED`): Spearman rho against the
+  pipeline's ``union`` labels and against SimFall's ``gt_union``;
+- on the *real selection clips* (``PHARL_DATA_GMDCSA24`` = the GMDCSA-24 selection root,
+  :data:`~.selection.REAL_SELECTION_CLIPS`): the sim-to-real scorecard
+  (:mod:`pharl_lib.evaluation.sim_to_real`) against the clips' own physics labels, with the run's own
+  SimFall axis and with an axis refitted leaving one subject out.
+
+A row's ``real`` overrides change only how the real clips are cut (the SimFall runs are the same). A failed
+row is kept as ``failed`` with its reason; the others go on.
+
+``python -m pharl_lib.studies.transfer`` runs the missing rows (cached like every run) and writes
+``figures/07_transfer_study.{csv,md,tex}``; notebook 07 shows the table.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import time
+import traceback
+
+import numpy as np
+import pandas as pd
+
+from .. import paths, pipeline
+from ..config import load_config
+from ..evaluation import sim_to_real as S
+from ..pipeline import sim_to_real as R
+from .selection import REAL_SELECTION_CLIPS, SELECTION_WORLD_SEED, deep_merge
+
+METHODS = ("pharl", "supervised", "random")
+CROP = {"clips": {"person_source": "pose"}}              # real clips cut around BlazePose's landmarks
+INSIDE = {"clips": {"crop_fit": "inside"}}               # no crop larger than its frame, in either domain
+CAMERA = {"simfall": {"camera": "matched"}}
+PEOPLE = {"simfall": {"people": "everyday"}}
+TEXTURES = {"simfall": {"textures": "patterned"}}
+LIGHTING = {"simfall": {"lighting": "varied"}}
+DEGRADE = {"simfall": {"degrade": "video"}}
+WIDTH = {"simfall": {"width": 256}}
+VIEWS = {"train": {"augment": "posture-colour"}}
+
+# (stage, lever, variant, overrides, real-only overrides, methods)
+ROWS: list[tuple[int, str, str, dict, dict, tuple[str, ...]]] = [
+    (1, "start", "cpu profile", {}, {}, METHODS),
+    (1, "crop parity", "real crops from BlazePose's landmarks", {}, CROP, METHODS),
+    (1, "crop parity", "landmark crops, crops inside the frame", INSIDE, CROP, METHODS),
+    (2, "renders", "+ camera matched", deep_merge(INSIDE, CAMERA), CROP, METHODS),
+    (2, "renders", "+ camera, people", deep_merge(deep_merge(INSIDE, CAMERA), PEOPLE), CROP, METHODS),
+    (2, "renders", "+ camera, people, textures",
+     deep_merge(deep_merge(deep_merge(INSIDE, CAMERA), PEOPLE), TEXTURES), CROP, METHODS),
+    (2, "renders", "+ camera, people, textures, lighting",
+     deep_merge(deep_merge(deep_merge(deep_merge(INSIDE, CAMERA), PEOPLE), TEXTURES), LIGHTING), CROP, METHODS),
+    (2, "renders", "+ camera, people, textures, lighting, degrade",
+     deep_merge(deep_merge(deep_merge(deep_merge(deep_merge(INSIDE, CAMERA), PEOPLE), TEXTURES), LIGHTING), DEGRADE),
+     CROP, METHODS),
+]
+
+COLUMNS = ["stage", "lever", "variant", "method", "seed", "status", "sim_rho", "sim_rho_gt",
+           *[f"real_{m}" for m in S.METRICS], "real_rho_own_lo", "real_rho_own_hi", "real_windows", "train_s",
+           "reason"]
+
+
+def row_config(overrides: dict, threads: int | None = None):
+    """The `cpu` profile scored on the selection world, with ``overrides`` (validated)."""
+    start = {"eval_world": {"seed": SELECTION_WORLD_SEED,
+                            "counts": copy.deepcopy(load_config("cpu").eval_world.counts)}}
+    if threads:
+        start = deep_merge(start, {"train": {"num_threads": int(threads)}})
+    return load_config("cpu", deep_merge(start, overrides))
+
+
+def check_selection_root(lab: pd.DataFrame) -> None:
+    """Refuse real windows from clips outside the real selection set (held-out clips check the result;
+    no setting may be chosen on them)."""
+    extra = sorted(set(lab.traj_id.astype(str)) - set(REAL_SELECTION_CLIPS))
+    if extra:
+        raise RuntimeError(f"PHARL_DATA_GMDCSA24 holds clips outside the real selection set ({', '.join(extra[:4])}"
+                           f"{' ...' if len(extra) > 4 else ''}): point it at the selection root")
+
+
+def _sim_metrics(m: dict) -> dict:
+    def rho(target):
+        return m.get("best", {}).get(target, {}).get("world", {}).get("metrics", {}).get("spearman_rho", np.nan)
+    return {"sim_rho": rho("union"), "sim_rho_gt": rho("gt_union"), "train_s": pipeline.train_seconds(m)}
+
+
+def jobs(only: str | None = None) -> list[tuple]:
+    return [(st, lv, v, ov, real, m, 0) for st, lv, v, ov, real, ms in ROWS for m in ms if not only or only in v]
+
+
+def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: int | None = None,
+              collect: bool = False, n_boot: int = 1000) -> pd.DataFrame:
+    """Train and score every row (cached); ``part = (k, n)`` runs every n-th job from the k-th."""
+    if not os.environ.get("PHARL_DATA_GMDCSA24"):
+        raise SystemExit("set PHARL_DATA_GMDCSA24 to the GMDCSA-24 real selection root")
+    out, worlds = [], {}
+    for j, (stage, lever, variant, overrides, real, method, seed) in enumerate(jobs(only)):
+        if j % part[1] != part[0]:
+            continue
+        row = {"stage": stage, "lever": lever, "variant": variant, "method": method, "seed": seed}
+        t0 = time.time()
+        try:
+            cfg = row_config(overrides, threads)
+            if collect and not pipeline.is_evaluated(cfg, method, seed):
+                out.append({**row, "status": "not run"})
+                continue
+            m = pipeline.train(cfg, method, seed, progress=False)
+            rcfg = row_config(deep_merge(overrides, real), threads)
+            key = R.real_config(rcfg, ["gmdcsa24"]).section_hash(*("data", "windows", "clips", "motion", "physics"))
+            if key not in worlds:
+                worlds[key] = R.real_world(rcfg, ["gmdcsa24"])
+                check_selection_root(worlds[key][1])
+            _, lab, arr = worlds[key]
+            rs, _ = R.run_real_scores(cfg, method, seed, lab, arr)
+            card = S.scorecard(rs, n_boot, cfg.evaluation.seed)
+            out.append({**row, "status": "done", **_sim_metrics(m),
+                        **{f"real_{k}": card[k]["value"] for k in S.METRICS},
+                        "real_rho_own_lo": card["rho_own"]["lo"], "real_rho_own_hi": card["rho_own"]["hi"],
+                        "real_windows": card["n_windows"]})
+        except Exception as err:                  # a failed row is reported, the study goes on
+            out.append({**row, "status": "failed", "reason": f"{type(err).__name__}: {err}".splitlines()[0][:300]})
+            traceback.print_exc()
+        r = out[-1]
+        print(f"{variant:52s} {method:10s} {r['status']:7s} sim {r.get('sim_rho', np.nan):+.3f} "
+              f"real own {r.get('real_rho_own', np.nan):+.3f} loso {r.get('real_rho_loso', np.nan):+.3f} "
+              f"clip AUC {r.get('real_clip_fall_auc_own', np.nan):.3f} ({time.time() - t0:.0f} s)", flush=True)
+    return pd.DataFrame(out, columns=COLUMNS)
+
+
+def main(argv=None) -> int:
+    from ..evaluation.tables import write_table
+
+    ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.transfer", description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=None, help="run only variants whose name contains this text")
+    ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
+    ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished rows")
+    args = ap.parse_args(argv)
+    k, n = (int(x) for x in args.part.split("/"))
+    df = run_study(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
+    missing = int((df.status == "not run").sum())
+    if missing:
+        print(f"{missing} of {len(df)} rows not run: figures/07_transfer_study.* left as they are")
+    elif args.only is None and n == 1:
+        write_table(df.drop(columns=["stage"]), "07_transfer_study", digits=3, groups=None,
+                    best={"sim_rho": "max", "real_rho_own": "max", "real_rho_loso": "max",
+                          "real_clip_fall_auc_own": "max"})
+    print(df.drop(columns=["reason"]).round(3).to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
