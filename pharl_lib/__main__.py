@@ -44,11 +44,17 @@ def embed_main(argv: list[str]) -> int:
     ap.add_argument("--device", default="auto", help="cpu | cuda | cuda:N | auto (default: auto)")
     ap.add_argument("--out", default=None, help="output folder (default RUN/eval/KEY/embed)")
     ap.add_argument("--no-plot", action="store_true", help="write the CSVs only")
+    ap.add_argument("--axis-from", default=None, metavar="DATASET",
+                    help="fit the severity axis on the physics labels of DATASET's videos (its root in "
+                         "PHARL_DATA_<DATASET>), not the run's own")
     args = ap.parse_args(argv)
     rep = embed_videos(args.videos, args.run, args.out, plot=not args.no_plot, eval_key=args.eval_key,
-                       target=args.target, device=args.device)
+                       target=args.target, device=args.device, axis_dataset=args.axis_from)
     a = rep.attrs
-    print(f"run {a['run_dir']}, evaluation {a['eval_key']} (target {a['target']}, best.pt) -> {a['out_dir']}")
+    print(f"run {a['run_dir']} (trained on {a['trained_on']}), evaluation {a['eval_key']} (target {a['target']}, "
+          f"best.pt), axis: {a['axis']} -> {a['out_dir']}")
+    if a["warning"]:
+        print(f"warning: {a['warning']}", file=sys.stderr)
     print(rep.drop(columns="reason").to_string(index=False))
     for r in rep.itertuples():
         if r.status != "ok":

@@ -171,7 +171,45 @@ def load_run(run_dir, eval_key: str | None = None, target: str = "union", device
         raise EmbedError(f"{mpath}: the axis has {len(axis)} dims, the encoder {model.embed_dim}")
     means = (res.get("test") or {}).get("category_means", {})
     return {"model": model, "axis": axis, "cfg": cfg, "category_means": means, "run_dir": rdir, "eval_key": key,
-            "eval_dir": edir, "target": target, "method": method, "seed": seed}
+            "eval_dir": edir, "target": target, "method": method, "seed": seed,
+            "domain": list(cfg.data.datasets), "axis_source": f"the run's own ({', '.join(cfg.data.datasets)} train split)"}
+
+
+SIMFALL_ONLY_WARNING = ("{run} was trained on SimFall alone: its own severity axis comes from synthetic video and "
+                        "need not order real falls the right way (notebook 07). Fit the axis on the physics labels "
+                        "of your own videos with --axis-from DATASET.")
+
+
+def domain_warning(run: dict) -> str:
+    """A warning for a run trained on SimFall alone that scores video (empty for any other run)."""
+    return SIMFALL_ONLY_WARNING.format(run=run["run_dir"]) if set(run["domain"]) == {"simfall"} else ""
+
+
+def axis_from(run: dict, dataset: str) -> tuple[np.ndarray, dict]:
+    """Eq. 8's axis refitted on the physics labels of ``dataset``'s videos (its root from
+    ``PHARL_DATA_<DATASET>``), embedded by ``run``'s encoder: the Head centroid (else the Trunk-or-Head one)
+    minus the Supported one, over every labelled window. Refused (:class:`EmbedError`, naming the dataset)
+    when no window has a contact label."""
+    from .evaluation.metrics import severity_axis
+    from .learning.inference import embed_clips
+    from .pipeline.sim_to_real import NoRealData, real_world
+
+    cfg = run["cfg"]
+    try:
+        _, lab, arr = real_world(cfg, [dataset])
+    except NoRealData as exc:
+        raise EmbedError(f"--axis-from {dataset}: {exc}") from exc
+    y = pd.to_numeric(lab[run["target"].removeprefix("gt_")]).to_numpy().astype(int)
+    if not (y > 0).any():
+        raise EmbedError(f"--axis-from {dataset}: none of its {len(y)} windows has a Trunk or Head label, so no "
+                         f"severity axis can be fitted on it")
+    if not (y == 0).any():
+        raise EmbedError(f"--axis-from {dataset}: none of its {len(y)} windows is Supported, so no axis can be fitted")
+    z = embed_clips(run["model"], arr, features=cfg.evaluation.features)              # (N, D)
+    yy = y if (y == 2).any() else np.where(y > 0, 2, 0)
+    axis = severity_axis(z, yy)
+    return axis, {"dataset": dataset, "windows": int(len(y)), "contact_windows": int((y > 0).sum()),
+                  "head_windows": int((y == 2).sum()), "clips": int(lab.traj_id.nunique())}
 
 
 def video_windows(path, wcfg) -> pd.DataFrame:
@@ -186,8 +224,25 @@ def video_windows(path, wcfg) -> pd.DataFrame:
     return make_windows(pd.DataFrame([row]), wcfg, {row["traj_id"]: ts})
 
 
-def embed_video(path, run: dict) -> pd.DataFrame:
-    """Embeddings and scores of one video's windows (the columns of ``<name>_windows.csv``)."""
+def video_pose(path, out_dir):
+    """BlazePose on one video (:mod:`pharl_lib.pose.worker`, the pose environment), its track written to
+    ``out_dir/<stem>.npz`` once; None when it cannot be read."""
+    from .pose.blazepose import PoseError, load_pose
+    from .pose.worker import run_jobs
+
+    out = Path(out_dir) / f"{Path(path).stem}.npz"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        run_jobs([{"id": Path(path).stem, "video": str(path), "out": out}], progress=False)
+    try:
+        return load_pose(out) if out.exists() else None
+    except PoseError:
+        return None
+
+
+def embed_video(path, run: dict, pose_dir=None) -> pd.DataFrame:
+    """Embeddings and scores of one video's windows (the columns of ``<name>_windows.csv``). With
+    ``clips.person_source = "pose"`` BlazePose places the crops (its track cached in ``pose_dir``)."""
     from .data.clips import fill_video_clips, fill_video_crops, window_person_share
     from .data.windows import n_clip_frames
     from .evaluation.metrics import severity_scores
@@ -202,8 +257,10 @@ def embed_video(path, run: dict) -> pd.DataFrame:
     if len(win) and cfg.clips.crop == "full":
         fill_video_clips(arr, rows, starts, Path(path), F, fps, size)
     elif len(win):                       # the crops the run's clip cache was cut with
+        track = (video_pose(path, pose_dir or Path(run["eval_dir"]) / "embed" / "pose")
+                 if cfg.clips.person_source == "pose" else None)
         _, track = fill_video_crops(arr, rows, starts, Path(path), F, fps, size, float(cfg.clips.crop_margin),
-                                    float(cfg.clips.crop_min_frac))
+                                    float(cfg.clips.crop_min_frac), pose=track, fit=cfg.clips.crop_fit)
         person = window_person_share(track, starts, F, fps)
     z = embed_clips(run["model"], arr)
     out = pd.DataFrame({"video": Path(path).name, "window": rows, "start_s": win.start_s.to_numpy(),
@@ -247,13 +304,16 @@ REPORT_COLUMNS = ["video", "status", "reason", "n_windows", "name"]
 
 def _status(table: pd.DataFrame, cfg) -> tuple[str, str]:
     if cfg.clips.crop != "full" and not (table.person > 0).any():
-        return "no_person", "no person found in any window (background subtraction): scores of whole frames"
+        how = "BlazePose" if cfg.clips.person_source == "pose" else "background subtraction"
+        return "no_person", f"no person found in any window ({how}): scores of whole frames"
     return "ok", ""
 
 
 def embed_videos(videos, run_dir, out_dir=None, plot: bool = True, eval_key: str | None = None,
-                 target: str = "union", device: str = "cpu") -> pd.DataFrame:
-    """Embed every video (see the module docstring); returns the per-video report (``attrs``: the run)."""
+                 target: str = "union", device: str = "cpu", axis_dataset: str | None = None) -> pd.DataFrame:
+    """Embed every video (see the module docstring); returns the per-video report (``attrs``: the run, the
+    domain it was trained on, where its axis comes from, and a warning for a SimFall-only run).
+    ``axis_dataset`` refits the axis on that dataset's physics labels (:func:`axis_from`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -262,11 +322,20 @@ def embed_videos(videos, run_dir, out_dir=None, plot: bool = True, eval_key: str
     from .video import VideoError
 
     run = load_run(run_dir, eval_key, target, device)
+    warning = domain_warning(run)
+    axis_info = None
+    if axis_dataset:
+        run["axis"], axis_info = axis_from(run, axis_dataset)
+        run["axis_source"] = f"refitted on the physics labels of {axis_dataset} ({axis_info['windows']} windows)"
+        run["category_means"] = {}
+        warning = ""
     out_dir = Path(out_dir) if out_dir else run["eval_dir"] / "embed"
     out_dir.mkdir(parents=True, exist_ok=True)
     paths.write_json(out_dir / "embed.json", {"run": str(run["run_dir"]), "eval_key": run["eval_key"],
                                               "target": run["target"], "checkpoint": "best",
-                                              "method": run["method"], "seed": run["seed"]})
+                                              "method": run["method"], "seed": run["seed"],
+                                              "trained_on": run["domain"], "axis": run["axis_source"],
+                                              "axis_from": axis_info, "warning": warning})
     report, used = [], set()
     for v in videos:
         v = Path(v)
@@ -278,7 +347,7 @@ def embed_videos(videos, run_dir, out_dir=None, plot: bool = True, eval_key: str
         try:
             if not v.is_file():
                 raise VideoError(f"{v}: no such file")
-            table = embed_video(v, run)
+            table = embed_video(v, run, pose_dir=out_dir / "pose")
         except (VideoError, OSError) as exc:
             report.append({"video": str(v), "status": "unreadable", "reason": str(exc), "n_windows": 0, "name": name})
             continue
@@ -293,5 +362,6 @@ def embed_videos(videos, run_dir, out_dir=None, plot: bool = True, eval_key: str
             plt.close(fig)
     rep = pd.DataFrame(report, columns=REPORT_COLUMNS)
     paths.write_csv(out_dir / "embed_report.csv", rep)
-    rep.attrs.update({"out_dir": str(out_dir), **{k: str(run[k]) for k in ("run_dir", "eval_key", "target")}})
+    rep.attrs.update({"out_dir": str(out_dir), **{k: str(run[k]) for k in ("run_dir", "eval_key", "target")},
+                      "trained_on": ",".join(run["domain"]), "axis": run["axis_source"], "warning": warning})
     return rep

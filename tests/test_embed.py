@@ -71,9 +71,11 @@ def test_embed_writes_csv_plot_and_a_report_line_per_video(smoke_run, tmp_path, 
     assert main(["embed", *videos, "--run", str(run), "--device", "cpu"]) == 1   # some videos failed
     cap = capsys.readouterr()
     key = smoke_run.eval_dir.name
-    assert cap.out.splitlines()[0].startswith(f"run {run}, evaluation {key} (target union, best.pt)")
+    assert cap.out.splitlines()[0].startswith(f"run {run} (trained on simfall), evaluation {key} (target union, "
+                                              f"best.pt), axis: the run's own")
     errs = cap.err.strip().splitlines()
-    assert [e.split(": ", 2)[1] for e in errs] == [videos[1], videos[3]]
+    assert errs[0].startswith("warning: ") and "trained on SimFall alone" in errs[0] and "--axis-from" in errs[0]
+    assert [e.split(": ", 2)[1] for e in errs[1:]] == [videos[1], videos[3]]
     out = run / "eval" / key / "embed"
     rep = pd.read_csv(out / "embed_report.csv")
     assert rep.status.tolist() == ["ok", "no_person", "ok", "unreadable"]
@@ -152,3 +154,33 @@ def test_the_real_gmdcsa_fall_clip(smoke_run, shared_data, tmp_path):
     t = pd.read_csv(tmp_path / "01_windows.csv")
     assert len(t) >= 5 and t.score.notna().all() and (t.person > 0).mean() > 0.5
     assert (tmp_path / "01_score.png").exists()
+
+
+def test_axis_from_a_dataset_without_contact_windows_is_refused(smoke_run, tmp_path, monkeypatch):
+    """--axis-from needs a labelled contact window: a dataset whose windows are all Supported is refused,
+    with a message naming it."""
+    from pharl_lib import embed as E
+    from pharl_lib.pipeline import sim_to_real as R
+
+    run = E.load_run(copy_run(smoke_run, tmp_path), device="cpu")
+    lab = pd.DataFrame({"traj_id": ["a", "a", "b"], "union": [0, 0, 0], "subject": ["s1", "s1", "s2"]})
+    monkeypatch.setattr(R, "real_world", lambda cfg, ds: (cfg, lab, np.zeros((3, 4, 48, 64, 3), np.uint8)))
+    with pytest.raises(E.EmbedError, match="--axis-from gmdcsa24: none of its 3 windows has a Trunk or Head"):
+        E.axis_from(run, "gmdcsa24")
+
+
+def test_axis_from_fits_eq8_on_the_datasets_windows(smoke_run, tmp_path, monkeypatch):
+    """The refitted axis is Eq. 8 on the dataset's embedded windows (Head centroid, else Trunk-or-Head)."""
+    from pharl_lib import embed as E
+    from pharl_lib.evaluation.metrics import severity_axis
+    from pharl_lib.learning.inference import embed_clips
+    from pharl_lib.pipeline import sim_to_real as R
+
+    run = E.load_run(copy_run(smoke_run, tmp_path), device="cpu")
+    arr = np.random.default_rng(0).integers(0, 255, (6, 4, 48, 64, 3), dtype=np.uint8)
+    lab = pd.DataFrame({"traj_id": list("aabbcc"), "union": [0, 1, 0, 1, 0, 0], "subject": list("xxyyzz")})
+    monkeypatch.setattr(R, "real_world", lambda cfg, ds: (cfg, lab, arr))
+    axis, info = E.axis_from(run, "gmdcsa24")
+    z = embed_clips(run["model"], arr)
+    np.testing.assert_allclose(axis, severity_axis(z, np.array([0, 2, 0, 2, 0, 0])), atol=1e-6)
+    assert info == {"dataset": "gmdcsa24", "windows": 6, "contact_windows": 2, "head_windows": 0, "clips": 3}

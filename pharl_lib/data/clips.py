@@ -117,7 +117,8 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     ``pose`` (a :class:`~pharl_lib.pose.blazepose.PoseTrack` of the same video, or None): the boxes come from
     its 2D landmarks (:func:`~pharl_lib.data.person_box.landmark_boxes`) where it has a pose, from the
     background-subtraction track elsewhere (:func:`~pharl_lib.data.person_box.merge_tracks`; ``track`` then
-    also holds ``source``: 2 landmarks, 1 background subtraction, 0 the nearest frame with either).
+    also holds ``source``: 2 landmarks, 1 background subtraction, 0 the nearest frame with either). A pose
+    track with no pose in any frame gives whole-frame windows (``found`` all False, so they are flagged).
     """
     from .person_box import crop_resize, landmark_boxes, merge_tracks, track_person, window_crop_box
     from .windows import nearest_frames
@@ -133,7 +134,11 @@ def fill_video_crops(out: np.ndarray, rows: np.ndarray, starts: np.ndarray, path
     track = track_person(frames)
     rel = ts - ts[0]
     H0, W0 = frames.shape[1:3]
-    if pose is not None:
+    if pose is not None and not np.asarray(pose.detected).any():     # the pose found no one: whole frames
+        track = {"boxes": np.tile([0.0, 0.0, float(W0), float(H0)], (len(ts), 1)), "found": np.zeros(len(ts), bool),
+                 "area": np.zeros(len(ts)), "threshold": track.get("threshold", np.nan),
+                 "source": np.zeros(len(ts), np.int8)}
+    elif pose is not None:
         lm = landmark_boxes(pose.image, pose.visibility, pose.detected, W0, H0)
         if len(lm["found"]) != len(ts):            # another decode of the video: match frames by time
             pts = np.asarray(pose.timestamps, float)

@@ -95,8 +95,9 @@ def method_view(cfg: Config, spec: MethodSpec) -> Config:
     return out
 
 
-def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFrame) -> str:
-    """Hash of everything a run's numbers depend on (train/clips/windows config, method, seed, data)."""
+def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFrame, init: str | None = None) -> str:
+    """Hash of everything a run's numbers depend on (train/clips/windows config, method, seed, data, and the
+    identity ``init`` of the weights it starts from, when they are not its seed's)."""
     cfg = method_view(cfg, spec)
     # where and how fast it runs (config.NOT_HASHED: threads, device, layout, allocator) is not what it learns
     train = {k: v for k, v in dataclasses.asdict(cfg.train).items() if k not in NOT_HASHED and k != "seeds"}
@@ -105,6 +106,8 @@ def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFr
     data_sig = digest(w[cols].astype(str).to_csv(index=False), n=16)
     payload = {"train": train, "clips": hashed_fields(dataclasses.asdict(cfg.clips)), "windows": dataclasses.asdict(cfg.windows),
                "method": spec.describe(), "seed": int(seed), "clips_shape": list(np.shape(clips)), "data": data_sig}
+    if init is not None:
+        payload["init"] = str(init)
     return digest(json.dumps(payload, sort_keys=True, default=str))
 
 
@@ -219,8 +222,13 @@ def make_optimizer(model: PHARLEncoder, tcfg, extra=None) -> torch.optim.AdamW:
 
 def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpec, seed: int, run_dir: Path, *,
               stop_after_epoch: int | None = None, progress: bool = True,
-              view_cfg: ViewConfig = ViewConfig(), prefetch: bool = False, device: str | None = None) -> dict:
+              view_cfg: ViewConfig = ViewConfig(), prefetch: bool = False, device: str | None = None,
+              init: tuple | None = None) -> dict:
     """Train (or resume, or return the finished result of) one run; see the module docstring.
+
+    ``init = (checkpoint path, identity)`` starts from another run's weights (``best.pt`` / ``final.pt``: its
+    encoder, and its extra head where the shapes match) instead of the seed's initial ones: fine-tuning. The
+    identity (e.g. the source run's config hash and checkpoint) keys this run.
 
     ``method``: a name of :data:`.methods.METHODS` or a :class:`~.methods.MethodSpec` (an ad-hoc method).
     ``clips``: (N, F, H, W, 3) uint8 (e.g. ``np.load(..., mmap_mode="r")``); ``windows``: N rows with
@@ -238,7 +246,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
     run_dir.mkdir(parents=True, exist_ok=True)
     data = prepare_data(cfg, clips, windows, spec)
     place = Placement.for_run(tcfg, device)
-    chash = run_hash(cfg, spec, seed, clips, windows)
+    chash = run_hash(cfg, spec, seed, clips, windows, None if init is None else init[1])
     info_path, ckpt_path, log_path = run_dir / "run.json", run_dir / "checkpoint.pt", run_dir / "log.jsonl"
     if info_path.exists():
         stored = read_json(info_path)
@@ -267,10 +275,17 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
         if place.is_main:
             write_json(result_path, result)
         return result
+    start = torch.load(init[0], map_location="cpu", weights_only=True) if init is not None else None
+    if start is not None:
+        model.load_state_dict(start["model"])
     model = place.prepare(model)
     extra = spec.build_extra(tcfg, model) if spec.build_extra is not None else None
     if extra is not None:
         extra = extra.to(place.device)
+        if start is not None and start.get("extra"):
+            own = extra.state_dict()
+            if all(k in own and own[k].shape == v.shape for k, v in start["extra"].items()):
+                extra.load_state_dict(start["extra"])
     opt = make_optimizer(model, tcfg, extra)
     bank = MemoryBank(tcfg.bank_size if spec.bank else 0, tcfg.embed_dim)
     st = {"epoch": 0, "step": 0, "best_val": math.inf, "best_epoch": -1, "history": []}

@@ -116,3 +116,64 @@ def paired_rows(runs: dict, method: str, others, n_boot: int = 1000, seed: int =
            for o in others if o != method]
     cols = ["method", "other", "metric", "a_mean", "b_mean", "delta", "lo", "hi"]
     return pd.concat(out, ignore_index=True)[cols] if out else pd.DataFrame(columns=cols)
+
+
+# ------------------------------------------------------------------------ fine-tuning on a few real videos
+
+FINETUNE = {"epochs": 10, "lr": 1e-4, "lr_schedule": "cosine", "lr_warmup_frac": 0.1, "checkpoint": "last_epoch"}
+
+
+def _fold_axis(z: np.ndarray, y: np.ndarray) -> np.ndarray | None:
+    """Eq. 8's axis on one fold's training windows (Head, else Trunk-or-Head, against Supported)."""
+    from ..evaluation.metrics import severity_axis
+
+    if (y == 2).any() and (y == 0).any():
+        return severity_axis(z, y)
+    if (y > 0).any() and (y == 0).any():
+        return severity_axis(z, np.where(y > 0, 2, 0))
+    return None
+
+
+def finetune_scores(cfg: Config, method: str, seed: int, lab: pd.DataFrame, arr, start: str = "simfall",
+                    target: str = "union", train_overrides: dict | None = None) -> S.RealScores:
+    """A method trained on the real windows themselves, leaving one subject out: for each subject, a run on the
+    other subjects' windows (their physics labels; no human label), starting from the SimFall run of ``cfg``
+    (``start="simfall"``: fine-tuning) or from the seed's initial weights (``start="scratch"``: real only),
+    scored on the held-out subject along the axis of its own training windows. Returns the pooled scores
+    (``s_own`` = ``s_loso``: every window scored by a run that never saw its subject).
+
+    Runs live in ``artifacts/finetune/<key>/<method>/<seed>/<subject>``; :data:`FINETUNE` (plus
+    ``train_overrides``) is their schedule."""
+    from ..learning.inference import embed_clips
+    from ..learning.train import train_run
+    from ..learning.inference import load_encoder
+    from ..learning.views import VIEW_PRESETS
+
+    if start not in ("simfall", "scratch"):
+        raise ValueError(f"start must be 'simfall' or 'scratch', got {start!r}")
+    tcfg = copy.deepcopy(cfg)
+    for k, v in {**FINETUNE, **(train_overrides or {})}.items():
+        setattr(tcfg.train, k, v)
+    init = None
+    if start == "simfall":
+        train(cfg, method, seed, progress=False)
+        src = eval_dir(cfg, method, seed).parent.parent
+        init = (src / "best.pt", f"{paths.read_json(src / 'run.json')['config_hash']}/best")
+    y = pd.to_numeric(lab[target]).to_numpy().astype(int)
+    subject = lab["subject"].astype(str).to_numpy()
+    key = stage_key("finetune", _real_key(lab, target), start, init[1] if init else "", tcfg.section_hash("train"))
+    s = np.full(len(lab), np.nan)
+    for g in sorted(set(subject)):
+        fold = lab.assign(split=np.where(subject == g, "test", "train"))
+        rdir = paths.artifacts_root() / "finetune" / key / method / str(seed) / g
+        train_run(tcfg, arr, fold, method, seed, rdir, progress=False, view_cfg=VIEW_PRESETS[tcfg.train.augment],
+                  init=init)
+        model = load_encoder(rdir / "final.pt", tcfg.train.device)
+        z = embed_clips(model, arr, features=cfg.evaluation.features)                   # (N_real, D)
+        tr = subject != g
+        axis = _fold_axis(z[tr], y[tr])
+        if axis is not None:
+            s[subject == g] = z[subject == g] @ axis
+    fall = lab["fall"].astype(str).str.lower().isin(["true", "1", "1.0"]).to_numpy()
+    return S.RealScores(f"{method}/{seed}/{start}", lab["window_id"].astype(str).to_numpy(),
+                        lab["traj_id"].astype(str).to_numpy(), y, fall, s, s.copy())

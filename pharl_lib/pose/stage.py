@@ -117,16 +117,15 @@ def pose(cfg, index: pd.DataFrame, progress: bool = True, datasets=None) -> Path
 
 
 def track_or_none(folder: Path, traj_id: str):
-    """The stage's :class:`~.blazepose.PoseTrack` of one video, or None (no file, an unreadable one, or no
-    frame with a pose)."""
+    """The stage's :class:`~.blazepose.PoseTrack` of one video (it may have no frame with a pose), or None
+    (no file, or an unreadable one)."""
     f = Path(folder) / f"{traj_id}.npz"
     if not f.exists():
         return None
     try:
-        tr = load_pose(f)
+        return load_pose(f)
     except PoseError:
         return None
-    return tr if tr.detected.any() else None
 
 
 def motion_from_pose(pose_path: Path, traj_id: str):

@@ -14,12 +14,14 @@ creation date, so the same inputs give the same file.
 * :func:`plot_confusion`: confusion-matrix heatmap (label fidelity).
 * :func:`plot_contact_timeline`: contact intervals per body group over time (docs/design.md §7) with a strip of
   window labels; :func:`plot_frame_strip`, :func:`plot_trajectory`: video frames above it.
+* :func:`plot_crop_grid`, :func:`plot_window_scores`: the clips SimFall and real video give the encoder, and a
+  run's scores over one real clip (notebook 07).
 * :func:`pipeline_figure`: the paper's Figure 1 from one trajectory's stage outputs
   (``pipeline.trajectory_panels``).
 
 Modules: :mod:`.style` (figure infrastructure), :mod:`.results` (metric figures), :mod:`.training`
 (training curves), :mod:`.timelines` (contact timelines and frame strips), :mod:`.pipeline_figure`
-(Figure 1).
+(Figure 1), :mod:`.transfer` (sim-to-real).
 """
 from .results import (plot_category_means, plot_confusion, plot_knn_consistency, plot_paired_deltas,
                       plot_severity_kde)
@@ -28,8 +30,9 @@ from .style import (CLASS_COLORS, GROUP_COLORS, GROUP_ORDER, STYLE, SavedFiles, 
 from .pipeline_figure import pipeline_figure
 from .timelines import plot_contact_timeline, plot_frame_strip, plot_trajectory
 from .training import loss_keys, plot_loss_curves, read_jsonl
+from .transfer import plot_crop_grid, plot_window_scores
 
 __all__ = ["CLASS_COLORS", "GROUP_COLORS", "GROUP_ORDER", "STYLE", "SavedFiles", "loss_keys", "paper_style", "pipeline_figure",
-           "plot_category_means", "plot_confusion", "plot_contact_timeline", "plot_frame_strip",
+           "plot_category_means", "plot_confusion", "plot_contact_timeline", "plot_crop_grid", "plot_window_scores", "plot_frame_strip",
            "plot_knn_consistency", "plot_loss_curves", "plot_paired_deltas", "plot_severity_kde", "plot_trajectory", "plt",
            "read_jsonl", "save_figure", "show"]

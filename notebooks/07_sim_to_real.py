@@ -1,0 +1,197 @@
+# ---
+# jupyter:
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 07 · From SimFall to real video
+#
+# Every encoder in notebooks 03-06 is trained and scored on SimFall. This notebook asks whether what they
+# learned carries to real fall videos, with no human label anywhere: the real clips get their physics
+# labels from the same pipeline (BlazePose → grounding → retargeting → MuJoCo → `union` labels, notebook 02),
+# and each SimFall-trained run is scored against them (`pharl_lib.evaluation.sim_to_real`):
+#
+# - **own axis**: the run's severity axis from its SimFall train split (paper Eq. 8), applied unchanged;
+# - **refitted axis**: Eq. 8 refitted on the real labels, leaving one subject out (what the features
+#   could give if the direction were known in the new domain);
+# - **clip fall AUC**: each clip's highest window score, falls against daily activities;
+# - intervals from a bootstrap over clips.
+#
+# It runs where a real dataset is present (`PHARL_DATA_<DATASET>`, or the GMDCSA-24 sample beside the
+# project) and says so where none is. The settings that make SimFall transfer were chosen on the real
+# selection clips and the SimFall selection world only (the transfer study, `docs/transfer.md`).
+
+# %% tags=["parameters"]
+profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
+datasets = "simfall"     # the training benchmark (comma-separated)
+real = ""                # comma-separated real datasets to score on; empty: every one whose root is set
+methods = "pharl,supervised,random,vanilla,vanilla-var"
+finetune = "pharl"       # methods also trained on the real clips (from scratch, and from their SimFall run)
+seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
+
+# %%
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pharl_lib import load_config, paths, pipeline
+from pharl_lib.data.person_box import crop_statistics
+from pharl_lib.evaluation import plots, tables
+from pharl_lib.evaluation import sim_to_real as S
+from pharl_lib.pipeline import sim_to_real as R
+from pharl_lib.provenance import run_note
+
+t_start = time.time()
+sample = paths.REPO.parent / "shared" / "data" / "gmdcsa24"
+if not os.environ.get("PHARL_DATA_GMDCSA24") and sample.is_dir():
+    os.environ["PHARL_DATA_GMDCSA24"] = str(sample)            # the GMDCSA-24 sample beside the project
+cfg = load_config(profile, {"data": {"datasets": [d for d in datasets.split(",") if d]}})
+run_note(cfg);
+real_list = [d for d in real.split(",") if d] or R.real_datasets(cfg)
+method_list = [m for m in methods.split(",") if m]
+seed_list = [int(s) for s in seeds.split(",") if s] or list(cfg.train.seeds)
+HAVE_REAL = bool(real_list)
+print("real datasets:", ", ".join(real_list) if HAVE_REAL else "none (set PHARL_DATA_<DATASET>): nothing to score")
+
+# %% [markdown]
+# ## The real windows
+#
+# The real clips go through the same stages as SimFall's with the runs' own settings: windows, BlazePose
+# motion, contacts, labels and clips. Windows whose frames mostly lack a pose are flagged `no_pose` and are
+# scored like the others (their labels come from what evidence there is).
+
+# %%
+if HAVE_REAL:
+    rcfg, rlab, rclips = R.real_world(cfg, real_list)
+    counts = (rlab.assign(cls=rlab.union.map({0: "Supported", 1: "Trunk", 2: "Head"}))
+              .groupby(["dataset", "subject", "cls"]).size().unstack(fill_value=0))
+    print(f"{rlab.traj_id.nunique()} clips of {rlab.subject.nunique()} subjects, {len(rlab)} windows, "
+          f"{int(rlab.label_flag.astype(str).str.contains('no_pose').sum())} flagged no_pose")
+    display_counts = counts
+else:
+    display_counts = pd.DataFrame()
+display_counts
+
+# %% [markdown]
+# ## What the encoder sees in each domain
+#
+# The clip is a crop around the person. How large the crop is in its frame, and how much of its height the
+# person fills, per domain (median and 10th / 90th percentile over windows); and a few clips of each class.
+
+# %%
+if HAVE_REAL:
+    sim_index = pipeline.benchmark(cfg, progress=False)
+    sim_dir = paths.stage_dir("clips", pipeline.clips_key(cfg, sim_index))
+    real_index = pipeline.benchmark(rcfg, progress=False)
+    real_dir = paths.stage_dir("clips", pipeline.clips_key(rcfg, real_index))
+    crop_stats = pd.concat([
+        crop_statistics(pd.read_csv(sim_dir / "clips_windows.csv"), sim_index, sim_dir / "boxes"),
+        crop_statistics(pd.read_csv(real_dir / "clips_windows.csv"), real_index, real_dir / "boxes")],
+        ignore_index=True)
+    tables.write_table(crop_stats, "07_crop_statistics", digits=3, best=None,
+                       caption="Window crops in their frames, SimFall and real: crop width and height / frame, "
+                               "person height / crop height (median, 10th and 90th percentile).")
+    sim_lab = pipeline.labels(cfg, sim_index, progress=False)
+    plots.show(plots.plot_crop_grid(pipeline.clips(cfg, sim_index, sim_lab), sim_lab, rclips, rlab,
+                                    name="07_crops"))
+    crop_stats.round(2)
+
+# %% [markdown]
+# ## The scorecard
+#
+# Each run of the profile, trained on SimFall alone, scored on every real window. ρ and AUC are against the
+# real clips' own `union` labels; [lo, hi] is the 95 % interval over clips.
+
+# %%
+if HAVE_REAL:
+    card, runs = R.scorecard_rows(cfg, method_list, seed_list, real_list, world=(rcfg, rlab, rclips))
+    tables.write_table(card, "07_scorecard", digits=3,
+                       best={"rho_own": "max", "contact_auc_own": "max", "clip_fall_auc_own": "max",
+                             "rho_loso": "max", "contact_auc_loso": "max", "clip_fall_auc_loso": "max"},
+                       caption="Runs trained on SimFall, scored on real clips against their physics labels.")
+    summary = tables.aggregate_seeds(card, metrics=S.METRICS)
+    summary[["method", *[c for c in summary.columns if c != "method"]]].round(3)
+
+# %% [markdown]
+# PHARL against each other method on the same windows: the difference of seed means, with its interval
+# over shared clip resamples.
+
+# %%
+if HAVE_REAL and "pharl" in runs:
+    paired = R.paired_rows(runs, "pharl", [m for m in method_list if m != "pharl"], n_boot=cfg.evaluation.bootstrap,
+                           seed=cfg.evaluation.seed)
+    tables.write_table(paired, "07_paired", digits=3, best=None,
+                       caption="PHARL − each method on the real clips (paired bootstrap over clips).")
+    paired[paired.metric.isin(["rho_own", "clip_fall_auc_own", "rho_loso"])].round(3)
+
+# %% [markdown]
+# ## A few real videos of one's own
+#
+# A user with a handful of unlabelled videos can run the pipeline on them and train on its physics labels.
+# Three ways, each scored on subjects it never saw (leave one subject out): SimFall alone (the run above,
+# its own axis), the real clips alone (from the seed's initial weights), and SimFall then the real clips
+# (fine-tuned from the SimFall run). The real-trained runs' axis is Eq. 8 on their own training windows.
+
+# %%
+if HAVE_REAL and finetune:
+    ft_rows = []
+    for m in [x for x in finetune.split(",") if x]:
+        for s in seed_list:
+            own = next(r for r in runs[m] if r.name == f"{m}/{s}") if m in runs else R.run_real_scores(
+                cfg, m, s, rlab, rclips)[0]
+            for how, rs in (("SimFall only", own),
+                            ("real only", R.finetune_scores(cfg, m, s, rlab, rclips, start="scratch")),
+                            ("SimFall, then real", R.finetune_scores(cfg, m, s, rlab, rclips, start="simfall"))):
+                c = S.scorecard(rs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
+                ft_rows.append({"method": m, "seed": s, "training": how,
+                                **{k: c[k]["value"] for k in ("rho_own", "contact_auc_own", "clip_fall_auc_own")}})
+    finetuned = pd.DataFrame(ft_rows).rename(columns={"rho_own": "rho", "contact_auc_own": "contact_auc",
+                                                      "clip_fall_auc_own": "clip_fall_auc"})
+    tables.write_table(finetuned, "07_finetune", digits=3, best=None,
+                       caption="SimFall only, real only and SimFall then real, scored on held-out subjects.")
+    finetuned.groupby(["method", "training"], sort=False)[["rho", "contact_auc", "clip_fall_auc"]].mean().round(3)
+
+# %% [markdown]
+# ## How the settings were chosen
+#
+# The transfer study (`python -m pharl_lib.studies.transfer`, `docs/transfer.md`) moved one lever at a time
+# — the crop, then SimFall's camera, people, textures, lighting and camera processing — and scored each on
+# the SimFall selection world and on the real selection clips. Its committed table:
+
+# %%
+study_path = paths.REPO / "figures" / "07_transfer_study.csv"
+study = pd.read_csv(study_path) if study_path.exists() else pd.DataFrame()
+cols = ["variant", "method", "sim_rho", "real_rho_own", "real_clip_fall_auc_own", "real_rho_loso"]
+study[[c for c in cols if c in study]].round(3) if len(study) else "the transfer study has not been run"
+
+# %% [markdown]
+# ## One real fall, window by window
+#
+# PHARL's own-axis score over one real fall clip, with its windows' physics labels.
+
+# %%
+if HAVE_REAL and "pharl" in runs:
+    r0 = runs["pharl"][0]
+    falls = sorted(set(r0.clip[r0.fall & (r0.y > 0)]))
+    clip = falls[0] if falls else r0.clip[0]
+    rows = r0.clip == clip
+    plots.show(plots.plot_window_scores(rlab[rows].reset_index(drop=True), r0.s_own[rows], title=f"{clip}: {r0.name}",
+                                        name="07_real_fall_scores"))
+
+# %% [markdown]
+# ## Checks
+#
+# The notebook fails here if a table came out empty or with missing values.
+
+# %%
+if HAVE_REAL:
+    assert len(card) == len(method_list) * len(seed_list), len(card)
+    assert np.isfinite(card[["rho_own", "contact_auc_own"]].to_numpy()).all()
+    assert (crop_stats.windows > 0).all()
+print(f"notebook wall time {time.time() - t_start:.0f} s")
