@@ -94,3 +94,59 @@ def test_missing_columns_and_mismatched_embeddings_are_refused():
         S.real_scores("m/0", z, win.drop(columns="subject"), np.eye(8)[0])
     with pytest.raises(MetricError, match="do not match"):
         S.real_scores("m/0", z[:5], win, np.eye(8)[0])
+
+
+# ------------------------------------------------------------------- the pipeline: runs scored on "real" windows
+
+def _as_real(cfg):
+    """The smoke world's own labelled windows and clips dressed as a real benchmark (subjects from the clips)."""
+    from pharl_lib import pipeline
+
+    index = pipeline.benchmark(cfg, progress=False)
+    lab = pipeline.labels(cfg, index, progress=False)
+    arr = pipeline.clips(cfg, index, lab)
+    subj = {t: f"s{i % 3}" for i, t in enumerate(sorted(lab.traj_id.unique()))}
+    return cfg, lab.assign(subject=lab.traj_id.map(subj)), arr
+
+
+def test_run_real_scores_use_the_runs_own_axis_and_cache_the_embedding(smoke_run, restore_torch_globals):
+    from pharl_lib.learning.inference import embed_clips, load_encoder
+    from pharl_lib.pipeline import sim_to_real as R
+
+    _, lab, arr = _as_real(smoke_run.cfg)
+    lab.attrs["clips_key"] = "smoke-as-real"
+    rs, notes = R.run_real_scores(smoke_run.cfg, "pharl", 0, lab, arr)
+    axis = np.asarray(smoke_run.metrics["best"]["union"]["train"]["axis"])
+    z = embed_clips(load_encoder(smoke_run.run_dir / "best.pt", "cpu"), arr)
+    np.testing.assert_allclose(rs.s_own, z @ axis, atol=1e-5)
+    cached = list((smoke_run.eval_dir / "real").glob("*/embeddings_best.npy"))
+    assert len(cached) == 1
+    again, _ = R.run_real_scores(smoke_run.cfg, "pharl", 0, lab, arr)
+    np.testing.assert_array_equal(again.s_own, rs.s_own)          # read back from the cache: the same bytes
+    assert len(notes) == 3
+
+
+def test_finetuned_runs_never_see_the_subject_they_score(smoke_run, restore_torch_globals, monkeypatch):
+    from pharl_lib.pipeline import sim_to_real as R
+
+    _, lab, arr = _as_real(smoke_run.cfg)
+    lab.attrs["clips_key"] = "smoke-as-real"
+    seen = []
+    import pharl_lib.learning.train as T
+
+    real_train_run = T.train_run
+
+    def spy(cfg, clips, windows, *a, **k):
+        seen.append((set(windows.subject[windows.split == "train"]), set(windows.subject[windows.split == "test"]),
+                     k.get("init")))
+        return real_train_run(cfg, clips, windows, *a, **k)
+
+    monkeypatch.setattr(T, "train_run", spy)
+    rs = R.finetune_scores(smoke_run.cfg, "pharl", 0, lab, arr, start="simfall", train_overrides={"epochs": 1})
+    assert len(seen) == 3
+    for train_subj, test_subj, init in seen:
+        assert len(test_subj) == 1 and not train_subj & test_subj
+        assert init is not None and str(init[0]).endswith("best.pt")
+    assert np.isfinite(rs.s_own).any() and np.array_equal(rs.s_own, rs.s_loso, equal_nan=True)
+    with pytest.raises(ValueError, match="start must be"):
+        R.finetune_scores(smoke_run.cfg, "pharl", 0, lab, arr, start="imagenet")

@@ -82,8 +82,8 @@ def run_real_scores(cfg: Config, method: str, seed: int, lab: pd.DataFrame, arr,
         model = load_encoder(edir.parent.parent / "best.pt", cfg.train.device)
         z = embed_clips(model, arr, features=cfg.evaluation.features)                # (N_real, D)
         out.mkdir(parents=True, exist_ok=True)
-        with paths.atomic_path(f) as tmp:
-            np.save(tmp, z)
+        with paths.atomic_path(f) as tmp, open(tmp, "wb") as fh:
+            np.save(fh, z)
     return S.real_scores(f"{method}/{seed}", z, lab, axis, target)
 
 
