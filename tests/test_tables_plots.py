@@ -236,3 +236,43 @@ def test_saved_files_get_the_mode_of_a_plain_open(tmp_path):
         fh.write("a\n")
     assert (tmp_path / "t.csv").stat().st_mode & 0o777 == (tmp_path / "plain.csv").stat().st_mode & 0o777
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]
+
+
+def _one_trajectory_head(seed):
+    """Windows whose test split holds Head in one trajectory only (7 of its 9 windows): every bootstrap
+    resample that draws that trajectory gives the same Head mean, so Head's interval is one value."""
+    g = rng(seed, "degenerate-interval")
+    rows = []
+    for t in range(12):
+        split = "train" if t < 6 else "test"
+        lab = t % 3 if split == "train" else (2 if t == 6 else t % 2)
+        rows += [{"window_id": len(rows), "traj_id": f"t{t:02d}", "split": split, "fall": bool(t % 2),
+                  "union": lab if w >= 2 else 0} for w in range(9)]
+    df = pd.DataFrame(rows)
+    z = g.normal(size=(len(df), 4)) + df["union"].to_numpy()[:, None] * np.eye(4)[0]   # (N, 4)
+    return z, df
+
+
+def test_category_means_plot_a_degenerate_interval_beside_its_mean(tmp_path, monkeypatch):
+    """A real degenerate interval (evaluate's bootstrap) lies an ulp beside the sample mean, which sums in
+    another order; the plot draws it as a zero-length bar instead of raising on a negative one."""
+    from pharl_lib.evaluation.protocol import evaluate
+
+    monkeypatch.setenv("PHARL_FIGURES", str(tmp_path))
+    for seed in range(100):   # which side the ulp falls on depends on the BLAS: take the first that misses
+        z, df = _one_trajectory_head(seed)
+        means = evaluate(z, df, "union", {"bootstrap": 20, "poa_pairs": 200}, seed=0, strict=False,
+                         knn=False)["category_means"]
+        head = means["Head"]
+        if head["lo"] == head["hi"] != head["mean"]:
+            break
+    else:
+        pytest.fail("no seed gave a degenerate Head interval beside its mean")
+    assert min(head["mean"] - head["lo"], head["hi"] - head["mean"]) < 0      # what matplotlib refused
+    plots.plot_category_means({"degenerate": means}, name="means_degenerate")
+    _check_saved(tmp_path, "means_degenerate")
+    from pharl_lib.evaluation.plots.results import interval_errors
+
+    err = interval_errors([head["mean"]], [head["lo"]], [head["hi"]])[:, 0]   # (down, up)
+    assert err.min() == 0 and err.max() == abs(head["lo"] - head["mean"])   # the bar spans the interval
+    np.testing.assert_allclose(interval_errors([0.5], [0.4], [0.7]), [[0.1], [0.2]])   # others as before

@@ -48,6 +48,17 @@ def plot_severity_kde(scores, labels, ax=None, name: str | None = None, title: s
     return finish(fig, name)
 
 
+def interval_errors(centre, lo, hi) -> np.ndarray:
+    """(2, n) lengths of the error bars from ``centre`` down to ``lo`` and up to ``hi`` (``yerr``/``xerr``).
+
+    Clipped at 0: a percentile interval need not contain its point estimate. A degenerate one (every
+    resample gives the same value, e.g. a class in one trajectory) lies an ulp beside the sample mean,
+    which sums in another order, and matplotlib refuses a negative error bar; the bar then ends at the
+    centre. NaN bounds stay NaN."""
+    c, lo, hi = (np.asarray(v, dtype=float) for v in (centre, lo, hi))
+    return np.vstack([c - lo, hi - c]).clip(min=0)
+
+
 def _means_table(means: Mapping) -> dict:
     """Normalise {method: category_means} or a single category_means dict to {method: {class: dict}}."""
     if all(k in CLASS_NAMES for k in means):
@@ -77,7 +88,7 @@ def plot_category_means(means: Mapping, ax=None, name: str | None = None, title:
                 lo.append(d.get("lo", np.nan))
                 hi.append(d.get("hi", np.nan))
             ms, lo, hi = map(np.asarray, (ms, lo, hi))
-            err = np.vstack([np.where(np.isfinite(lo), ms - lo, 0), np.where(np.isfinite(hi), hi - ms, 0)])
+            err = interval_errors(ms, np.where(np.isfinite(lo), lo, ms), np.where(np.isfinite(hi), hi, ms))
             ax.errorbar(xs, ms, yerr=err, marker="o", markersize=3.5, capsize=2, label=method or None)
         ax.set_xticks(range(3), CLASS_NAMES)
         ax.set_ylabel("mean projection score $s$")
@@ -129,7 +140,7 @@ def plot_paired_deltas(table, metrics: Sequence[str] = ("spearman_rho", "poa_mac
             for j, split in enumerate(splits):
                 d = t[(t.metric == metric) & (t.split == split)].set_index("other").reindex(others)
                 yy = np.arange(len(others)) + (j - (len(splits) - 1) / 2) * 0.22
-                err = np.vstack([d.delta - d.lo, d.hi - d.delta]).clip(min=0)
+                err = interval_errors(d.delta, d.lo, d.hi)
                 ax.errorbar(d.delta, yy, xerr=err, fmt="o", markersize=3.5, capsize=2, label=split)
             ax.axvline(0, color="0.5", linewidth=0.8)
             ax.set_yticks(range(len(others)), others)
