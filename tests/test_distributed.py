@@ -1,6 +1,6 @@
 """DDP on CPU (gloo, 2 processes): a 2-rank run equals one process on the whole batch (also for SimSiam's
-third, phase-bucket view); a rank that dies stops the other with a message naming it, and rerunning
-resumes from the last checkpoint."""
+third, phase-bucket view) to float32 round-off; a rank that dies stops the other with a message naming it,
+and rerunning resumes from the last checkpoint (bit for bit: the same ranks replay the same ops)."""
 import json
 import os
 import socket
@@ -19,8 +19,35 @@ from pharl_lib.learning import distributed as D
 from pharl_lib.learning.train import make_views, train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import rng
+from roundoff import encoder_rho
 
 WORLD = 2
+
+# What a 2-rank step changes against one process is summation order: each rank's convolutions run on half
+# the batch (other kernel blocking), SyncBatchNorm2d sums its statistics per rank and then across ranks,
+# and the weight gradients are two half-batch sums averaged. The runs compared below step with plain SGD
+# (_sgd), whose update is linear in the gradient, so round-off stays round-off. Under AdamW (the trainer's
+# optimiser) it does not: the first step is lr * g / (|g| + eps), about lr * sign(g), and a gradient within
+# its round-off of zero takes a +-lr step decided by the last bits; measured (AVX-512 CPU, settings below),
+# PHARL's weights then differ by 1.7e-3 after 6 steps and its epoch-2 val_loss by 8.6e-4 (relative),
+# SimSiam's val_loss by 2e-3 to 1e-2 after 3 steps -- as far as one process moves when only its kernels
+# change (ONEDNN_MAX_CPU_ISA=AVX2 alone moves SimSiam's val_loss by 4.6e-3). AdamW's update on each rank is
+# elementwise on the averaged gradient, so equal gradients are what DDP must give; SGD shows them.
+RHO = encoder_rho()               # 2.0e-5: float32 round-off of the unit embeddings (tests/roundoff.py)
+TAU = 0.2                         # the smoke profile's tau and tau_p: the objectives divide similarities by it
+LOSS_RTOL = 2 * RHO / TAU         # 2.0e-4: a logit z.z'/tau moves by <= 2 RHO / tau, a log-sum-exp as much
+
+
+def weight_rtol(steps: int) -> float:
+    """Weights (and BatchNorm buffers, and embeddings made with them) after ``steps`` SGD steps, relative to
+    the largest update: each step's gradient carries twice the loss's round-off (backward is the forward
+    chain again), and the errors of the steps add: steps * 2 * LOSS_RTOL (2.4e-3 after 6 steps)."""
+    return steps * 2 * LOSS_RTOL
+# Measured under 6 kernel settings (default, ONEDNN_MAX_CPU_ISA=AVX2 / SSE41, ATEN_CPU_CAPABILITY=default,
+# MKL_CBWR=COMPATIBLE, OMP_NUM_THREADS=1; AVX-512 CPU): losses <= 1.0e-6 relative, weights <= 1.2e-4 of the
+# largest update, BatchNorm buffers <= 8.7e-5 of their scale, bank embeddings <= 2.2e-5. The same runs with
+# SyncBatchNorm2d or DDP's gradient averaging taken out: losses 1.1e-3 to 9.6e-2 apart, weights 0.9 to 1.5
+# updates, bank embeddings 0.4 to 0.7.
 
 
 pytestmark = pytest.mark.usefixtures("restore_torch_globals")   # tests/conftest.py
@@ -61,8 +88,16 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _rank_main(rank, port, folder, run_dir, epochs, fail_at_enqueue, method="pharl"):
+def _sgd(model, tcfg, extra=None):
+    """Plain SGD at the trainer's learning rate, in place of ``train.make_optimizer``'s AdamW (see above)."""
+    return torch.optim.SGD(list(model.parameters()) + ([] if extra is None else list(extra.parameters())), lr=tcfg.lr)
+
+
+def _rank_main(rank, port, folder, run_dir, epochs, fail_at_enqueue, method="pharl", sgd=False):
     """One rank (spawned): join the gloo group, train, write its outcome to out<rank>.json."""
+    if sgd:
+        import pharl_lib.learning.train as tr
+        tr.make_optimizer = _sgd
     os.environ.update(LOCAL_RANK=str(rank), RANK=str(rank), WORLD_SIZE=str(WORLD))
     torch.distributed.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank,
                                          world_size=WORLD, timeout=timedelta(seconds=60))
@@ -89,10 +124,10 @@ def _rank_main(rank, port, folder, run_dir, epochs, fail_at_enqueue, method="pha
     torch.distributed.destroy_process_group()
 
 
-def _launch(folder, run_dir, epochs, fail_at_enqueue=0, method="pharl") -> list[dict]:
+def _launch(folder, run_dir, epochs, fail_at_enqueue=0, method="pharl", sgd=False) -> list[dict]:
     ctx = mp.get_context("spawn")
     port = _free_port()
-    procs = [ctx.Process(target=_rank_main, args=(r, port, folder, run_dir, epochs, fail_at_enqueue, method))
+    procs = [ctx.Process(target=_rank_main, args=(r, port, folder, run_dir, epochs, fail_at_enqueue, method, sgd))
              for r in range(WORLD)]
     for p in procs:
         p.start()
@@ -113,12 +148,48 @@ def _weights(path):
     return torch.load(path, map_location="cpu", weights_only=True)["model"]
 
 
-def _close(a: dict, b: dict, atol=2e-5, rtol=1e-4):
-    assert a.keys() == b.keys()
-    worst = max(float((a[k].double() - b[k].double()).abs().max()) for k in a if a[k].is_floating_point())
-    assert all(torch.allclose(a[k].double(), b[k].double(), atol=atol, rtol=rtol) for k in a
-               if a[k].is_floating_point()), f"max abs difference {worst}"
-    return worst
+def _one_process_sgd(folder, run_dir, epochs, method):
+    """The one-process run of the same config and seed, stepping with :func:`_sgd`."""
+    import pharl_lib.learning.train as tr
+
+    clips, windows = _load(folder)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(tr, "make_optimizer", _sgd)
+        return train_run(_cfg(epochs), clips, windows, method, 0, run_dir, progress=False)["history"]
+
+
+def _initial_weights(folder, run_dir, epochs):
+    """The encoder both runs started from: ``random``, the method without training, saves it."""
+    clips, windows = _load(folder)
+    train_run(_cfg(epochs), clips, windows, "random", 0, run_dir, progress=False)
+    return _weights(run_dir / "final.pt")
+
+
+def _assert_same_losses(one: list[dict], two: list[dict], keys=("loss", "val_loss")):
+    assert _cfg(1).train.tau == _cfg(1).train.tau_p == TAU                # LOSS_RTOL's temperature
+    assert [h["step"] for h in two] == [h["step"] for h in one]
+    for h1, h2 in zip(one, two):
+        for k in keys:
+            assert h2[k] == pytest.approx(h1[k], rel=LOSS_RTOL, abs=1e-6), (k, h1["epoch"])
+
+
+def _assert_same_weights(one_dir, two_dir, init: dict, steps: int) -> None:
+    """Both runs took SGD steps (their checkpoints hold SGD's state); weights and BatchNorm buffers agree
+    within :func:`weight_rtol` of the largest update (buffers: of their own scale); step counters exactly."""
+    for d in (one_dir, two_dir):
+        assert "momentum" in torch.load(d / "checkpoint.pt", weights_only=True)["optimizer"]["param_groups"][0]
+    a, b = _weights(one_dir / "final.pt"), _weights(two_dir / "final.pt")
+    assert a.keys() == b.keys() == init.keys()
+    params = [k for k in a if a[k].is_floating_point() and "running_" not in k]
+    update = max(float((a[k] - init[k]).abs().max()) for k in params)
+    assert update > 1e-4, update              # the runs trained: the tolerances are a fraction of real steps
+    for k in a:
+        if not a[k].is_floating_point():
+            assert torch.equal(a[k], b[k]), k                             # num_batches_tracked
+            continue
+        scale = update if k in params else float(a[k].abs().max())
+        worst = float((a[k].double() - b[k].double()).abs().max())
+        assert worst <= weight_rtol(steps) * scale, (k, worst, scale)
 
 
 def test_shards_and_gather_order():
@@ -148,6 +219,7 @@ def test_three_view_shards_and_gather_order(monkeypatch):
     assert torch.equal(D.gather_batch(mine, b, 3), full)
 
 
+@pytest.mark.numerics
 def test_rank_slices_of_phase_views_are_the_one_process_views(tmp_path):
     """Each rank's [anchor, anchor, partner] views are its rows of the views one process makes."""
     _data(tmp_path)
@@ -165,66 +237,59 @@ def test_rank_slices_of_phase_views_are_the_one_process_views(tmp_path):
     assert torch.equal(solo.make_views(clips, rows, torch.Generator().manual_seed(5), vcfg, third), one)
 
 
+@pytest.mark.numerics
 def test_two_ranks_equal_one_process_with_a_phase_view(tmp_path):
     """SimSiam (3B rows: view 1, view 2, the phase partner's view; a trained predictor outside DDP):
-    one epoch on 2 ranks gives the one-process losses and weights."""
+    one epoch (3 SGD steps) on 2 ranks gives the one-process losses and weights to round-off."""
     _data(tmp_path)
-    outs = _launch(tmp_path, tmp_path / "two", epochs=1, method="simsiam")
+    outs = _launch(tmp_path, tmp_path / "two", epochs=1, method="simsiam", sgd=True)
     assert [o["status"] for o in outs] == ["done", "done"], outs
-    clips, windows = _load(tmp_path)
-    one = train_run(_cfg(1), clips, windows, "simsiam", 0, tmp_path / "one", progress=False)["history"]
-    # SimSiam's stop-gradient leaves parameters with near-zero gradients, which AdamW turns into +-lr steps
-    # whatever their float noise: after 3 steps at lr 1e-3 they could differ by up to 2 * 3 * lr. Measured:
-    # losses within 6e-4 relative, weights within 7.4e-4 (the PHARL test above holds 2e-5).
+    one = _one_process_sgd(tmp_path, tmp_path / "one", 1, "simsiam")
     for o in outs:
-        for h1, h2 in zip(one, o["history"]):
-            for k in ("loss", "val_loss"):
-                assert h2[k] == pytest.approx(h1[k], rel=1e-3, abs=1e-6), k
-    assert _close(_weights(tmp_path / "one" / "final.pt"), _weights(tmp_path / "two" / "final.pt"),
-                  atol=2e-3) < 2e-3
+        _assert_same_losses(one, o["history"])
+    _assert_same_weights(tmp_path / "one", tmp_path / "two", _initial_weights(tmp_path, tmp_path / "init", 1),
+                         steps=3)
+
+
+@pytest.mark.numerics
+def test_two_ranks_equal_one_process_on_the_whole_batch(tmp_path):
+    """PHARL, 2 epochs of 3 SGD steps (steps 2+ use the bank filled by gathered embeddings): both ranks
+    compute the one-process losses, weights and bank to round-off."""
+    _data(tmp_path)
+    outs = _launch(tmp_path, tmp_path / "two", epochs=2, sgd=True)
+    assert [o["status"] for o in outs] == ["done", "done"], outs
+    one = _one_process_sgd(tmp_path, tmp_path / "one", 2, "pharl")
+    assert [h["step"] for h in one] == [3, 6]
+    for o in outs:   # the full-batch objective, every term, train and validation
+        _assert_same_losses(one, o["history"], ("loss", "motion", "physics", "var", "val_loss"))
+    _assert_same_weights(tmp_path / "one", tmp_path / "two", _initial_weights(tmp_path, tmp_path / "init", 2),
+                         steps=6)
+    two = torch.load(tmp_path / "two" / "checkpoint.pt", weights_only=True)
+    ref = torch.load(tmp_path / "one" / "checkpoint.pt", weights_only=True)
+    assert two["epoch"] == ref["epoch"] == 2 and two["step"] == ref["step"] == 6
+    assert torch.equal(two["bank"]["window"], ref["bank"]["window"])       # the same batches: same candidates
+    # the bank's unit embeddings, made by the weights above
+    assert torch.allclose(two["bank"]["emb"], ref["bank"]["emb"], rtol=0, atol=weight_rtol(6))
+    # rank 0 alone wrote the run folder; the log says where it ran
+    start = json.loads((tmp_path / "two" / "log.jsonl").read_text().splitlines()[0])
+    assert start["placement"]["world_size"] == 2 and start["placement"]["device"] == "cpu"
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Three 2-rank launches (uninterrupted; rank 1 dies in epoch 2; rerun) and one process, 2 epochs of
-    3 optimiser steps each (steps 2+ use the bank filled by gathered embeddings)."""
+    """Three 2-rank launches with the trainer's AdamW, 2 epochs of 3 optimiser steps each: uninterrupted;
+    rank 1 dies in epoch 2; rerun."""
     d = tmp_path_factory.mktemp("ddp")
     _data(d)
     out = {"dir": d, "full": _launch(d, d / "full", epochs=2), "killed": _launch(d, d / "run", epochs=2, fail_at_enqueue=4)}
-    out["ckpt_after_kill"] = torch.load(d / "run" / "checkpoint.pt", weights_only=True)
     out["failed_file"] = (d / "run" / "rank1.failed").exists()
     out["resumed"] = _launch(d, d / "run", epochs=2)
-    clips, windows = _load(d)
-    out["one_epoch1"] = train_run(_cfg(2), clips, windows, "pharl", 0, d / "one1", stop_after_epoch=1, progress=False)
-    out["one"] = train_run(_cfg(2), clips, windows, "pharl", 0, d / "one", progress=False)
     return out
-
-
-def test_two_ranks_equal_one_process_on_the_whole_batch(runs):
-    d = runs["dir"]
-    assert [o["status"] for o in runs["full"]] == ["done", "done"], runs["full"]
-    one = runs["one"]["history"]
-    assert [h["step"] for h in one] == [3, 6]
-    # both ranks computed the one-process losses (the full-batch objective), train and validation; in
-    # epoch 2 AdamW's normalised steps have amplified round-off on near-zero gradients a little
-    for o in runs["full"]:
-        for h1, h2, rel in zip(one, o["history"], (1e-5, 2e-3)):
-            for k in ("loss", "motion", "physics", "var", "val_loss"):
-                assert h2[k] == pytest.approx(h1[k], rel=rel, abs=1e-6), (k, h1["epoch"])
-    # weights after the first 3 optimiser steps (the checkpoint the killed run left at epoch 1)
-    two = runs["ckpt_after_kill"]
-    ref = torch.load(d / "one1" / "checkpoint.pt", weights_only=True)
-    assert two["epoch"] == ref["epoch"] == 1 and two["step"] == 3
-    assert _close(ref["model"], two["model"]) < 2e-5
-    assert torch.equal(two["bank"]["window"], ref["bank"]["window"])       # same bank candidates
-    assert torch.allclose(two["bank"]["emb"], ref["bank"]["emb"], atol=1e-5)
-    # rank 0 alone wrote the run folder; the log says where it ran
-    start = json.loads((d / "full" / "log.jsonl").read_text().splitlines()[0])
-    assert start["placement"]["world_size"] == 2 and start["placement"]["device"] == "cpu"
 
 
 def test_killed_rank_stops_the_other_and_the_run_resumes(runs):
     d = runs["dir"]
+    assert [o["status"] for o in runs["full"]] == ["done", "done"], runs["full"]
     killed = runs["killed"]
     assert killed[1]["status"] == "error" and "simulated crash" in killed[1]["error"]
     assert killed[0]["status"] == "error" and killed[0]["error"].startswith("RankFailed"), killed[0]

@@ -18,8 +18,9 @@ from pharl_lib.learning.sampler import TrajectoryBatchSampler
 from pharl_lib.learning.train import _meta, _pharl, _prepare, make_optimizer, run_hash, train_step
 from pharl_lib.learning.views import VIEW_PRESETS
 from pharl_lib.seeding import rng, seed_torch, torch_generator
+from roundoff import U32
 
-pytestmark = pytest.mark.usefixtures("restore_torch_globals")   # tests/conftest.py
+pytestmark = [pytest.mark.usefixtures("restore_torch_globals"), pytest.mark.numerics]   # tests/conftest.py
 
 PLAIN = {"channels_last": False, "fill_uninitialized": True, "malloc_keep_mib": 0}   # the path before the levers
 FAST = {"channels_last": True, "fill_uninitialized": False, "malloc_keep_mib": 32}   # every lever on
@@ -103,19 +104,23 @@ def test_fast_training_step_matches_the_plain_step_to_float32_round_off():
     # BatchNorm running statistics (one momentum update of batch means/variances): measured 5e-6.
     for n, b in plain["buffers"].items():
         assert torch.allclose(fast["buffers"][n].double(), b.double(), rtol=1e-5, atol=1e-5), n
-    # Gradients. The backward through the contrastive loss and 20 batch norms amplifies float32 round-off:
-    # the *plain* path is itself ~1e-3 (relative norm) away from the same step in float64 (measured 1.1e-3).
-    # The fast path's NHWC BatchNorm sums its statistics in float32 where the NCHW kernel sums in float64,
-    # which puts it at 3.9e-3 with one thread (1.1e-3 with two, where each thread sums half). The bound:
-    # as close to the float64 step as the plain path, within a factor of 5 (round-off, not a bit pattern;
-    # the batch-to-batch noise of the gradient is of order 1).
+    # Gradients, against the same step in float64. The backward through the contrastive loss and 20 batch
+    # norms amplifies float32 round-off, by how much depends on the CPU's kernels: the plain path's relative
+    # error is 1.1e-3 on the CPU this bound was first measured on, 6e-6 on an AVX-512 one (1.1e-3 there
+    # with ONEDNN_MAX_CPU_ISA=AVX2 or SSE41). The fast path's NHWC BatchNorm sums its statistics in float32,
+    # which puts it at 1.4e-3 to 3.9e-3 on either CPU, whatever the setting. The bound, for both paths:
+    # four sequential float32 sums of the first BatchNorm's n = 2B * F * H/2 * W/2 = 98304 values (mean
+    # and variance forward, two reductions backward), each off by up to n * U32 = 5.9e-3 relative:
+    # 4 n U32 = 2.3e-2 of the gradient's norm. Round-off, not a bit pattern; the batch-to-batch noise of
+    # a gradient (what a wrong step would show) is of order 1.
     loss64, ref64 = _float64_grads()
     assert plain["loss"] == pytest.approx(loss64, rel=1e-6)
     g_plain = torch.cat([plain["grads"][n].double().flatten() for n in plain["grads"]])
     g_fast = torch.cat([fast["grads"][n].double().flatten() for n in plain["grads"]])
-    err_plain, err_fast = float((g_plain - ref64).norm()), float((g_fast - ref64).norm())
-    assert err_plain < 1e-2 * float(ref64.norm())                      # the reference is the same step
-    assert err_fast <= 5 * err_plain + 1e-6 * float(ref64.norm())
+    n_first_bn = 2 * 16 * 4 * 24 * 32                                   # views x frames x conv1's 24 x 32 map
+    bound = 4 * n_first_bn * U32 * float(ref64.norm())
+    for path, g in (("plain", g_plain), ("fast", g_fast)):
+        assert float((g - ref64).norm()) <= bound, path
     # Updated parameters. AdamW's first step is p0 (1 - lr wd) - lr g / (|g| + eps), about lr sign(g): both
     # paths take exactly that step from the same start, each with its own gradient, so the parameters
     # differ only through the gradients checked above. Where a gradient is within its round-off of zero
@@ -131,7 +136,7 @@ def test_fast_training_step_matches_the_plain_step_to_float32_round_off():
         d = (fast["params"][n] - p).abs()
         assert float(d.max()) <= 2 * lr * (1 + 1e-3), n
         n_far, n_all = n_far + int((d > 1e-3 * lr).sum()), n_all + p.numel()
-    assert n_far < 0.01 * n_all                                           # measured 0.16 %
+    assert n_far < 0.01 * n_all                                # measured 0.16 % (0.03 % on an AVX-512 CPU)
 
 
 def test_host_levers_change_no_number():

@@ -14,6 +14,7 @@ from pharl_lib.learning.train import (NonFiniteLoss, RunDirMismatch, _pharl, ite
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import torch_generator
 from pharl_lib.seeding import rng
+from roundoff import encoder_rho
 
 TIME_KEYS = {"time_s", "windows_per_s"}
 
@@ -64,6 +65,7 @@ def test_methods_registry():
         get_method("nope")
 
 
+@pytest.mark.numerics
 def test_resume_after_kill_equals_uninterrupted_run(tmp_path, monkeypatch):
     cfg = _cfg()
     clips, windows = _data(tmp_path)
@@ -106,6 +108,7 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path, monkeypatch):
     assert train_run(cfg, clips, windows, "pharl", 0, tmp_path / "full", progress=False)["history"] == full["history"]
 
 
+@pytest.mark.numerics
 @pytest.mark.parametrize("method", ["vanilla", "pharl-binary"])
 def test_checkpoints_load_weights_only_and_embed(tmp_path, method):
     cfg = _cfg(epochs=1)
@@ -121,7 +124,10 @@ def test_checkpoints_load_weights_only_and_embed(tmp_path, method):
     z = embed_clips(model, clips, batch_size=5)
     assert z.shape == (len(clips), 16) and z.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(z, axis=1), 1.0, atol=1e-5)
-    np.testing.assert_array_equal(z, embed_clips(model, clips, batch_size=32))   # no augmentation, eval mode
+    # no augmentation, eval mode (BatchNorm's running statistics): the batch size changes no value, only the
+    # kernels' blocking of each sum (MKL / oneDNN pick it by batch shape), i.e. float32 round-off (measured
+    # <= 1.2e-7 on an AVX-512 and an AVX2 CPU); batch statistics (train mode) would move z by 0.5
+    np.testing.assert_allclose(z, embed_clips(model, clips, batch_size=32), rtol=0, atol=encoder_rho())
     # the backbone's features before the head (evaluation.features = "h"), against the plain forward pass
     h = embed_clips(model, clips, batch_size=5, features="h")
     with torch.no_grad():
