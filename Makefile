@@ -84,14 +84,27 @@ paper: sync runs  ## rebuild every table and figure: training runs first (make r
 	$(PY) tools/render_results.py
 	@echo "== make paper done ($$(date +%T))"
 
-identical: env  ## re-run every notebook into a scratch folder and compare its CSV tables with figures/ byte for byte
+# MODE=bytes (default): the same machine gives every table byte for byte. MODE=numeric: another machine's
+# CPU kernels round the training runs differently; each cell within its column's tolerance in
+# tools/table_tolerances.csv, the largest differences printed (exit 1 beyond, 2 for tables of other shapes).
+MODE ?= bytes
+identical: env  ## re-run every notebook into a scratch folder and compare its CSV tables with figures/ (MODE=bytes|numeric)
+	@case "$(MODE)" in bytes|numeric) ;; *) echo "make identical: MODE must be bytes or numeric, got '$(MODE)'" >&2; exit 2;; esac
 	@rm -rf artifacts/identical && mkdir -p artifacts/identical/notebooks artifacts/identical/figures
 	@for nb in $(NOTEBOOKS); do \
 	  echo "== $$nb ($(PROFILE), second run)"; \
 	  PHARL_PROFILE=$(PROFILE) PHARL_FIGURES=$(CURDIR)/artifacts/identical/figures $(PY) -m papermill --no-progress-bar \
 	    $$nb artifacts/identical/notebooks/$$(basename $$nb) -p profile $(PROFILE) -p datasets $(DATASETS) || exit 1; \
 	done
-	$(PY) tools/compare_tables.py figures artifacts/identical/figures
+	$(PY) tools/compare_tables.py $(if $(filter numeric,$(MODE)),--numeric) figures artifacts/identical/figures
+
+# The tests marked `numerics` (float results that depend on the CPU's kernels) once more, with oneDNN, MKL and
+# ATen's vector code on their baseline paths: other kernels than the default ones on any x86-64 CPU, so
+# a bit-for-bit assertion that holds on one kernel path only fails here first (.ci/run, after make test).
+NUMERICS_ENV ?= ONEDNN_MAX_CPU_ISA=SSE41 MKL_CBWR=COMPATIBLE ATEN_CPU_CAPABILITY=default
+.PHONY: numerics
+numerics: env  ## the numerics-marked unit tests again under other CPU kernels (NUMERICS_ENV)
+	env $(NUMERICS_ENV) $(PY) -m pytest -m numerics tests
 
 levers: env  ## re-run the lever study that set the cpu profile (figures/03_lever_study.*; about ten training runs)
 	$(PY) -m pharl_lib.studies.levers

@@ -14,6 +14,7 @@ from pharl_lib.config import load_config
 from pharl_lib.data.benchmark import video_path
 from pharl_lib.embed import EmbedError, embed_video, load_run
 from pharl_lib.video import write_video
+from roundoff import encoder_rho
 
 
 def emb_cols(t):
@@ -43,7 +44,8 @@ def one_error_line(capsys) -> str:
 
 
 def test_embed_of_a_training_world_video_equals_the_evaluations_embeddings(smoke_run):
-    """Same windows, person crops and encoder as the evaluation: the stored embeddings, bit for bit."""
+    """Same windows, person crops and encoder as the evaluation: the stored embeddings, to the float32
+    round-off of batching the windows another way (one video's windows here, the world's in the evaluation)."""
     cfg = smoke_run.cfg
     index = pipeline.benchmark(cfg, progress=False)
     lab = pipeline.labels(cfg, index, progress=False)
@@ -56,8 +58,11 @@ def test_embed_of_a_training_world_video_equals_the_evaluations_embeddings(smoke
     t = embed_video(video_path(row, cfg), run)
     rows = np.flatnonzero((lab.traj_id == row.traj_id).to_numpy())
     assert len(t) == len(rows) and t.start_s.tolist() == lab.start_s.iloc[rows].tolist()
-    np.testing.assert_allclose(t[emb_cols(t)].to_numpy(), stored[rows], atol=1e-6)
-    np.testing.assert_allclose(t.score, stored[rows].astype(np.float64) @ axis, atol=1e-6)
+    z_tol = encoder_rho(k_max=9 * 64)               # the smoke encoder (width 1/8): 3x3 convolutions over 64 channels
+    np.testing.assert_allclose(t[emb_cols(t)].to_numpy(), stored[rows], rtol=0, atol=z_tol)
+    # s = z . axis: |ds| <= max|dz| * |axis|_1 <= max|dz| * sqrt(D) for the unit axis
+    np.testing.assert_allclose(t.score, stored[rows].astype(np.float64) @ axis, rtol=0,
+                               atol=z_tol * np.sqrt(len(axis)))
     assert (t.person > 0).all()                      # the humanoid is found in every window
 
 
