@@ -98,10 +98,11 @@ identical: env  ## re-run every notebook into a scratch folder and compare its C
 	done
 	$(PY) tools/compare_tables.py $(if $(filter numeric,$(MODE)),--numeric) figures artifacts/identical/figures
 
-# The tests marked `numerics` (float results that depend on the CPU's kernels) once more, with oneDNN, MKL and
-# ATen's vector code on their baseline paths: other kernels than the default ones on any x86-64 CPU, so
-# a bit-for-bit assertion that holds on one kernel path only fails here first (.ci/run, after make test).
-NUMERICS_ENV ?= ONEDNN_MAX_CPU_ISA=SSE41 MKL_CBWR=COMPATIBLE ATEN_CPU_CAPABILITY=default
+# The tests marked `numerics` (float results that depend on the CPU's kernels) once more, on this machine run
+# as the next CPU down: an AVX-512 one as an AVX2 one (oneDNN and ATen's vector code; MKL runs AVX2 on AMD
+# already), any other as an SSE4.1 one (MKL on its compatible path too). So a bit-for-bit assertion that
+# holds on one kernel path only fails here first (.ci/run, after make test).
+NUMERICS_ENV ?= $(if $(shell grep -qsw avx512f /proc/cpuinfo && echo y),ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=avx2,ONEDNN_MAX_CPU_ISA=SSE41 MKL_CBWR=COMPATIBLE ATEN_CPU_CAPABILITY=default)
 .PHONY: numerics
 numerics: env  ## the numerics-marked unit tests again under other CPU kernels (NUMERICS_ENV)
 	env $(NUMERICS_ENV) $(PY) -m pytest -m numerics tests

@@ -1,9 +1,10 @@
 """Float32 round-off of the test encoders, the bound the tests' tolerances on float results derive from.
 
 A float32 dot product of K terms rounds by at most K * U32 relative to the sum of its terms' magnitudes,
-and by about sqrt(K) * U32 when the roundings fall at random (they do: a kernel's blocking only reorders
-the sum); through DEPTH such layers the errors add. The tests that cannot hold bit for bit across CPUs
-(another batch shape, another rank split, other kernels) hold to a multiple of :func:`encoder_rho`."""
+and by about sqrt(K) * U32 when the roundings fall at random (the usual model for a sum that a kernel's
+blocking reorders); through ``depth`` such layers the errors add. The tests that cannot hold bit for bit
+across CPUs (another batch shape, another rank split, other kernels) hold to a multiple of
+:func:`encoder_rho`; the differences they measured lie 10-200x below it."""
 U32 = 2.0 ** -24   # float32 unit round-off (half the spacing of floats near 1)
 
 

@@ -30,12 +30,17 @@ WORLD = 2
 # optimiser) it does not: the first step is lr * g / (|g| + eps), about lr * sign(g), and a gradient within
 # its round-off of zero takes a +-lr step decided by the last bits; measured (AVX-512 CPU, settings below),
 # PHARL's weights then differ by 1.7e-3 after 6 steps and its epoch-2 val_loss by 8.6e-4 (relative),
-# SimSiam's val_loss by 2e-3 to 1e-2 after 3 steps -- as far as one process moves when only its kernels
+# SimSiam's val_loss by 3.5e-3 to 1e-2 after 3 steps -- as far as one process moves when only its kernels
 # change (ONEDNN_MAX_CPU_ISA=AVX2 alone moves SimSiam's val_loss by 4.6e-3). AdamW's update on each rank is
 # elementwise on the averaged gradient, so equal gradients are what DDP must give; SGD shows them.
 RHO = encoder_rho()               # 2.0e-5: float32 round-off of the unit embeddings (tests/roundoff.py)
 TAU = 0.2                         # the smoke profile's tau and tau_p: the objectives divide similarities by it
 LOSS_RTOL = 2 * RHO / TAU         # 2.0e-4: a logit z.z'/tau moves by <= 2 RHO / tau, a log-sum-exp as much
+# Measured on an AVX-512 CPU, PHARL and SimSiam, under 6 kernel settings (default, ONEDNN_MAX_CPU_ISA=AVX2 /
+# SSE41, ATEN_CPU_CAPABILITY=default, MKL_CBWR=COMPATIBLE, OMP_NUM_THREADS=1): losses <= 1.0e-6 relative,
+# weights <= 1.2e-4 of the largest update, BatchNorm buffers <= 8.7e-5 of their scale, bank embeddings
+# <= 2.2e-5. The same runs with SyncBatchNorm2d or DDP's gradient averaging taken out: losses 1.1e-3 to
+# 9.6e-2 apart, weights 0.9 to 1.5 updates, bank embeddings 0.4 to 0.7.
 
 
 def weight_rtol(steps: int) -> float:
@@ -43,11 +48,6 @@ def weight_rtol(steps: int) -> float:
     the largest update: each step's gradient carries twice the loss's round-off (backward is the forward
     chain again), and the errors of the steps add: steps * 2 * LOSS_RTOL (2.4e-3 after 6 steps)."""
     return steps * 2 * LOSS_RTOL
-# Measured under 6 kernel settings (default, ONEDNN_MAX_CPU_ISA=AVX2 / SSE41, ATEN_CPU_CAPABILITY=default,
-# MKL_CBWR=COMPATIBLE, OMP_NUM_THREADS=1; AVX-512 CPU): losses <= 1.0e-6 relative, weights <= 1.2e-4 of the
-# largest update, BatchNorm buffers <= 8.7e-5 of their scale, bank embeddings <= 2.2e-5. The same runs with
-# SyncBatchNorm2d or DDP's gradient averaging taken out: losses 1.1e-3 to 9.6e-2 apart, weights 0.9 to 1.5
-# updates, bank embeddings 0.4 to 0.7.
 
 
 pytestmark = pytest.mark.usefixtures("restore_torch_globals")   # tests/conftest.py
