@@ -102,6 +102,10 @@ def validate(cfg: Config) -> Config:
     _check(t.phys_form in LOSS_FORMS, "train.phys_form", f"{t.phys_form!r} is not one of {LOSS_FORMS}")
     _check(t.phys_anchors in PHYS_ANCHORS, "train.phys_anchors", f"{t.phys_anchors!r} is not one of {PHYS_ANCHORS}")
     _check(t.checkpoint in CHECKPOINT_RULES, "train.checkpoint", f"{t.checkpoint!r} is not one of {CHECKPOINT_RULES}")
+    _check(t.bt_dim >= 0, "train.bt_dim", f"must be >= 0 (0 = train.embed_dim), got {t.bt_dim}")
+    _check(t.bt_batch_size == 0 or t.bt_batch_size >= 4, "train.bt_batch_size",
+           f"must be 0 (= train.batch_size) or >= 4, got {t.bt_batch_size}")
+    _check(t.bt_lambda >= 0, "train.bt_lambda", f"must be >= 0 (0 = 1/D), got {t.bt_lambda}")
     _check(t.label_mode in TRAIN_LABEL_COLUMNS, "train.label_mode",
            f"{t.label_mode!r} is not one of {TRAIN_LABEL_COLUMNS}")
     _check(t.var_on in ("p", "z"), "train.var_on", f"{t.var_on!r} is not 'p' or 'z'")

@@ -44,7 +44,7 @@ NOT_HASHED = frozenset({"workers", "num_threads", "executor", "device", "amp", "
 # Fields added after caches existed, left out of stage keys while they hold the value that reproduces what
 # the stage did before them, so that adding an option re-keys nothing (any other value keys the stage).
 HASHED_UNLESS_DEFAULT = {"noise_model": "default", "ik_iters": 12, "ik_iters_first": 60, "features": "z",
-                         "pd_gain_scale": 1.0}
+                         "pd_gain_scale": 1.0, "bt_dim": 0, "bt_batch_size": 0, "bt_lambda": 0.0, "spec_key": ""}
 
 
 # what evaluation.features may score: the unit-norm embedding z (paper §4.2), or the backbone's features h
@@ -166,6 +166,15 @@ class TrainConfig:
                                  # labelled window, Supported too, with exact-class positives; a documented deviation)
     checkpoint: str = "min_val_loss"  # the weights scored as "best": "min_val_loss" (the paper's) | "last_epoch"
     bank_size: int = 1024
+    # Barlow Twins' own settings (the `bt` method only; learning/baselines/bt.py). 0 keeps what they were
+    # derived from before they were fields: D = embed_dim, B = batch_size, lambda = 1/D.
+    bt_dim: int = 0              # D, the BN projector's output dimension (0 = embed_dim)
+    bt_batch_size: int = 0       # B, Barlow Twins' batch size (0 = batch_size)
+    bt_lambda: float = 0.0       # lambda, the redundancy term's weight (0 = 1/D)
+    # Not a setting: learning.train.method_view writes here the digest of a method spec that uses a trainer
+    # hook added after the first runs (its own head, a momentum encoder, pinned train settings), so its runs
+    # move to a folder of their own; "" for every other spec. A value given here is replaced.
+    spec_key: str = ""
     label_mode: str = "union"
     var_on: str = "z"            # where L_var acts: "z" sqrt(D) * z (the lever study), "p" pre-normalisation projections
     augment: str = "posture"     # view augmentation preset (AUGMENT_PRESETS; learning.views.VIEW_PRESETS);

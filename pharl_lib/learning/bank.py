@@ -4,8 +4,9 @@ Each slot stores the embedding and the metadata the relation masks need: traject
 label, contact flag, window code, and a valid flag (empty slots are excluded from every set). The
 trainer reads :meth:`MemoryBank.candidates` to build the masks **before** it enqueues the current
 batch (after the optimiser step), so a batch is never compared with its own enqueued copy. Inside
-``with bank.frozen():`` (validation) :meth:`enqueue` is a no-op. Keys come from the online encoder (no
-momentum encoder): they lag about ``size / (2 * batch)`` steps, mild at lr 1e-4.
+``with bank.frozen():`` (validation) :meth:`enqueue` is a no-op. Its entries come from the online encoder
+(they lag about ``size / (2 * batch)`` steps, mild at lr 1e-4), or, for a spec with a momentum encoder
+(HNM, ``MethodSpec.momentum``), are that encoder's keys: then the bank is MoCo's queue (``learning/step.py``).
 """
 from __future__ import annotations
 

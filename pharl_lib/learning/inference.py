@@ -15,6 +15,7 @@ import torch
 
 from ..config import EMBED_FEATURES
 from .device import amp_dtype, autocast, resolve_device, to_device
+from .baselines.heads import set_head
 from .model import PHARLEncoder
 from .views import to_model_input
 
@@ -24,7 +25,7 @@ def load_encoder(path: Path | str, device: str = "cpu") -> PHARLEncoder:
     (a checkpoint written on a GPU loads on a CPU machine: tensors are mapped to ``device``)."""
     dev = resolve_device(device)
     ck = torch.load(path, map_location=dev, weights_only=True)
-    model = PHARLEncoder(ck["width_mult"], ck["embed_dim"]).to(dev)
+    model = set_head(PHARLEncoder(ck["width_mult"], ck["embed_dim"]), ck.get("head")).to(dev)   # a method's own head
     model.load_state_dict(ck["model"])
     return model.eval()
 

@@ -5,9 +5,16 @@ Every step runs through a :class:`~.distributed.Placement`, which says where the
 batch is split over ``torchrun`` ranks; ``Placement()`` is one CPU process in float32, NCHW, and
 ``Placement.for_run`` is what ``train.train_run`` uses. The objective is the spec's own, or the PHARL
 objective (:func:`pharl_loss`) for a spec without one.
+
+A spec with ``momentum > 0`` (HNM) has a key encoder: :func:`momentum_copy` of the encoder, encoding the
+same views without gradient (:func:`momentum_keys`; the objective gets them as ``keys``, the bank stores
+them instead of the online ``z``) and moved towards the encoder after every optimiser step
+(:func:`ema_update`, MoCo's ``theta_k <- m theta_k + (1 - m) theta_q`` on the parameters; its BatchNorm
+buffers are its own, from its own forward passes). Without one every step is as before, value for value.
 """
 from __future__ import annotations
 
+import copy
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -101,13 +108,39 @@ def iter_views(batches, clips, g: torch.Generator, view_cfg: ViewConfig, prefetc
             yield rows, views
 
 
+# -------------------------------------------------------------------------------- momentum encoder
+def momentum_copy(model: torch.nn.Module) -> torch.nn.Module:
+    """The key encoder at its start: a copy of ``model`` (same weights, device and layout) that takes no
+    gradient."""
+    key = copy.deepcopy(model)
+    for p in key.parameters():
+        p.requires_grad_(False)
+    return key
+
+
+@torch.no_grad()
+def ema_update(key_model: torch.nn.Module, model: torch.nn.Module, momentum: float) -> None:
+    """``theta_k <- m theta_k + (1 - m) theta_q`` for every parameter of ``key_model`` and its twin in
+    ``model`` (the online encoder, after its optimiser step)."""
+    m = float(momentum)
+    for pk, pq in zip(key_model.parameters(), model.parameters()):
+        pk.mul_(m).add_(pq.detach(), alpha=1.0 - m)
+
+
+@torch.no_grad()
+def momentum_keys(key_model: torch.nn.Module, views: torch.Tensor, n_rows: int, place: Placement) -> torch.Tensor:
+    """The key encoder's normalised embeddings (VB, D) of the views (whole batch, like ``Placement.project``)."""
+    return place.project(key_model, views, n_rows)[2].detach()
+
+
 # --------------------------------------------------------------------------------------------- step
 def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, data: RunData,
                   bank: Candidates | None, spec: MethodSpec, tcfg, lambda_phys: float, extra=None, epoch: int = 0,
-                  third: np.ndarray | None = None, *, place: Placement):
+                  third: np.ndarray | None = None, *, place: Placement, keys: torch.Tensor | None = None):
     """Encoder + objective on this process's stacked views (2b|3b, F, 3, H, W) of batch ``rows`` (3 views
     with a partner table ``third``): ``place`` encodes them on its device and returns the whole batch's
-    embeddings (gathered over ranks under torchrun; ``learning/distributed.py``).
+    embeddings (gathered over ranks under torchrun; ``learning/distributed.py``). ``keys`` (VB, D): the
+    key encoder's embeddings of the same views, passed to the objective (a spec with ``momentum``).
 
     Returns ``(total, terms, stats, z, (traj, label, window))``."""
     meta = [batch_meta(rows, data)] * 2 + ([] if third is None else [batch_meta(third[rows], data)])
@@ -115,37 +148,45 @@ def loss_on_views(model: PHARLEncoder, views: torch.Tensor, rows: np.ndarray, da
     h, p, z = place.project(model, views, len(rows))                       # (VB, C), (VB, D), (VB, D) whole batch
     traj, label, window = place.to_device(traj, label, window)
     objective = spec.objective or pharl_loss
+    more = {} if keys is None else {"keys": keys}
     total, terms, stats = objective(z=z, p=p, h=h, traj=traj, label=label, window=window, bank=bank, tcfg=tcfg,
                                     lambda_phys=lambda_phys, spec=spec, extra=extra, epoch=epoch,
-                                    times=data.times)
+                                    times=data.times, **more)
     return total, terms, stats, z, (traj, label, window)
 
 
 def forward_loss(model: PHARLEncoder, clips, rows: np.ndarray, data: RunData, bank: Candidates | None,
                  g: torch.Generator, spec: MethodSpec, tcfg, lambda_phys: float, view_cfg: ViewConfig,
-                 extra=None, epoch: int = 0, third: np.ndarray | None = None, *, place: Placement):
-    """Sample -> two (or three) views -> encoder -> objective (no prefetching). Returns as :func:`loss_on_views`."""
+                 extra=None, epoch: int = 0, third: np.ndarray | None = None, *, place: Placement, key_model=None):
+    """Sample -> two (or three) views -> encoder (and key encoder) -> objective (no prefetching). Returns
+    as :func:`loss_on_views`."""
     views = place.make_views(clips, rows, g, view_cfg, third)
-    return loss_on_views(model, views, rows, data, bank, spec, tcfg, lambda_phys, extra, epoch, third, place=place)
+    keys = None if key_model is None else momentum_keys(key_model, views, len(rows), place)
+    return loss_on_views(model, views, rows, data, bank, spec, tcfg, lambda_phys, extra, epoch, third, place=place,
+                         keys=keys)
 
 
 def train_step(model: PHARLEncoder, opt: torch.optim.Optimizer, bank: MemoryBank, views: torch.Tensor,
                rows: np.ndarray, data: RunData, spec: MethodSpec, tcfg, lambda_phys: float, *, place: Placement,
-               step: int = 0, epoch: int = 0, extra=None, third: np.ndarray | None = None):
+               step: int = 0, epoch: int = 0, extra=None, third: np.ndarray | None = None, key_model=None):
     """One optimiser step as the trainer takes it, on views (2B|3B, F, 3, H, W) of batch ``rows``:
-    objective against the bank's snapshot (masks built before the enqueue) -> finite check -> backward
-    -> (rank gradient reduction) -> AdamW step -> enqueue of the batch's detached embeddings.
+    (key encoder's keys ->) objective against the bank's snapshot (masks built before the enqueue) ->
+    finite check -> backward -> (rank gradient reduction) -> AdamW step (-> EMA update of the key encoder)
+    -> enqueue of the batch's detached embeddings (the keys, with a key encoder).
 
     Returns ``(total, terms, stats, z, chance)``; ``chance``: :func:`chance_of` for this batch (None
     for a spec without the physics term)."""
     cands = place.candidates(bank.candidates())
+    keys = None if key_model is None else momentum_keys(key_model, views, len(rows), place)
     total, terms, stats, z, meta = loss_on_views(model, views, rows, data, cands, spec, tcfg, lambda_phys, extra,
-                                                 epoch, third, place=place)
+                                                 epoch, third, place=place, keys=keys)
     check_finite(total, terms, step, epoch, rows, data)
     chance = chance_of(spec, meta, cands, tcfg)
     opt.zero_grad(set_to_none=True)
     total.backward()
     place.after_backward(extra)
     opt.step()
-    bank.enqueue(*(t.detach().cpu() for t in (z, *meta)))                 # after the masks and the step
+    if key_model is not None:
+        ema_update(key_model, model, spec.momentum)
+    bank.enqueue(*(t.detach().cpu() for t in (z if keys is None else keys, *meta)))   # after the masks and the step
     return total, terms, stats, z, chance

@@ -52,12 +52,14 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from ..config import NOT_HASHED, Config, TrainConfig
+from ..config import Config, TrainConfig, hashed_fields
 from ..errors import PharlError
 from ..keys import digest
 from ..paths import atomic_path, read_json, relpath, write_json
 from ..seeding import seed_torch, torch_generator
 from .bank import MemoryBank
+from .baselines.common import METHOD_TRAIN_FIELDS
+from .baselines.heads import set_head
 from .device import configure_host, cpu_state
 from .distributed import Placement, is_main_process
 from .methods import MethodSpec, get_method
@@ -66,7 +68,8 @@ from .monitor import DimStd, collapse_report
 from .objectives import lambda_phys_at
 from .run_data import RunData, batch_meta, draw_third, prepare_data
 from .sampler import TrajectoryBatchSampler
-from .step import NonFiniteLoss, chance_of, check_finite, forward_loss, has_physics_term, iter_views, train_step
+from .step import (NonFiniteLoss, chance_of, check_finite, forward_loss, has_physics_term, iter_views, momentum_copy,
+                   train_step)
 from .views import ViewConfig
 
 
@@ -75,10 +78,28 @@ class RunDirMismatch(PharlError, RuntimeError):
 
 
 # ------------------------------------------------------------------------------ what a run reads
+def method_config(cfg: Config, spec: MethodSpec) -> Config:
+    """``cfg`` as ``spec`` trains: with the train settings the method pins or derives from its own
+    (:meth:`MethodSpec.train_settings`: ``pharl-paper``'s physics settings, Barlow Twins' D and B).
+    ``cfg`` itself when they change nothing."""
+    settings = spec.train_settings(cfg.train)
+    if all(getattr(cfg.train, k) == v for k, v in settings.items()):
+        return cfg
+    out = copy.deepcopy(cfg)
+    for k, v in settings.items():
+        setattr(out.train, k, v)
+    return out
+
+
 def method_view(cfg: Config, spec: MethodSpec) -> Config:
-    """``cfg`` with the train settings ``spec`` never reads set to their defaults, so they key no run of it
-    (a method without the variance term does not retrain when ``train.var_on`` changes)."""
-    unread = {}
+    """:func:`method_config` with the train settings ``spec`` never reads set to their defaults, so they key
+    no run of it (a method without the variance term does not retrain when ``train.var_on`` changes), and,
+    for a spec using a trainer hook added after the first runs (``MethodSpec.uses_hooks``), the digest of
+    its description in ``train.spec_key``, so that its runs have a folder of their own."""
+    cfg = method_config(cfg, spec)
+    reads = getattr(spec.objective, "reads_train", ())
+    unread = {k: getattr(TrainConfig(), k) for k in METHOD_TRAIN_FIELDS if k not in reads}
+    unread["spec_key"] = digest(json.dumps(spec.describe(), sort_keys=True, default=str), n=16) if spec.uses_hooks else ""
     if not spec.var:
         unread["var_on"] = "p"
     if not has_physics_term(spec):            # the physics term's settings (their dataclass defaults)
@@ -99,7 +120,7 @@ def run_hash(cfg: Config, spec: MethodSpec, seed: int, clips, windows: pd.DataFr
     """Hash of everything a run's numbers depend on (train/clips/windows config, method, seed, data)."""
     cfg = method_view(cfg, spec)
     # where and how fast it runs (config.NOT_HASHED: threads, device, layout, allocator) is not what it learns
-    train = {k: v for k, v in dataclasses.asdict(cfg.train).items() if k not in NOT_HASHED and k != "seeds"}
+    train = {k: v for k, v in hashed_fields(dataclasses.asdict(cfg.train)).items() if k != "seeds"}
     w = windows.reset_index(drop=True)
     cols = [c for c in ("window_id", "traj_id", "split", spec.label_column(cfg.train)) if c in w.columns]
     data_sig = digest(w[cols].astype(str).to_csv(index=False), n=16)
@@ -172,13 +193,14 @@ def _log(path: Path, record: dict) -> None:
 
 
 def _validate(model, clips, batches, data: RunData, bank: MemoryBank, spec, cfg, seed, view_cfg, epoch: int,
-              extra, place: Placement) -> dict:
+              extra, place: Placement, key_model=None) -> dict:
     if not batches:
         return {}
     was_training = model.training
     model.eval()
-    if extra is not None:
-        extra.eval()
+    for m in (extra, key_model):
+        if m is not None:
+            m.eval()
     g = torch_generator(seed, "val-views")   # the same views every epoch
     third = draw_third(spec, data, data.val_rows, seed, "val")   # the same partners every epoch
     sums, z_std = defaultdict(float), DimStd()
@@ -187,7 +209,7 @@ def _validate(model, clips, batches, data: RunData, bank: MemoryBank, spec, cfg,
         for rows in batches:
             total, terms, stats, z, meta = forward_loss(model, clips, rows, data, cands, g, spec, cfg.train,
                                                         cfg.train.lambda_phys, view_cfg, extra, epoch, third,
-                                                        place=place)
+                                                        place=place, key_model=key_model)
             check_finite(total, terms, -1, epoch, rows, data, where="validation")
             z_std.update(z)
             chance = chance_of(spec, meta, cands, cfg.train)
@@ -197,8 +219,9 @@ def _validate(model, clips, batches, data: RunData, bank: MemoryBank, spec, cfg,
             for k, v in terms.items():
                 sums[f"val_{k}"] += float(v)
     model.train(was_training)
-    if extra is not None:
-        extra.train(was_training)
+    for m in (extra, key_model):
+        if m is not None:
+            m.train(was_training)
     return {**{k: v / len(batches) for k, v in sums.items()}, "val_z_std": z_std.value()}
 
 
@@ -233,6 +256,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
     """
     spec = method if isinstance(method, MethodSpec) else get_method(method)
     method = spec.name
+    cfg = method_config(cfg, spec)            # the settings the method pins or derives (cfg itself for most)
     tcfg = cfg.train
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -256,11 +280,12 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
 
     seed_torch(seed, tcfg.num_threads)
     host = configure_host(tcfg)               # process-wide CPU speed settings (the same numbers either way)
-    model = PHARLEncoder(tcfg.width_mult, tcfg.embed_dim)
+    model = set_head(PHARLEncoder(tcfg.width_mult, tcfg.embed_dim), spec.head)   # spec.head None: the shared MLP
+    head = {} if spec.head is None else {"head": spec.head}                       # recorded for load_encoder
     if not spec.trains:                       # a reference without training: its initial weights
         for name in ("best.pt", "final.pt"):
             _save(_model_file(model, epoch=-1, val_loss=float("nan"), config_hash=chash, method=method,
-                              seed=int(seed)), run_dir / name)
+                              seed=int(seed), **head), run_dir / name)
         result = {"status": "done", "method": method, "seed": int(seed), "config_hash": chash,
                   "run_dir": relpath(run_dir), "epochs": 0, "best_epoch": -1, "history": [],
                   "best": "best.pt", "final": "final.pt"}
@@ -273,6 +298,8 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
         extra = extra.to(place.device)
     opt = make_optimizer(model, tcfg, extra)
     bank = MemoryBank(tcfg.bank_size if spec.bank else 0, tcfg.embed_dim)
+    key_model = momentum_copy(model) if spec.momentum > 0 else None   # EMA key encoder (step.py)
+    select_from = getattr(spec.objective, "first_selectable_epoch", lambda epochs: 0)(tcfg.epochs)
     st = {"epoch": 0, "step": 0, "best_val": math.inf, "best_epoch": -1, "history": []}
     if ckpt_path.exists():
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
@@ -283,6 +310,8 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
             extra.load_state_dict(ck["extra"])
         opt.load_state_dict(ck["optimizer"])
         bank.load_state_dict(ck["bank"])
+        if key_model is not None:
+            key_model.load_state_dict(ck["key_model"])
         torch.set_rng_state(ck["torch_rng"])
         st = {k: ck[k] for k in st}
         _log(log_path, {"event": "resume", "epoch": st["epoch"], "step": st["step"], "argv": list(sys.argv),
@@ -320,7 +349,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
                     group["lr"] = lr_at(step, tcfg.epochs * steps_per_epoch, tcfg)
                 total, terms, stats, z, chance = train_step(model, opt, bank, views, rows, data, spec, tcfg, lam,
                                                             step=step, epoch=epoch, extra=extra, third=third,
-                                                            place=place)
+                                                            place=place, key_model=key_model)
                 if chance is not None:
                     sums["physics_chance"] += chance
                 z_std.update(z)
@@ -337,19 +366,22 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
             rec = {"epoch": epoch, "step": st["step"], **{k: v / n_b for k, v in sums.items()}, **dict(counts),
                    "lr": opt.param_groups[0]["lr"], "lambda_phys": lam, "bank_fill": len(bank),
                    "z_std": z_std.value()}   # collapse monitor (monitor.py)
-            val = _validate(model, clips, val_batches, data, bank, spec, cfg, seed, view_cfg, epoch, extra, place)
+            val = _validate(model, clips, val_batches, data, bank, spec, cfg, seed, view_cfg, epoch, extra, place,
+                            key_model)
             rec.update(val if val else {"val_loss": rec["loss"], "val_source": "train", "val_z_std": rec["z_std"]})
             rec["time_s"] = time.perf_counter() - t0
             rec["windows_per_s"] = n_win / max(rec["time_s"], 1e-9)
             st["history"].append(rec)
             st["epoch"] = epoch + 1
-            if rec["val_loss"] < st["best_val"] or tcfg.checkpoint == "last_epoch":
+            # an objective may rule out its first epochs (HNM: only epochs that mix; Baseline.first_selectable_epoch)
+            if epoch >= select_from and (rec["val_loss"] < st["best_val"] or tcfg.checkpoint == "last_epoch"):
                 st["best_val"], st["best_epoch"] = float(rec["val_loss"]), epoch
                 _save(_model_file(model, extra, epoch=epoch, val_loss=float(rec["val_loss"]), config_hash=chash,
-                                  method=method, seed=int(seed), val_z_std=rec["val_z_std"]), run_dir / "best.pt")
+                                  method=method, seed=int(seed), val_z_std=rec["val_z_std"], **head), run_dir / "best.pt")
+            keys = {} if key_model is None else {"key_model": key_model.state_dict()}
             _save({"model": model.state_dict(), "extra": {} if extra is None else extra.state_dict(),
                    "optimizer": opt.state_dict(), "bank": bank.state_dict(),
-                   "torch_rng": torch.get_rng_state(), "config_hash": chash, **st}, ckpt_path)
+                   "torch_rng": torch.get_rng_state(), "config_hash": chash, **keys, **st}, ckpt_path)
             _log(log_path, rec)
             if stop_after_epoch is not None and st["epoch"] >= stop_after_epoch and st["epoch"] < tcfg.epochs:
                 return {"status": "stopped", "epoch": st["epoch"], "run_dir": relpath(run_dir)}
@@ -366,7 +398,7 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
 
     last = st["history"][-1]
     _save(_model_file(model, extra, epoch=tcfg.epochs - 1, val_loss=float(last["val_loss"]), config_hash=chash,
-                      method=method, seed=int(seed)), run_dir / "final.pt")
+                      method=method, seed=int(seed), **head), run_dir / "final.pt")
     result = {"status": "done", "method": method, "seed": int(seed), "config_hash": chash,
               "run_dir": relpath(run_dir), "epochs": tcfg.epochs, "best_epoch": st["best_epoch"],
               "best_val_loss": st["best_val"], "final_val_loss": float(last["val_loss"]), "history": st["history"],

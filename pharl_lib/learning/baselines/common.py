@@ -4,7 +4,11 @@
   are its hyper-parameters, so ``MethodSpec.describe()`` (and with it the run hash) records them through
   the objective's repr. :meth:`Baseline.validate` is called by ``MethodSpec.__post_init__`` and refuses
   options the objective would silently ignore (the PHARL-only switches, a memory bank for a method
-  without negatives, a missing phase view), naming what is available.
+  without negatives, a missing phase view), naming what is available. Three hooks the trainer reads
+  (``learning/train.py``): :attr:`Baseline.reads_train` (the method-owned train settings it reads, e.g.
+  ``bt_lambda``; the others key none of its runs), :meth:`Baseline.train_settings` (shared train
+  settings its own ones replace, e.g. Barlow Twins' batch size) and :meth:`Baseline.first_selectable_epoch`
+  (the first epoch whose weights may become ``best.pt``, e.g. HNM's first mixing epoch).
 - :func:`trajectory_partner`: row pairing for the objectives that need row-aligned A/B views (Barlow
   Twins, the feature level of CD): window i is paired with another window of its trajectory in the
   batch, so the A/B positives are temporal (different windows), not only two augmentations of one clip.
@@ -21,6 +25,9 @@ from ..objectives import Candidates
 
 # MethodSpec switches that only the PHARL objective reads (step.pharl_loss)
 PHARL_ONLY = ("mask", "physics", "binary", "stratified", "var")
+# train settings that belong to one baseline (config.TrainConfig): they key only the runs of an objective
+# that reads them (Baseline.reads_train) or maps them onto shared ones (Baseline.train_settings)
+METHOD_TRAIN_FIELDS = ("bt_dim", "bt_batch_size", "bt_lambda")
 
 
 @dataclass(frozen=True)
@@ -30,6 +37,15 @@ class Baseline:
     uses_bank: ClassVar[bool] = True     # reads the shared memory bank's negatives
     uses_form: ClassVar[bool] = False    # reads MethodSpec.form (sum-inside-log vs L_out)
     phase_view: ClassVar[bool] = False   # needs the third, phase-bucket view
+    reads_train: ClassVar[tuple[str, ...]] = ()   # method-owned train settings it reads (METHOD_TRAIN_FIELDS)
+
+    def train_settings(self, tcfg) -> dict:
+        """Shared train settings (name -> value) that this objective's own settings replace in its runs."""
+        return {}
+
+    def first_selectable_epoch(self, epochs: int) -> int:
+        """The first epoch (0-based) whose weights the checkpoint rule may choose as ``best.pt``."""
+        return 0
 
     def options(self) -> str:
         opts = [f"bank={'True|False' if self.uses_bank else 'False'}", f"phase_view={self.phase_view}"]

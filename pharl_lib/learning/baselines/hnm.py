@@ -4,10 +4,21 @@ What the paper fixes (§4.3): an HNM baseline citing Kalantidis et al. that "re-
 negative samples", with PHARL's encoder, data, trajectory positives, memory bank, tau = 0.2 and lr.
 It does not give MoCHi's N, s, s' nor the warm-up.
 
+What Kalantidis et al. fix: MoCHi on MoCo-v2, i.e. queries q from the online encoder, keys from a
+momentum (EMA) copy of it, a FIFO queue of keys as the negatives, tau = 0.2; per query the N hardest
+queue negatives, s synthetic negatives mixed from pairs of them and s' from the query and one of them.
+
 What this project does (docs/objectives.md §2):
 
+- momentum encoder (the spec's ``momentum = 0.99``; ``learning/step.py``): an EMA copy of the encoder,
+  theta_k <- m theta_k + (1 - m) theta_q after every optimiser step (parameters only; its BatchNorm
+  keeps its own running statistics, as MoCo's), encodes the same views without gradient; its keys are
+  the in-batch candidate columns (``keys``) and what the bank holds, so the bank is MoCo's queue with
+  PHARL's metadata. MoCo's m = 0.999 is for ~10^5-10^6 steps; at the ``cpu`` scale (308 steps) it would
+  leave the keys at the initial weights, so m = 0.99 (time constant 100 steps; MoCo's ablation found
+  0.99 close to 0.999). Gradients flow through the queries only, as in MoCo;
 - base loss: Eq. (1), the multi-positive sum-inside-the-log InfoNCE over batch + bank with trajectory
-  positives (``objectives.motion_loss`` without the contact mask);
+  positives (``objectives.motion_loss`` without the contact mask; against the keys);
 - per anchor q, the hardest set = the top-``n_hard`` candidates by q . n among its **negatives** only:
   same-trajectory entries (the positives), the anchor itself, stale bank copies of its window and
   empty bank slots are masked to -inf *before* the top-N, otherwise false negatives would be mixed;
@@ -19,8 +30,11 @@ What this project does (docs/objectives.md §2):
   ~3 % of the negatives, the proportions of MoCHi's ImageNet-100 settings (e.g. (256, 512, 256) on a
   16k queue) scaled to the smaller bank;
 - warm-up: mixing starts at epoch ``ceil(warmup_frac * epochs)`` (10 %: epoch 10 of the paper's 100,
-  SynCo's default; epoch 1 in ``smoke`` and ``cpu``), because on a random encoder "hard" negatives are
-  noise;
+  SynCo's default; epoch 1 in ``smoke`` and ``cpu``), at the latest in the last epoch, because on a random
+  encoder "hard" negatives are noise;
+- checkpoint: ``best.pt`` is chosen only among the epochs that mix (``first_selectable_epoch``): under
+  the minimum-validation-loss rule the warm-up's epoch 0 otherwise won every time, and HNM's rows were
+  vanilla's;
 - validation (the trainer validates under ``torch.no_grad``) always mixes, with a fixed generator, so
   the validation objective is the same function at every epoch and the min-validation-loss checkpoint
   is not biased towards the warm-up epochs (whose training loss has no synthetic negatives).
@@ -87,19 +101,23 @@ def mix_hard_negatives(q: torch.Tensor, cols: torch.Tensor, sim: torch.Tensor, n
 
 
 def hnm_loss(z: torch.Tensor, traj, label, window, bank: Candidates | None, *, tau: float, n_hard: int, s: int,
-             s_prime: int, mix: bool = True, g: torch.Generator | None = None, form: str = "sum"):
-    """Eq. (1) InfoNCE with MoCHi synthetic negatives in the denominator. ``z`` (M, D) normalised.
+             s_prime: int, mix: bool = True, g: torch.Generator | None = None, form: str = "sum",
+             keys: torch.Tensor | None = None):
+    """Eq. (1) InfoNCE with MoCHi synthetic negatives in the denominator. ``z`` (M, D) normalised queries;
+    ``keys`` (M, D) the momentum encoder's embeddings of the same rows, the in-batch columns (None: the
+    queries themselves, with gradient through those columns too).
 
     Returns ``(TermOut, mean hardest-negative cosine (scalar tensor), Mixed | None)``.
     """
     rel = build_relations(traj, label, window, bank)
-    sim = similarity(z, bank)                                              # (M, N)
+    cols = candidate_embeddings(z if keys is None else keys, bank)         # (N, D) detached
+    sim = similarity(z, bank) if keys is None else z @ cols.T              # (M, N)
     neg = rel.cand & ~rel.pos_traj                                         # (M, N) negatives of each anchor
     hardest = sim.detach().masked_fill(~neg, NEG_INF).max(1).values        # (M,)
     hard_sim = hardest[torch.isfinite(hardest)].mean() if bool(neg.any()) else sim.new_zeros(())
     if not mix or s + s_prime == 0:
         return multi_positive_nce(sim / tau, rel.pos_traj, rel.cand, form=form), hard_sim, None
-    mixed = mix_hard_negatives(z, candidate_embeddings(z, bank), sim, neg, n_hard, s, s_prime, g)
+    mixed = mix_hard_negatives(z, cols, sim, neg, n_hard, s, s_prime, g)
     syn = torch.einsum("md,msd->ms", z, mixed.emb)                         # (M, S) gradient through z only
     logits = torch.cat([sim, syn], 1) / tau                                # (M, N + S)
     pos = torch.cat([rel.pos_traj, torch.zeros_like(mixed.valid)], 1)      # synthetic: never positives
@@ -118,14 +136,18 @@ class HNM(Baseline):
     uses_form = True
 
     def start_epoch(self, epochs: int) -> int:
-        return int(math.ceil(self.warmup_frac * epochs))
+        """The first mixing epoch: ``ceil(warmup_frac * epochs)``, at the latest the last one."""
+        return min(int(math.ceil(self.warmup_frac * epochs)), max(0, int(epochs) - 1))
 
-    def __call__(self, *, z, traj, label, window, bank, tcfg, spec, epoch=0, **_):
+    def first_selectable_epoch(self, epochs: int) -> int:
+        return self.start_epoch(epochs)
+
+    def __call__(self, *, z, traj, label, window, bank, tcfg, spec, epoch=0, keys=None, **_):
         training = torch.is_grad_enabled()
         mix = (epoch >= self.start_epoch(tcfg.epochs)) or not training
         g = None if training else torch.Generator().manual_seed(0)   # validation: the same draws every epoch
         out, hard_sim, _ = hnm_loss(z, traj, label, window, bank, tau=tcfg.tau, n_hard=self.n_hard, s=self.s,
-                                    s_prime=self.s_prime, mix=mix, g=g, form=spec.form)
+                                    s_prime=self.s_prime, mix=mix, g=g, form=spec.form, keys=keys)
         return out.loss, {"hnm": out.loss, "hard_sim": hard_sim}, {"used_motion": out.n_used,
                                                                   "skipped_motion": out.n_skipped,
                                                                   "mixing": int(mix)}

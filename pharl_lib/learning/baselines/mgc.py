@@ -17,10 +17,33 @@ What this project does:
     its stale bank copies left out), otherwise the alignment would be trivial; the negatives are the
     globals of every other trajectory present in batch or bank. Anchors whose trajectory has no other
     window among the candidates are skipped. Single-positive cross-entropy at the shared tau = 0.2;
-- targets are stop-gradient copies of the online embeddings (no momentum encoder, as the shared bank);
+- targets are stop-gradient copies of the online embeddings (no momentum encoder);
 - L = (L_window + w_global L_global) / (1 + w_global) with ``w_global = 1``: the paper's description is
-  the alignment itself, so the trajectory level gets the same weight as the window level (MGC's own
-  10:10:2 weighting would leave the global level at 1/6 and the baseline close to Vanilla).
+  the alignment itself, so the trajectory level gets the same weight as the window level.
+
+How this departs from Shen et al. 2025 (their paper and released pre-training code; the same list is
+in docs/deviations_baselines.md):
+
+1. granularity: MGC contrasts image regions at three spatial levels of a ViT-S/16 (16 px patches,
+   2 x 2-patch and 7 x 7-patch pooled regions; the paper lists c in {1, 2, 7, 14} patches); here two
+   temporal levels: the window and its trajectory;
+2. correspondences: MGC matches regions of two crops of one image by their overlap and weights each
+   pair's loss by its IoU; here the positives are temporal (Eq. 1's trajectory positives at the window
+   level, the anchor's own-trajectory global at the trajectory level), all with weight 1;
+3. loss: MGC's is a single-positive cross-entropy per level at temperature 0.1 between the online
+   prediction of one view and the momentum target of the other, symmetrised, with the other regions
+   of the batch as negatives and no memory bank; here the window level is Eq. (1) (several positives,
+   sum inside the log, batch + shared bank) and the trajectory level a single-positive cross-entropy
+   against the other trajectories' globals, both at the shared tau = 0.2;
+4. targets: MGC's come from a momentum encoder and momentum projectors (m 0.996 rising to 1 on a
+   cosine schedule); here from the online encoder under stop-gradient;
+5. heads: MGC has a 3-layer BN projector (4096 hidden, 128 out, output BN without affine) and a
+   2-layer predictor per level; here the shared two-layer head, and one BN predictor on the trajectory
+   level only (the window level reads z directly);
+6. weighting: MGC averages its levels with the weights 10 : 10 : 2 (the numbers of matched pairs it
+   draws per level, patches : small regions : large regions); here 1 : 1;
+7. optimisation: MGC pre-trains 800 epochs with AdamW (lr 1e-3 x batch / 256, weight decay 0.05,
+   cosine, gradient clipping at 3.0); here the shared schedule of every method.
 
 Terms logged: ``window``, ``global``.
 """

@@ -9,9 +9,14 @@ What this project does (docs/objectives.md §4):
 - views: the trainer's two augmentations of the window plus a view of another window of the same
   trajectory in the same tertile of its clock (``phase_view=True``; bucket and partner rules in
   ``learning/phase.py``), so z is (3B, D), stacked view 1, view 2, phase view;
-- projector f = the shared encoder head (its output ``p``, before normalisation), unchanged so the
-  architecture stays shared across methods; predictor h = Linear(D, D/4) - BN - ReLU - Linear(D/4, D),
-  the 2048-512-2048 bottleneck ratio of the original, trained with the encoder (``build_extra``);
+- projector f = SimSiam's own (``heads.simsiam_projector``, spec ``head="simsiam"``: three Linear layers
+  C -> C -> C -> D, BN after each, ReLU after the first two, the output BN without affine, as in Chen &
+  He's released builder), in place of the shared two-layer head; its output ``p`` is the SimSiam z;
+  predictor h = Linear(D, D/4) - BN - ReLU - Linear(D/4, D), the 2048-512-2048 bottleneck ratio of the
+  original, trained with the encoder (``build_extra``);
+- the evaluated embedding is the encoder's z = normalise(p), the normalised projector output, as for
+  every method (the predictor output is never scored; ``evaluation.features = "h"`` scores the backbone
+  features, where SimSiam's own linear evaluation reads);
 - loss: D(a, b) = -cos(a, b); L = 1/(V(V-1)) sum_{a != b} mean_i D(h(p_a,i), sg(p_b,i)) over the
   6 ordered view pairs (V = 3), the symmetric two-view loss generalised; sg = ``detach``;
 - no negatives, so no memory bank: ``bank=True`` is refused (``common.Baseline.validate``); tau unused;
