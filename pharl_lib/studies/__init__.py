@@ -11,5 +11,5 @@ public names only and no other study; what two studies share is in a module that
 
 # every study, in the order docs/studies.md describes them: SimFall, labelling, pose, training, inference
 STUDIES = ("simfall_outcomes", "physics_levers", "label_fidelity", "label_study", "label_errors",
-           "pose_simfall", "calibrate_noise", "pose_real_clips", "levers", "learning", "embed_real_fall")
+           "pose_simfall", "calibrate_noise", "pose_real_clips", "levers", "learning", "tuning", "embed_real_fall")
 SHARED = ("selection", "labelling")      # modules the studies share; none of them is run

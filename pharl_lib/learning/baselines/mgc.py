@@ -25,8 +25,8 @@ How this departs from Shen et al. 2025 (their paper and released pre-training co
 in docs/deviations_baselines.md):
 
 1. granularity: MGC contrasts image regions at three spatial levels of a ViT-S/16 (16 px patches,
-   2 x 2-patch and 7 x 7-patch pooled regions; the paper lists c in {1, 2, 7, 14} patches); here two
-   temporal levels: the window and its trajectory;
+   2 x 2-patch and 7 x 7-patch pooled regions in the released code; the paper lists c in {1, 2, 7, 14}
+   patches [unverified]); here two temporal levels: the window and its trajectory;
 2. correspondences: MGC matches regions of two crops of one image by their overlap and weights each
    pair's loss by its IoU; here the positives are temporal (Eq. 1's trajectory positives at the window
    level, the anchor's own-trajectory global at the trajectory level), all with weight 1;
