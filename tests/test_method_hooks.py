@@ -18,7 +18,7 @@ from pharl_lib.learning.model import PHARLEncoder
 from pharl_lib.learning.run_data import prepare_data
 from pharl_lib.learning.sampler import TrajectoryBatchSampler
 from pharl_lib.learning.step import ema_update, make_views, momentum_copy, momentum_keys, train_step
-from pharl_lib.learning.train import make_optimizer, method_config, method_view, train_run
+from pharl_lib.learning.train import make_optimizer, method_config, method_view, physics_chance_replay, train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import rng, torch_generator
 
@@ -173,12 +173,16 @@ def test_pharl_paper_trains_the_papers_physics_settings_whatever_the_profile(tmp
         "contact", 1.0, 0.2, 1)
     lam = [r["lambda_phys"] for r in res["history"]]
     assert 0 < lam[0] < 1.0 and lam[1] == 1.0
+    replay = physics_chance_replay(cfg, windows, "pharl-paper", 0)          # with its contact anchors too
+    assert [r["physics_chance"] for r in replay] == pytest.approx([r["physics_chance"] for r in res["history"]])
+    assert replay != physics_chance_replay(cfg, windows, "pharl", 0)        # the cpu variant: every anchor
 
 
 # ------------------------------------------------------------------------------------ no re-key
 def test_the_methods_without_hooks_keep_their_keys():
     cfg = load_config("cpu")
     assert not set(NEW_TRAIN_FIELDS) & set(hashed_fields(dataclasses.asdict(cfg.train)))
+    assert len({hash(s) for s in METHODS.values()}) == len(METHODS)          # specs stay hashable
     hooked = {m for m, s in METHODS.items() if s.uses_hooks}
     assert hooked == {"pharl-paper", "hnm", "bt", "simsiam"}
     for name, spec in METHODS.items():

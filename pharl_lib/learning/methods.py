@@ -106,7 +106,7 @@ class MethodSpec:
     # added after the first runs: described (and keyed) only when set (ADDED_FIELDS)
     head: str | None = None     # its own projection head (baselines.heads.HEADS); None: the shared MLP
     momentum: float = 0.0       # EMA momentum of a key encoder (0: none); its keys fill the bank
-    train_overrides: Mapping = field(default_factory=lambda: MappingProxyType({}))   # pinned train settings
+    train_overrides: Mapping = field(default_factory=lambda: MappingProxyType({}), hash=False)   # pinned settings
 
     def __post_init__(self):
         """Incompatible options raise here (an objective with ``validate(spec)`` checks its own)."""

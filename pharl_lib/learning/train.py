@@ -99,7 +99,8 @@ def method_view(cfg: Config, spec: MethodSpec) -> Config:
     cfg = method_config(cfg, spec)
     reads = getattr(spec.objective, "reads_train", ())
     unread = {k: getattr(TrainConfig(), k) for k in METHOD_TRAIN_FIELDS if k not in reads}
-    unread["spec_key"] = digest(json.dumps(spec.describe(), sort_keys=True, default=str), n=16) if spec.uses_hooks else ""
+    described = json.dumps(spec.describe(), sort_keys=True, default=str)
+    unread["spec_key"] = digest(described, n=16) if spec.uses_hooks else ""
     if not spec.var:
         unread["var_on"] = "p"
     if not has_physics_term(spec):            # the physics term's settings (their dataclass defaults)
@@ -153,6 +154,7 @@ def physics_chance_replay(cfg: Config, windows: pd.DataFrame, method: str | Meth
     spec = method if isinstance(method, MethodSpec) else get_method(method)
     if not has_physics_term(spec):
         return []
+    cfg = method_config(cfg, spec)            # pharl-paper's pinned physics settings
     tcfg = cfg.train
     data = prepare_data(cfg, None, windows, spec)
     sampler = TrajectoryBatchSampler(data.train_rows, data.traj[data.train_rows], data.label[data.train_rows],
@@ -377,7 +379,8 @@ def train_run(cfg: Config, clips, windows: pd.DataFrame, method: str | MethodSpe
             if epoch >= select_from and (rec["val_loss"] < st["best_val"] or tcfg.checkpoint == "last_epoch"):
                 st["best_val"], st["best_epoch"] = float(rec["val_loss"]), epoch
                 _save(_model_file(model, extra, epoch=epoch, val_loss=float(rec["val_loss"]), config_hash=chash,
-                                  method=method, seed=int(seed), val_z_std=rec["val_z_std"], **head), run_dir / "best.pt")
+                                  method=method, seed=int(seed), val_z_std=rec["val_z_std"], **head),
+                      run_dir / "best.pt")
             keys = {} if key_model is None else {"key_model": key_model.state_dict()}
             _save({"model": model.state_dict(), "extra": {} if extra is None else extra.state_dict(),
                    "optimizer": opt.state_dict(), "bank": bank.state_dict(),
