@@ -35,6 +35,12 @@ and ``learning/distributed.py``; on the CPU the numbers are float32, equal to th
 Per step (``step.train_step``): lambda_phys ramps linearly over ``warmup_epochs`` (the log's ``lambda_phys``
 is the value at the epoch's last step); the bank's masks are built before the batch is enqueued (after the
 step).
+
+A spec's hooks (``methods.MethodSpec``): its pinned or derived train settings are applied first
+(:func:`method_config`, also what :func:`method_view` keys); its own projection head replaces the shared
+one (``baselines/heads.py``; recorded as ``head`` in ``best.pt`` / ``final.pt``); with ``momentum > 0`` an EMA
+key encoder is kept beside the encoder (``step.py``; ``key_model`` in ``checkpoint.pt``, so a resumed run
+continues identically); an objective's ``first_selectable_epoch`` keeps earlier epochs out of ``best.pt``.
 """
 from __future__ import annotations
 
