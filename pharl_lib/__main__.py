@@ -1,11 +1,14 @@
 """Command line: ``python -m pharl_lib STAGE --profile P`` (docs/design.md §4).
 
 Stages: benchmark, windows, pose, motion, contacts, labels, clips, data, train. A stage builds the stages it
-needs; ``data`` builds every one a run reads (the training benchmark's labels and clips, and the evaluation
+needs; ``data`` builds every one a run reads (the training benchmark's labels and clips, and the development
 world), so that parallel ``train --part`` processes find them built.
 ``python -m pharl_lib embed VIDEO... --run RUN_DIR [--out DIR]`` runs a trained encoder on video files
-(:mod:`pharl_lib.embed`). The project's own errors (:class:`pharl_lib.errors.PharlError`) end a command with one line,
-``error: <message>``, and exit code 2; any other exception is a bug and keeps its traceback.
+(:mod:`pharl_lib.embed`). ``python -m pharl_lib freeze --profile cpu --reason "..."`` declares the config
+the report world may be scored under, and ``freeze --check`` says whether a profile is frozen
+(:mod:`pharl_lib.pipeline.seal`, freeze/README.md). The project's own errors
+(:class:`pharl_lib.errors.PharlError`) end a command with one line, ``error: <message>``, and exit code 2;
+any other exception is a bug and keeps its traceback.
 Any config field can be overridden with ``--set section.field=value`` (repeatable), e.g.
 ``python -m pharl_lib train --profile smoke --set train.epochs=3 --set simfall.seed=5``.
 ``train`` also runs under ``torchrun --nproc-per-node N -m pharl_lib train ...`` (one process per GPU;
@@ -28,6 +31,7 @@ from .executors import check_executor
 from .learning.device import resolve_device
 from .learning.distributed import init_from_env, rank_device_spec
 from .learning.methods import get_method
+from .pipeline import seal
 from .pose.stage import pose
 
 STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "data", "train")
@@ -56,6 +60,38 @@ def embed_main(argv: list[str]) -> int:
     return 0 if (rep.status == "ok").all() else 1
 
 
+def freeze_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pharl_lib freeze",
+                                 description="declare the config the report world may be scored under "
+                                             "(freeze/report_world.toml), or --check a profile against it")
+    ap.add_argument("--profile", default=None, help="cpu | paper (PHARL_PROFILE overrides)")
+    ap.add_argument("--reason", default=None, help="why this declaration: one line (required unless --check)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="freeze the profile with this field overridden (repeatable)")
+    ap.add_argument("--variant", action="append", default=[], metavar="'A=1;B=2'",
+                    help="also freeze the profile with these --set items (';'-separated; repeatable), e.g. one "
+                         "method's tuned cell")
+    ap.add_argument("--check", action="store_true", help="print the declaration in force and whether the "
+                                                          "profile (with --set) is frozen by it; exit 1 if not")
+    args = ap.parse_args(argv)
+    cfg = load_config(args.profile, sets=args.sets)
+    if args.check:
+        d = seal.current_declaration()
+        h = seal.config_hash(cfg)
+        print(f"declaration {d.number} ({d.date}, profile {d.profile}, report seed {d.report_seed}): "
+              f"{d.reason}\nfrozen: {', '.join(d.frozen_hashes())}\n{cfg.profile}: {h} "
+              f"({'frozen' if h in d.frozen_hashes() else 'NOT frozen'})")
+        return 0 if h in d.frozen_hashes() else 1
+    if not args.reason:
+        print("error: a declaration needs --reason \"...\" (one line)", file=sys.stderr)
+        return 2
+    variants = [[x.strip() for x in v.split(";") if x.strip()] for v in args.variant]
+    d = seal.declare(cfg.profile, args.reason, sets=args.sets, variants=variants)
+    print(f"declaration {d.number}: profile {d.profile}, config hash {d.config_hash}"
+          f"{''.join(f', variant {h}' for _, h in d.variants)}, report seed {d.report_seed}, {d.date}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; a project error (:class:`~pharl_lib.errors.PharlError`) ends it with ``error: <message>`` on one
     line of stderr and exit code 2."""
@@ -70,6 +106,8 @@ def _main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] == "embed":
         return embed_main(argv[1:])
+    if argv and argv[0] == "freeze":
+        return freeze_main(argv[1:])
     ap = argparse.ArgumentParser(prog="python -m pharl_lib", description=__doc__.splitlines()[0])
     ap.add_argument("stage", choices=STAGES)
     ap.add_argument("--profile", default=None, help="smoke | cpu | paper (PHARL_PROFILE overrides)")

@@ -32,12 +32,19 @@ def box_features(cfg: Config, lab: pd.DataFrame, index: pd.DataFrame | None = No
     return out
 
 
-def box_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test")) -> dict:
+def box_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test"), on=None) -> dict:
     """The evaluation protocol on the person track's geometry alone (:func:`box_features`, standardised on
     the train split), no encoder: ``{target: {split: evaluate(...) result}}``. It measures how much of the
-    ordinal signal the person crop's box already carries before any pixel is encoded."""
+    ordinal signal the person crop's box already carries before any pixel is encoded. With ``on`` a report
+    world (:func:`.report.report_world`, opened for ``"box-geometry"``) its windows replace the
+    development world's, and split ``world`` reads ``report``."""
     index, lab = world(cfg, progress=False)
-    wcfg, wlab, _ = eval_world(cfg, progress=False)
+    if on is None:
+        wcfg, wlab, _ = eval_world(cfg, progress=False)
+    else:
+        on.require(cfg, "box-geometry")
+        wcfg, wlab, _ = on
+        splits = tuple(on.split if s == "world" else s for s in splits)
     both = pd.concat([lab, wlab], ignore_index=True)
     z = np.concatenate([box_features(cfg, lab, index), box_features(wcfg, wlab)])     # (N, F)
     tr = (both.split == "train").to_numpy()

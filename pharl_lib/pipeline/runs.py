@@ -85,9 +85,10 @@ def train_seconds(metrics: dict) -> float:
 
 
 def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.DataFrame, wclips,
-                 seed: int, out_dir: Path | None = None) -> dict:
-    """Embed the training world and the evaluation world with the chosen checkpoints and score
-    them against every target in :data:`EVAL_TARGETS` on the test, val and world splits.
+                 seed: int, out_dir: Path | None = None, splits: tuple = EVAL_SPLITS) -> dict:
+    """Embed the training world and the development world with the chosen checkpoints and score
+    them against every target in :data:`EVAL_TARGETS` on the test, val and world splits (``splits``; the
+    report world passes its windows as ``wlab`` and ``("report",)``, :mod:`.report`).
 
     The severity axis is fitted on the training world's whole train split, the probes on at most
     ``evaluation.probe_max_windows`` of its windows (a stratified, seeded subsample, once per checkpoint and
@@ -116,7 +117,7 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
         probes: dict = {}             # fitted once per checkpoint: contact per target, fall once
         for target in targets:
             res[target] = {}
-            for split in EVAL_SPLITS:
+            for split in splits:
                 ecfg = cfg.evaluation if ckpt == "best" and split != "val" else point
                 try:
                     r = evaluate(z, both, target, ecfg, seed, test_split=split, strict=False, probes=probes,
@@ -134,7 +135,7 @@ def evaluate_run(cfg: Config, rdir: Path, lab: pd.DataFrame, clip_arr, wlab: pd.
             fit.pop("scores")
             res[target]["train"] = fit
         m = both.split.isin(["test", "val", "world"]).to_numpy()
-        for sp in EVAL_SPLITS:
+        for sp in splits:
             rows = np.flatnonzero((both.split == sp).to_numpy())
             scores[f"{sp}/window_id"] = both.window_id.to_numpy()[rows].astype(str)
             scores[f"{sp}/row"] = rows                      # rows of [embeddings; eval_world embeddings]
@@ -197,13 +198,14 @@ def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", targe
 
 
 def paired_table(cfg: Config, method, others, seeds=None, splits=("world", "test"), targets=EVAL_TARGETS,
-                 n_boot: int | None = None) -> pd.DataFrame:
+                 n_boot: int | None = None, on=None) -> pd.DataFrame:
     """``method`` − each of ``others`` on every split and target: the paired trajectory bootstrap of
     :func:`pharl_lib.evaluation.compare.paired_difference` over ``seeds`` (default the profile's), one row
     per (split, target, other, metric). ``method`` may also be a list, one per entry of ``others`` (then
     row i compares ``method[i]`` with ``others[i]``; column ``method`` says which). Targets a benchmark
     lacks (``gt_union`` off SimFall) are skipped. The training world is read once; every run is resampled
-    once, however many comparisons it is in, in ``evaluation.workers`` processes."""
+    once, however many comparisons it is in, in ``evaluation.workers`` processes. ``on``: a report world
+    (what :func:`.report.report_world` returns) to compare on instead, on its one split ``report``."""
     seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
     n_boot = cfg.evaluation.bootstrap if n_boot is None else n_boot
     others = list(others)
@@ -212,11 +214,14 @@ def paired_table(cfg: Config, method, others, seeds=None, splits=("world", "test
         raise ValueError(f"paired_table: {len(method)} methods for {len(others)} others")
     index, lab = world(cfg, progress=False)
     methods = list(dict.fromkeys(x for p in pairs for x in p))
+    scores = run_scores if on is None else on.run_scores
+    if on is not None:
+        splits = (on.split,)
     plan = []                                   # (split, target, a, b, runs of a, runs of b)
     for split in splits:
         for target in targets:
             try:
-                got = {m: run_scores(cfg, m, seeds, split, target, index=index, lab=lab) for m in methods}
+                got = {m: scores(cfg, m, seeds, split, target, index=index, lab=lab) for m in methods}
             except ComparisonError:     # this benchmark has no such target
                 continue
             plan += [(split, target, a, b, got[a], got[b]) for a, b in pairs]
