@@ -246,6 +246,8 @@ def test_a_run_is_scored_on_the_report_world_beside_its_development_evaluation(s
     assert rho.a_mean == pytest.approx(m["best"]["union"]["report"]["metrics"]["spearman_rho"], abs=1e-6)
     box = pipeline.box_reference(cfg, on=rw)
     assert set(box["union"]) == {"report", "test"}
+    pose = pipeline.pose_reference(cfg, on=rw)
+    assert set(pose["gt_union"]) == {"report", "test"}
     with pytest.raises(seal.SealRefused, match="not among"):
         pipeline.evaluate_on_report(cfg, "vanilla", 0, rw)
     assert len(seal.read_access(paths.artifacts_root() / "freeze" / seal.ACCESS_FILE)) == 1
