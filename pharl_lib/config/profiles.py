@@ -37,12 +37,23 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
         "train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1, "tau_p": 0.1,
                   "checkpoint": "last_epoch", "phys_anchors": "all", "lambda_phys": 25.0, "warmup_epochs": 0},
     },
+    # The paper's scale, and the paper's text wherever it states a setting (docs/deviations.md lists each,
+    # tests/test_paper_profile.py quotes the line): continuations start at rest ("Zero-velocity
+    # initialization"), no posture weld and the full frame (it describes neither a weld nor a crop: "raw RGB
+    # clips"), the threshold of 0.0 N·s, lr 1e-4, tau = tau_p = 0.2, Eq. 6's contact anchors with a physics
+    # warm-up, 100 epochs, the minimum-validation-loss checkpoint and the final epoch's reported beside it.
+    # The rest (views, widths, frames, bank, lambda_phys, the warm-up's length) the paper does not state.
     "paper": {
         "simfall": {"width": 320, "duration_s": 8.0},
         "windows": {"fps": 16.0},
-        "clips": {"width": 112, "height": 112},
+        "clips": {"width": 112, "height": 112, "crop": "full"},
+        "physics": {"boundary_velocity": "zero", "posture_hold": 0.0, "impulse_threshold": 0.0,
+                    "head_clearance_m": 0.0},
         "train": {"width_mult": 1.0, "epochs": 100, "batch_size": 64, "bank_size": 4096,
-                  "warmup_epochs": 10, "seeds": [0, 1, 2], "num_threads": 16},
+                  "warmup_epochs": 10, "seeds": [0, 1, 2], "num_threads": 16,
+                  "lr": 1e-4, "lr_schedule": "constant", "lr_warmup_frac": 0.0, "tau": 0.2, "tau_p": 0.2,
+                  "checkpoint": "min_val_loss", "phys_anchors": "contact", "phys_form": "sum", "traj_pos_dt_s": 0.0},
+        "evaluation": {"checkpoints": ["best", "final"], "knn_k": 10},
     },
 }
 
