@@ -212,7 +212,7 @@ def _run(args, cfg) -> int:
         arr = pipeline.clips(cfg, index, lab)
         _, wlab, warr = pipeline.eval_world(cfg)
         print(f"training benchmark: {len(index)} trajectories, clips {arr.shape}; "
-              f"evaluation world: {wlab.traj_id.nunique()} trajectories, clips {warr.shape}")
+              f"development world: {wlab.traj_id.nunique()} trajectories, clips {warr.shape}")
     elif args.stage == "train":
         if args.threads:   # embedding and probes of cached runs too, not only training
             torch.set_num_threads(args.threads)

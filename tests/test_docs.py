@@ -110,7 +110,7 @@ def test_paths_named_in_the_readme_and_docs_exist():
 def test_make_targets_and_stages_named_in_the_docs_exist():
     targets = set(re.findall(r"^([a-z][\w-]*):", (ROOT / "Makefile").read_text(), re.M))
     stages = set(re.findall(r'"(\w+)"', re.search(r"STAGES = \(([^)]*)\)", (ROOT / "pharl_lib" / "__main__.py").read_text()).group(1)))
-    stages.add("embed")
+    stages |= {"embed", "freeze"}                # the two commands beside the stages
     bad = []
     for page in PAGES:
         text = page.read_text()

@@ -1,6 +1,7 @@
-"""The sealed report world (docs/design.md §10, pharl_lib/pipeline/seal.py, report.py): the seed rule,
-the freeze file (parse errors and unknown fields with their line, refusal under another config,
-re-declaration), the access log (atomic appends that never rewrite a row), and scoring on it end to end."""
+"""The sealed report world (docs/design.md §10; pharl_lib/pipeline/seal.py and pharl_lib/pipeline/report.py):
+the seed rule, the freeze file (parse errors and unknown fields with their line, refusal under another
+config, re-declaration), the access log (atomic appends that never rewrite a row), and scoring on it end to
+end."""
 import multiprocessing
 import subprocess
 
@@ -251,3 +252,21 @@ def test_a_run_is_scored_on_the_report_world_beside_its_development_evaluation(s
     with pytest.raises(seal.SealRefused, match="not among"):
         pipeline.evaluate_on_report(cfg, "vanilla", 0, rw)
     assert len(seal.read_access(paths.artifacts_root() / "freeze" / seal.ACCESS_FILE)) == 1
+
+
+def test_the_freeze_command_declares_checks_and_refuses_in_one_line(freeze_folder, capsys):
+    from pharl_lib.__main__ import main
+
+    assert main(["freeze", "--profile", "cpu"]) == 2                                  # no reason
+    assert main(["freeze", "--profile", "cpu", "--check"]) == 2                       # no file yet
+    assert "error: no freeze file" in capsys.readouterr().err
+    assert main(["freeze", "--profile", "cpu", "--reason", "final cpu", "--variant", "train.lr=1e-4;train.epochs=6"]) == 0
+    assert main(["freeze", "--profile", "cpu", "--check"]) == 0
+    assert main(["freeze", "--profile", "cpu", "--set", "train.lr=1e-4", "--set", "train.epochs=6", "--check"]) == 0
+    assert main(["freeze", "--profile", "cpu", "--set", "train.epochs=6", "--check"]) == 1
+    capsys.readouterr()
+    f = freeze_folder / seal.FREEZE_FILE
+    f.write_text(f.read_text().replace("reason =", "why ="))
+    assert main(["freeze", "--profile", "cpu", "--check"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{seal.FREEZE_FILE}:" in err and "unknown field 'why'" in err

@@ -4,7 +4,7 @@ stage keys hash of them (:meth:`Config.section_hash`, :func:`hashed_fields`).
 Each section belongs to one part of the paper:
 ``simfall`` (built-in benchmark, docs/design.md §5), ``data`` (§4.1 datasets and splits), ``windows`` and
 ``clips`` (§3.5 window construction), ``motion`` / ``physics`` (§3.4 outcome extraction), ``train``
-(§3.3, §4.4), ``evaluation`` (§4.2), ``eval_world`` (the evaluation world, docs/design.md §10). The values
+(§3.3, §4.4), ``evaluation`` (§4.2), ``eval_world`` (the development world, docs/design.md §10). The values
 here are the defaults; a profile (:mod:`.profiles`) overrides some of them. Beside the sections stand the
 names a field may take (the vocabularies :mod:`.checks` checks against).
 """
@@ -183,11 +183,13 @@ class TrainConfig:
 
 @dataclass
 class EvalWorldConfig:
-    """The evaluation world (docs/design.md §10): a second SimFall draw that training never sees.
+    """The development world (docs/design.md §10; the section keeps its first name, the evaluation world):
+    a second SimFall draw that training never sees.
 
     Its own generator seed gives it its own rooms, camera mounts and actors; every other SimFall,
     motion, physics, window and clip setting is the training world's, so it is labelled by the same
-    pipeline. All its trajectories are test trajectories (split ``world``).
+    pipeline. All its trajectories are test trajectories (split ``world``). The sealed report world
+    (pharl_lib/pipeline/report.py) has the same counts and the freeze file's seed.
     """
 
     seed: int = 1000

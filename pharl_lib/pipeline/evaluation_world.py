@@ -47,7 +47,7 @@ def eval_world_settings(cfg: Config | dict) -> dict:
     return out
 
 
-def check_eval_world(run_cfg: Config | dict, world_cfg: Config | dict, what: str = "evaluation world") -> None:
+def check_eval_world(run_cfg: Config | dict, world_cfg: Config | dict, what: str = "development world") -> None:
     """Refuse to score a run on windows (a development or report world, or labels) built with other labelling,
     window or clip settings than the run's; the message names both configurations and the fields."""
     a, b = eval_world_settings(run_cfg), eval_world_settings(world_cfg)

@@ -1,8 +1,9 @@
 """Training runs and their evaluation (paper §3.3, §4.2): train, embed, score, compare.
 
 A run lives in ``artifacts/runs/<key>/<method>/<seed>``, keyed by what training reads; each evaluation
-of it lives in ``eval/<evaluation key>/``, keyed by the evaluation settings, the evaluation world and the
-labelled windows, so re-scoring never retrains and never overwrites another evaluation.
+of it lives in ``eval/<evaluation key>/``, keyed by the evaluation settings, the development world and the
+labelled windows, so re-scoring never retrains and never overwrites another evaluation. Its scoring on
+the sealed report world lives beside them, in ``report/<key>/`` (:mod:`.report`).
 """
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ def run_dir(cfg: Config, method: str, seed: int, label_mode: str | None = None) 
 
 
 def eval_settings_key(cfg: Config) -> str:
-    """The evaluation settings, targets, splits and evaluation world a run's metrics depend on."""
+    """The evaluation settings, targets, splits and development world a run's metrics depend on."""
     return stage_key("eval", cfg.section_hash("evaluation"), EVAL_TARGETS, EVAL_SPLITS, eval_world_key(cfg))
 
 
