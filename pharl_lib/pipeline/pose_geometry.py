@@ -6,11 +6,17 @@ The input is what the labeller sees: ``motion/<traj_id>.npz`` (docs/design.md §
 labeller fills it (:func:`pharl_lib.motion.fill_gaps`), on the window's frames ``[t0, t1)``. Per window it
 computes :data:`POSE_FEATURES` (:func:`window_pose_features`: pelvis and head height, their vertical
 velocity, trunk tilt, the body's vertical and horizontal extent). The model is a one-hidden-layer network,
-standardised features -> 32 ReLU units -> 3 logits, trained full-batch with the class-weighted
-cross-entropy of the ``supervised`` reference (:func:`pharl_lib.learning.supervised.class_weighted_ce`) on
-the train split, its weights taken at the step of least validation loss (the paper's checkpoint rule). Its
-three logits are the embedding the protocol scores, as the encoders' embeddings are. A window without
-motion (a trajectory the motion stage reported) gets the train split's mean features.
+standardised features -> 32 ReLU units -> 3 logits, trained full-batch (AdamW, lr 0.01, up to 1000 steps)
+with the class-weighted cross-entropy of the ``supervised`` reference
+(:func:`pharl_lib.learning.supervised.class_weighted_ce`) on the train split, its weights taken at the step
+of least validation loss (the paper's checkpoint rule). Its three logits are the embedding the protocol
+scores, as the encoders' embeddings are. A window without motion (a trajectory the motion stage reported)
+gets the train split's mean features.
+
+What it bounds: its input is the labeller's own input, so against ``union`` it reads the motion the labels
+were simulated from; against ``gt_union`` it reads an estimate of the true motion. The encoders see only
+pixels. On SimFall that estimate is the noise model's, which is kinder than a real pose estimator
+(docs/pose.md §5).
 """
 from __future__ import annotations
 
@@ -99,7 +105,7 @@ def pose_features(cfg: Config, lab: pd.DataFrame, index: pd.DataFrame | None = N
 
 
 def fit_pose_model(x: np.ndarray, y: np.ndarray, train: np.ndarray, val: np.ndarray, seed: int = 0,
-                   hidden: int = 32, steps: int = 400, lr: float = 0.01, weight_decay: float = 1e-4):
+                   hidden: int = 32, steps: int = 1000, lr: float = 0.01, weight_decay: float = 1e-4):
     """Train the reference's network on rows ``train`` of ``x`` (N, F; standardised, finite) with labels
     ``y`` (N,) in {0, 1, 2} (-1 = none), keeping the weights of the step with the least class-weighted
     cross-entropy on rows ``val`` (the last step's when ``val`` has no labelled row). Returns
