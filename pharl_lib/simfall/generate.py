@@ -223,8 +223,10 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
                     "lighting": scene.lighting, "room": scene.meta["room"],
                     "camera": {"mode": cam["mode"], "pos": cam["pos"], "target": cam["target"], "fovy": cam["fovy"]},
                     "camera_noise": round(scene.camera_noise, 4), "in_view": round(in_view, 3), "attempt": attempt}
-        if look:                                 # the levers key the index (and so the labels) of a world drawn with them
-            row_meta["look"] = {**look, **({"degrade_settings": degraded} if degraded else {})}
+        if "camera" in look:                     # the one lever that moves the world, not only its look: it keys
+            row_meta["look"] = {"camera": look["camera"]}     # the index, and so the motion and labels
+        # the others (people, textures, lighting, degrade) leave the simulation bit for bit as it is (render-only,
+        # massless, non-colliding geoms; tests/test_simfall_looks.py), so a world drawn with them shares its labels
         row = {"traj_id": tid, "dataset": DATASET, "subject": task["subject"], "video": f"videos/{tid}.mp4",
                "fps": float(scene.fps), "n_frames": int(n), "width": int(scene.width), "height": int(scene.height),
                "fall": bool(fall), "fall_start": fall_start, "fall_end": fall_end, "split": "",
@@ -235,7 +237,8 @@ def make_trajectory(task: dict, ctx: dict) -> dict:
                   "sim_s": round(sim_s, 4), "render_s": round(render_s, 4), "noise_s": round(noise_s, 4),
                   "encode_s": round(encode_s, 4), "write_s": round(write_s, 4),
                   "total_s": round(time.perf_counter() - t_start, 4)}
-        meta = {"traj_id": tid, "scenario": scen,
+        meta = {"traj_id": tid, "scenario": scen, **({"look": {**look, **({"degrade": degraded} if degraded else {})}}
+                                                      if look else {}),
                 "seed": {"seed": seed, "keys": [domain, index, attempt],
                          "derived": seeding.derive_seed(seed, domain, index, attempt)},
                 "sim": {"n_steps": int(result.n_steps), "sim_seconds": float(result.sim_seconds),
