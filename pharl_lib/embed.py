@@ -37,6 +37,7 @@ from .errors import PharlError
 RUN_LAYOUT = ("<run>/run.json, <run>/best.pt and <run>/eval/<evaluation key>/metrics.json "
               "(the folder `python -m pharl_lib train` writes under artifacts/runs/<key>/<method>/<seed>)")
 AXIS_SPLITS = ("train", "test", "world", "val")   # every entry of one target holds the same train-split axis
+SHIPPED = "shipped.json"     # a shipped run folder (tools/ship_checkpoint.py): which evaluation it carries
 
 
 class EmbedError(PharlError, ValueError):
@@ -89,6 +90,8 @@ def _run_folder(run_dir: Path) -> tuple[Path, str | None]:
         raise EmbedError(f"{run_dir}: run folder does not exist")
     if run_dir.parent.name == "eval" and (run_dir.parent.parent / "run.json").exists():
         return run_dir.parent.parent, run_dir.name
+    if (run_dir / SHIPPED).exists():             # a run shipped with the repository: its one evaluation
+        return run_dir, paths.read_json(run_dir / SHIPPED)["eval_key"]
     if not (run_dir / "run.json").exists():
         if (run_dir / "metrics.json").exists():
             raise EmbedError(f"{run_dir}: a run folder of an older layout (metrics.json in the run folder, no "
