@@ -52,9 +52,23 @@ def _umask() -> int:
 _UMASK = _umask()
 
 
+def _fsync(path: Path | str) -> None:
+    """Flush ``path``'s data to disk (a no-op for a path the block did not create as a file)."""
+    if os.path.isfile(path):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
 @contextmanager
 def atomic_path(path: Path | str):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds.
+
+    The temporary file is flushed to disk (``fsync``) before the rename: without it a machine that stops
+    right after the rename can leave ``path`` empty (the rename reached the disk, the data did not), and
+    an empty cache file would be read back as a finished result."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix + ".tmp", dir=path.parent)
@@ -62,6 +76,7 @@ def atomic_path(path: Path | str):
     try:
         yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_UMASK)   # mkstemp makes 0600; give the file the mode a plain open() would
+        _fsync(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

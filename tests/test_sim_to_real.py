@@ -124,6 +124,11 @@ def test_run_real_scores_use_the_runs_own_axis_and_cache_the_embedding(smoke_run
     again, _ = R.run_real_scores(smoke_run.cfg, "pharl", 0, lab, arr)
     np.testing.assert_array_equal(again.s_own, rs.s_own)          # read back from the cache: the same bytes
     assert len(notes) == 3
+    cached[0].write_bytes(b"")                   # what a machine that stopped mid-write can leave behind
+    with pytest.warns(UserWarning, match="unreadable cached embedding"):
+        healed, _ = R.run_real_scores(smoke_run.cfg, "pharl", 0, lab, arr)
+    np.testing.assert_allclose(healed.s_own, rs.s_own, atol=1e-5)  # recomputed, not read as a result
+    assert cached[0].stat().st_size > 0
 
 
 def test_finetuned_runs_never_see_the_subject_they_score(smoke_run, restore_torch_globals, monkeypatch):

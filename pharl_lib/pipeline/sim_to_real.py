@@ -10,6 +10,7 @@ train split) and along axes refitted on the real labels, leaving one subject out
 from __future__ import annotations
 
 import copy
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,17 @@ def _real_key(lab: pd.DataFrame, target: str) -> str:
     return stage_key("real", lab.attrs.get("clips_key", ""), frame_key(lab[["window_id", "traj_id", target]]))
 
 
+def _read_cached(f: Path) -> np.ndarray | None:
+    """A cached embedding, or None when it is absent or unreadable (then it is recomputed, with a warning)."""
+    if not f.exists():
+        return None
+    try:
+        return np.load(f)
+    except (EOFError, ValueError, OSError) as err:
+        warnings.warn(f"{f}: unreadable cached embedding ({type(err).__name__}: {err}); recomputing it")
+        return None
+
+
 def run_real_scores(cfg: Config, method: str, seed: int, lab: pd.DataFrame, arr, target: str = "union",
                     progress: bool = False) -> tuple[S.RealScores, list[str]]:
     """One run's scores on the real windows ``lab`` / ``arr`` (trained and evaluated first when missing).
@@ -76,9 +88,8 @@ def run_real_scores(cfg: Config, method: str, seed: int, lab: pd.DataFrame, arr,
     axis = np.asarray(metrics["best"][target]["train"]["axis"], np.float64)
     out = edir / "real" / _real_key(lab, target)
     f = out / "embeddings_best.npy"
-    if f.exists():
-        z = np.load(f)
-    else:
+    z = _read_cached(f)
+    if z is None:
         model = load_encoder(edir.parent.parent / "best.pt", cfg.train.device)
         z = embed_clips(model, arr, features=cfg.evaluation.features)                # (N_real, D)
         out.mkdir(parents=True, exist_ok=True)

@@ -61,6 +61,11 @@ ROWS: list[tuple[int, str, str, dict, dict, tuple[str, ...]]] = [
      CROP, METHODS),
 ]
 
+# rows whose lever is how the encoder meets the real clips (leave one subject out): "real only" trains on the
+# other subjects' real windows from the seed's initial weights, "SimFall, then real" fine-tunes the row's
+# SimFall run on them (pipeline.sim_to_real.finetune_scores); their SimFall columns are the SimFall run's
+FINETUNE_LEVERS = {"real only": "scratch", "SimFall, then real": "simfall"}
+
 COLUMNS = ["stage", "lever", "variant", "method", "seed", "status", "sim_rho", "sim_rho_gt",
            *[f"real_{m}" for m in S.METRICS], "real_rho_own_lo", "real_rho_own_hi", "real_windows", "train_s",
            "reason"]
@@ -117,7 +122,10 @@ def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: 
                 worlds[key] = R.real_world(rcfg, ["gmdcsa24"])
                 check_selection_root(worlds[key][1])
             _, lab, arr = worlds[key]
-            rs, _ = R.run_real_scores(cfg, method, seed, lab, arr)
+            if lever in FINETUNE_LEVERS:
+                rs = R.finetune_scores(cfg, method, seed, lab, arr, start=FINETUNE_LEVERS[lever])
+            else:
+                rs, _ = R.run_real_scores(cfg, method, seed, lab, arr)
             card = S.scorecard(rs, n_boot, cfg.evaluation.seed)
             out.append({**row, "status": "done", **_sim_metrics(m),
                         **{f"real_{k}": card[k]["value"] for k in S.METRICS},
