@@ -57,7 +57,7 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 
 # every training run the notebooks read, in two single-thread processes side by side (one per core); the
 # notebooks then find them cached. Seed-major, so the first seeds of every method finish first.
-RUN_METHODS ?= pharl,vanilla,supervised,pharl-gt,random,vanilla-var,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
+RUN_METHODS ?= pharl,pharl-paper,vanilla,supervised,pharl-gt,random,vanilla-var,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
 RUN_SEEDS ?= 0,1,2
 RUN_PARTS ?= 2
 # seconds per notebook cell in make paper (a cell that trains a missing run can be long)
@@ -83,6 +83,7 @@ paper: sync runs  ## rebuild every table and figure: training runs first (make r
 	done
 	$(PY) tools/sync_notebooks.py
 	$(PY) tools/render_results.py
+	@if [ "$(PROFILE)" = cpu ]; then $(PY) tools/ship_checkpoint.py --profile cpu; fi
 	@echo "== make paper done ($$(date +%T))"
 
 # MODE=bytes (default): the same machine gives every table byte for byte. MODE=numeric: another machine's

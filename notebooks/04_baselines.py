@@ -21,7 +21,8 @@
 # | `simsiam` | predictor and stop-gradient; third view from the anchor's temporal-phase bucket; no bank |
 # | `cd` | instance- plus feature-level contrast with the normalised entropy term |
 # | `mgc` | window-local embeddings aligned with a trajectory-global representation |
-# | `pharl` | trajectory InfoNCE + physics positives + variance term (Eq. 3-7) |
+# | `pharl-paper` | the paper's PHARL as written: Eq. 6's contact anchors, λ_phys 1, τ_p 0.2, a physics warm-up |
+# | `pharl` | the `cpu` variant of PHARL: every labelled window an anchor, λ_phys 25 (`docs/deviations.md`) |
 #
 # `vanilla-var` (`vanilla` plus PHARL's variance term) is a control row, not one of the paper's baselines:
 # PHARL − `vanilla-var` is what the physics adds. It is kept apart, below the reference rows.
@@ -34,7 +35,7 @@
 # %% tags=["parameters"]
 profile = "cpu"          # smoke | cpu | paper (PHARL_PROFILE overrides)
 datasets = "simfall"     # comma-separated: simfall,le2i,urfd,caucafall,gmdcsa24
-methods = "vanilla,hnm,bt,simsiam,cd,mgc,pharl"   # the paper's Table 2 rows, PHARL last
+methods = "vanilla,hnm,bt,simsiam,cd,mgc,pharl-paper,pharl"   # Table 2: the baselines, the paper's PHARL, the cpu variant last
 references = "random,supervised,pharl-gt"        # bounds, kept in their own block
 controls = "vanilla-var"                          # control rows, kept apart from both
 seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
@@ -60,7 +61,7 @@ method_list = [m for m in methods.split(",") if m]
 ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
 control_list = [m for m in controls.split(",") if m]
 seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
-baselines = [m for m in method_list if m != "pharl"]
+baselines = [m for m in method_list if not m.startswith("pharl")]
 
 # %% [markdown]
 # ## Train and evaluate every method, every seed

@@ -21,7 +21,7 @@
 # - intervals from a bootstrap over clips.
 #
 # It runs where a real dataset is present (`PHARL_DATA_<DATASET>`, or the GMDCSA-24 sample beside the
-# project) and says so where none is. The settings that make SimFall transfer were chosen on the real
+# project) and BlazePose's environment can be built (`make pose-env`), and says so where not. The settings that make SimFall transfer were chosen on the real
 # selection clips and the SimFall selection world only (the transfer study, `docs/transfer.md`).
 
 # %% tags=["parameters"]
@@ -45,6 +45,8 @@ from pharl_lib.data.person_box import crop_statistics
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.evaluation import sim_to_real as S
 from pharl_lib.pipeline import sim_to_real as R
+from pharl_lib.pose.blazepose import PoseUnavailable
+from pharl_lib.studies.selection import REAL_SELECTION_CLIPS
 from pharl_lib.provenance import run_note
 
 t_start = time.time()
@@ -67,8 +69,15 @@ print("real datasets:", ", ".join(real_list) if HAVE_REAL else "none (set PHARL_
 # scored like the others (their labels come from what evidence there is).
 
 # %%
+try:
+    rcfg, rlab, rclips = R.real_world(cfg, real_list) if HAVE_REAL else (None, None, None)
+except PoseUnavailable as err:                     # no BlazePose here: say so, score nothing
+    print(f"real clips not scored: {err}")
+    HAVE_REAL = False
 if HAVE_REAL:
-    rcfg, rlab, rclips = R.real_world(cfg, real_list)
+    chosen_on = set(rlab.traj_id.astype(str)) & set(REAL_SELECTION_CLIPS)
+    print(f"{len(chosen_on)} of {rlab.traj_id.nunique()} clips are real selection clips, where the transfer "
+          f"settings were chosen" + (": on them this is not a held-out result" if chosen_on else ""))
     counts = (rlab.assign(cls=rlab.union.map({0: "Supported", 1: "Trunk", 2: "Head"}))
               .groupby(["dataset", "subject", "cls"]).size().unstack(fill_value=0))
     print(f"{rlab.traj_id.nunique()} clips of {rlab.subject.nunique()} subjects, {len(rlab)} windows, "
@@ -87,6 +96,8 @@ display_counts
 # %%
 if HAVE_REAL:
     sim_index = pipeline.benchmark(cfg, progress=False)
+    sim_lab = pipeline.labels(cfg, sim_index, progress=False)
+    sim_clips = pipeline.clips(cfg, sim_index, sim_lab)                 # built here when missing
     sim_dir = paths.stage_dir("clips", pipeline.clips_key(cfg, sim_index))
     real_index = pipeline.benchmark(rcfg, progress=False)
     real_dir = paths.stage_dir("clips", pipeline.clips_key(rcfg, real_index))
@@ -97,8 +108,7 @@ if HAVE_REAL:
     tables.write_table(crop_stats, "07_crop_statistics", digits=3, best=None,
                        caption="Window crops in their frames, SimFall and real: crop width and height / frame, "
                                "person height / crop height (median, 10th and 90th percentile).")
-    sim_lab = pipeline.labels(cfg, sim_index, progress=False)
-    plots.show(plots.plot_crop_grid(pipeline.clips(cfg, sim_index, sim_lab), sim_lab, rclips, rlab,
+    plots.show(plots.plot_crop_grid(sim_clips, sim_lab, rclips, rlab,
                                     name="07_crops"))
     crop_stats.round(2)
 

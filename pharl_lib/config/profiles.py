@@ -32,7 +32,13 @@ _PROFILE_OVERRIDES: dict[str, dict] = {
     # The labelling settings of the label study (docs/pose.md §7, two selection worlds, generator seeds 2000
     # and 2001): a 4 ms timestep and 6 IK iterations per frame (1.7x faster labelling, the same macro-F1
     # once the head-clearance check is on) and that check at 0.2 m. The paper states none of them.
+    # The transfer study's choices (pharl_lib/studies/transfer.py, docs/transfer.md; chosen on the SimFall
+    # selection world and the 14 real selection clips only): SimFall filmed by the real clips' measured
+    # camera, everyday-dressed people of varied build, patterned rooms; every crop inside its frame, and
+    # real-video crops from the pose stage's 2D landmarks.
     "cpu": {
+        "simfall": {"camera": "matched", "people": "everyday", "textures": "patterned"},
+        "clips": {"person_source": "pose", "crop_fit": "inside"},
         "physics": {"sim_dt": 0.004, "ik_iters": 6, "ik_iters_first": 30, "head_clearance_m": 0.2},
         "train": {"lr": 1e-3, "lr_schedule": "cosine", "lr_warmup_frac": 0.1, "tau_p": 0.1,
                   "checkpoint": "last_epoch", "phys_anchors": "all", "lambda_phys": 25.0, "warmup_epochs": 0},

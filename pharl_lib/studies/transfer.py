@@ -71,10 +71,17 @@ COLUMNS = ["stage", "lever", "variant", "method", "seed", "status", "sim_rho", "
            "reason"]
 
 
+# the study's starting point: the `cpu` profile as it was before the study, every transfer lever at its old
+# value (the profile now holds the kept levers; pinned here, the rows keep their meaning and their cache keys)
+START = {"simfall": {"camera": "v1", "people": "v1", "textures": "v1", "lighting": "v1", "degrade": "none"},
+         "clips": {"person_source": "background", "crop_fit": "pad"}}
+
+
 def row_config(overrides: dict, threads: int | None = None):
-    """The `cpu` profile scored on the selection world, with ``overrides`` (validated)."""
-    start = {"eval_world": {"seed": SELECTION_WORLD_SEED,
-                            "counts": copy.deepcopy(load_config("cpu").eval_world.counts)}}
+    """The `cpu` profile at the study's :data:`START`, scored on the selection world, with ``overrides``
+    (validated)."""
+    start = deep_merge(START, {"eval_world": {"seed": SELECTION_WORLD_SEED,
+                                              "counts": copy.deepcopy(load_config("cpu").eval_world.counts)}})
     if threads:
         start = deep_merge(start, {"train": {"num_threads": int(threads)}})
     return load_config("cpu", deep_merge(start, overrides))
