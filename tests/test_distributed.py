@@ -1,6 +1,7 @@
 """DDP on CPU (gloo, 2 processes): a 2-rank run equals one process on the whole batch (also for SimSiam's
 third, phase-bucket view) to float32 round-off; a rank that dies stops the other with a message naming it,
 and rerunning resumes from the last checkpoint (bit for bit: the same ranks replay the same ops)."""
+import dataclasses
 import json
 import os
 import socket
@@ -17,6 +18,7 @@ import torch
 from pharl_lib.config import load_config
 from pharl_lib.learning import distributed as D
 from pharl_lib.learning.step import make_views
+from pharl_lib.learning.methods import get_method
 from pharl_lib.learning.train import train_run
 from pharl_lib.learning.views import ViewConfig
 from pharl_lib.seeding import rng
@@ -115,7 +117,7 @@ def _rank_main(rank, port, folder, run_dir, epochs, fail_at_enqueue, method="pha
                 return real(self, *a, **k)
             MemoryBank.enqueue = dying
         clips, windows = _load(folder)
-        res = train_run(_cfg(epochs), clips, windows, method, 0, run_dir, progress=False)
+        res = train_run(_cfg(epochs), clips, windows, _method(method), 0, run_dir, progress=False)
         out.update(status=res["status"], history=res.get("history"))
     except BaseException as exc:  # noqa: BLE001
         out.update(status="error", error=f"{type(exc).__name__}: {exc}", tb=traceback.format_exc(limit=3))
@@ -123,6 +125,20 @@ def _rank_main(rank, port, folder, run_dir, epochs, fail_at_enqueue, method="pha
     if out["status"] == "error":
         os._exit(1)   # like a crashed worker: its sockets close, the peer's collective fails
     torch.distributed.destroy_process_group()
+
+
+SHARED_HEAD = "simsiam-shared-head"
+
+
+def _method(name: str):
+    """The method a test trains: a registered name, or SimSiam on the shared MLP head (:data:`SHARED_HEAD`).
+
+    SimSiam's own BN projector normalises with each rank's own batch statistics (``baselines/heads.py``),
+    so two ranks of B/2 rows do not compute one process's B-row statistics, by design. The phase-view
+    test checks the 3B-row sharding and the predictor outside DDP, which that head does not touch."""
+    if name == SHARED_HEAD:
+        return dataclasses.replace(get_method("simsiam"), head=None)
+    return name
 
 
 def _launch(folder, run_dir, epochs, fail_at_enqueue=0, method="pharl", sgd=False) -> list[dict]:
@@ -156,7 +172,7 @@ def _one_process_sgd(folder, run_dir, epochs, method):
     clips, windows = _load(folder)
     with pytest.MonkeyPatch.context() as m:
         m.setattr(tr, "make_optimizer", _sgd)
-        return train_run(_cfg(epochs), clips, windows, method, 0, run_dir, progress=False)["history"]
+        return train_run(_cfg(epochs), clips, windows, _method(method), 0, run_dir, progress=False)["history"]
 
 
 def _initial_weights(folder, run_dir, epochs):
@@ -240,12 +256,12 @@ def test_rank_slices_of_phase_views_are_the_one_process_views(tmp_path):
 
 @pytest.mark.numerics
 def test_two_ranks_equal_one_process_with_a_phase_view(tmp_path):
-    """SimSiam (3B rows: view 1, view 2, the phase partner's view; a trained predictor outside DDP):
-    one epoch (3 SGD steps) on 2 ranks gives the one-process losses and weights to round-off."""
+    """SimSiam on the shared head (3B rows: view 1, view 2, the phase partner's view; a trained predictor
+    outside DDP; :func:`_method` says why not its BN projector): one epoch (3 SGD steps) on 2 ranks gives the one-process losses and weights to round-off."""
     _data(tmp_path)
-    outs = _launch(tmp_path, tmp_path / "two", epochs=1, method="simsiam", sgd=True)
+    outs = _launch(tmp_path, tmp_path / "two", epochs=1, method=SHARED_HEAD, sgd=True)
     assert [o["status"] for o in outs] == ["done", "done"], outs
-    one = _one_process_sgd(tmp_path, tmp_path / "one", 1, "simsiam")
+    one = _one_process_sgd(tmp_path, tmp_path / "one", 1, SHARED_HEAD)
     for o in outs:
         _assert_same_losses(one, o["history"])
     _assert_same_weights(tmp_path / "one", tmp_path / "two", _initial_weights(tmp_path, tmp_path / "init", 1),
