@@ -133,7 +133,7 @@ SHARED_HEAD = "simsiam-shared-head"
 def _method(name: str):
     """The method a test trains: a registered name, or SimSiam on the shared MLP head (:data:`SHARED_HEAD`).
 
-    SimSiam's own BN projector normalises with each rank's own batch statistics (``baselines/heads.py``),
+    SimSiam's own BN projector normalises with each rank's own batch statistics (``pharl_lib/learning/baselines/heads.py``),
     so two ranks of B/2 rows do not compute one process's B-row statistics, by design. The phase-view
     test checks the 3B-row sharding and the predictor outside DDP, which that head does not touch."""
     if name == SHARED_HEAD:
