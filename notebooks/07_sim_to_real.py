@@ -129,6 +129,20 @@ if HAVE_REAL:
     summary[["method", *[c for c in summary.columns if c != "method"]]].round(3)
 
 # %% [markdown]
+# The same five methods before the transfer study (the `cpu` profile with background-subtraction crops and
+# SimFall's old looks; `python -m pharl_lib.studies.transfer --before` on the real selection clips), beside
+# the profile now, mean over seeds:
+
+# %%
+before_path = paths.REPO / "figures" / "07_scorecard_before.csv"
+if HAVE_REAL and before_path.exists():
+    keep = ["rho_own", "contact_auc_own", "clip_fall_auc_own", "rho_loso"]
+    side = pd.concat({"before": pd.read_csv(before_path).groupby("method", sort=False)[keep].mean(),
+                      "now": card.groupby("method", sort=False)[keep].mean()}, axis=1)
+    side = side.swaplevel(axis=1).sort_index(axis=1, level=0, sort_remaining=False)
+    side.round(3)
+
+# %% [markdown]
 # PHARL against each other method on the same windows: the difference of seed means, with its interval
 # over shared clip resamples.
 

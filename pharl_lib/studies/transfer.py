@@ -15,7 +15,8 @@ A row's ``real`` overrides change only how the real clips are cut (the SimFall r
 row is kept as ``failed`` with its reason; the others go on.
 
 ``python -m pharl_lib.studies.transfer`` runs the missing rows (cached like every run) and writes
-``figures/07_transfer_study.{csv,md,tex}``; notebook 07 shows the table.
+``figures/07_transfer_study.{csv,md,tex}``; ``--before`` scores the profile before the study on the real
+selection clips (``figures/07_scorecard_before``). Notebook 07 shows both.
 """
 from __future__ import annotations
 
@@ -148,6 +149,22 @@ def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: 
     return pd.DataFrame(out, columns=COLUMNS)
 
 
+BEFORE_METHODS = ("pharl", "supervised", "random", "vanilla", "vanilla-var")
+
+
+def before_scorecard(seeds=(0, 1, 2), n_boot: int = 1000) -> pd.DataFrame:
+    """The scorecard of the `cpu` profile as it was before the study (:data:`START`: background-subtraction
+    crops, SimFall's old looks), on the real selection clips: :data:`BEFORE_METHODS` x ``seeds``, trained
+    where missing, with their own evaluation world (the runs notebook 07 compares with)."""
+    if not os.environ.get("PHARL_DATA_GMDCSA24"):
+        raise SystemExit("set PHARL_DATA_GMDCSA24 to the GMDCSA-24 real selection root")
+    cfg = load_config("cpu", START)
+    world = R.real_world(cfg, ["gmdcsa24"])
+    check_selection_root(world[1])
+    card, _ = R.scorecard_rows(cfg, BEFORE_METHODS, list(seeds), ["gmdcsa24"], n_boot=n_boot, world=world)
+    return card
+
+
 def main(argv=None) -> int:
     from ..evaluation.tables import write_table
 
@@ -156,7 +173,15 @@ def main(argv=None) -> int:
     ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
     ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished rows")
+    ap.add_argument("--before", action="store_true",
+                    help="score the profile before the study (3 seeds, five methods): figures/07_scorecard_before")
     args = ap.parse_args(argv)
+    if args.before:
+        card = before_scorecard()
+        write_table(card, "07_scorecard_before", digits=3, best=None,
+                    caption="Before the transfer study: the cpu profile's runs on the real selection clips.")
+        print(card.groupby("method", sort=False)[list(S.METRICS)].mean().round(3).to_string())
+        return 0
     k, n = (int(x) for x in args.part.split("/"))
     df = run_study(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
     missing = int((df.status == "not run").sum())
