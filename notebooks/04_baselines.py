@@ -193,6 +193,42 @@ side = pd.DataFrame({"ρ (ours, world)": ours.spearman_rho, "ρ (paper)": theirs
 side.round(3)
 
 # %% [markdown]
+# ## Table 2 on the report world
+#
+# Everything above is on the development world, which the profile's choices were checked against while they
+# were made (`docs/results.md` says what for). The reported Table 2 comes from the **report world**: a SimFall
+# draw of the same size with its own generator seed, scored only under the config frozen in
+# `freeze/report_world.toml`; every scoring appends a row to the committed access log
+# (`freeze/report_world_access.csv`). A profile that is not frozen is refused, and this section says so.
+# (`smoke` is never sealed: it draws a world of its own.)
+
+# %%
+report_methods = method_list + ref_list + control_list
+try:
+    rw = pipeline.report_world(cfg, "notebook 04: Table 2, references and control", report_methods, progress=False)
+except pipeline.SealRefused as err:
+    rw = None
+    print(f"report world not scored: {err}")
+if rw is not None:
+    on_report = {m: {s: pipeline.evaluate_on_report(cfg, m, s, rw) for s in seeds} for m in report_methods}
+    report_tables = {}
+    for target, suffix in (("union", ""), ("gt_union", "_gt")):
+        if target == "gt_union" and "gt_union" not in on_report["pharl"][seeds[0]]["best"]:
+            continue
+        t = tables.seed_table(on_report, "report", target)
+        tables.write_table(t, f"04_table2_report{suffix}", midrule_before=[len(method_list)],
+                           caption=f"Table 2 on the report world ({target} labels; mean ± sd over {len(seeds)} "
+                                   "seeds; below the rule: references and control).")
+        report_tables[target] = t
+    pairs = [("pharl", m) for m in baselines + control_list + ["pharl-paper"]] + [("pharl-paper", "vanilla")]
+    paired_report = pipeline.paired_table(cfg, [a for a, _ in pairs], [b for _, b in pairs], seeds, on=rw)
+    tables.write_table(paired_report, "04_paired_report", best={},
+                       caption="Paired trajectory bootstrap on the report world (95% intervals).")
+    display(Markdown(tables.render_markdown(report_tables["union"])))
+    rho_pairs = paired_report[paired_report.metric == "spearman_rho"]
+    display(rho_pairs[["target", "method", "other", "delta", "lo", "hi"]].round(3))
+
+# %% [markdown]
 # ## Checks
 #
 # The notebook fails here if a table came out empty or with missing values.
@@ -205,4 +241,7 @@ assert set(paired.other) == set(baselines) and np.isfinite(paired.delta).all()
 assert set(paired_ctl.other) == set(control_list) and np.isfinite(paired_ctl.delta).all()
 if "random" in ref_list:
     assert set(base_gate.method) == set(baselines + control_list) and np.isfinite(base_gate.spearman_rho).all()
+if rw is not None:
+    assert np.isfinite(report_tables["union"][["spearman_rho"]].to_numpy()).all()
+    assert len(rho_pairs) and np.isfinite(rho_pairs.delta).all()
 print(f"notebook wall time {time.time() - t_start:.0f} s")
