@@ -126,6 +126,8 @@ if HAVE_REAL:
                              "rho_loso": "max", "contact_auc_loso": "max", "clip_fall_auc_loso": "max"},
                        caption="Runs trained on SimFall, scored on real clips against their physics labels.")
     summary = tables.aggregate_seeds(card, metrics=S.METRICS)
+    tables.write_table(summary, "07_scorecard_summary", digits=3,
+                       caption="The scorecard, mean ± sd over seeds (runs trained on SimFall, real clips).")
     summary[["method", *[c for c in summary.columns if c != "method"]]].round(3)
 
 # %% [markdown]
