@@ -116,7 +116,8 @@ if HAVE_REAL:
 # ## The scorecard
 #
 # Each run of the profile, trained on SimFall alone, scored on every real window. ρ and AUC are against the
-# real clips' own `union` labels; [lo, hi] is the 95 % interval over clips.
+# real clips' own `union` labels; [lo, hi] is the 95 % interval over clips. The table below it is the mean
+# over seeds, with its interval over the same clip resamples the paired comparison uses.
 
 # %%
 if HAVE_REAL:
@@ -125,10 +126,11 @@ if HAVE_REAL:
                        best={"rho_own": "max", "contact_auc_own": "max", "clip_fall_auc_own": "max",
                              "rho_loso": "max", "contact_auc_loso": "max", "clip_fall_auc_loso": "max"},
                        caption="Runs trained on SimFall, scored on real clips against their physics labels.")
-    summary = tables.aggregate_seeds(card, metrics=S.METRICS)
+    summary = R.summary_rows(runs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
     tables.write_table(summary, "07_scorecard_summary", digits=3,
-                       caption="The scorecard, mean ± sd over seeds (runs trained on SimFall, real clips).")
-    summary[["method", *[c for c in summary.columns if c != "method"]]].round(3)
+                       best={"rho_own": "max", "clip_fall_auc_own": "max", "rho_loso": "max"},
+                       caption="The scorecard, mean over seeds, with its 95% interval over clip resamples.")
+    summary[["method", "seeds", "rho_own", "rho_own_lo", "rho_own_hi", "clip_fall_auc_own", "rho_loso"]].round(3)
 
 # %% [markdown]
 # The same five methods before the transfer study (the `cpu` profile with background-subtraction crops and

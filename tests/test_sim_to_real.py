@@ -88,6 +88,22 @@ def test_paired_bootstrap_of_a_method_with_itself_is_zero_and_refuses_other_wind
         S.paired_clip_bootstrap([r], [other], n_boot=10)
 
 
+def test_seed_mean_interval_is_the_mean_of_the_seeds_and_uses_the_paired_draws():
+    win, z = _real_windows()
+    gen = np.random.default_rng(3)
+    runs = [S.real_scores(f"a/{k}", z + 0.5 * gen.standard_normal(z.shape), win, np.eye(8)[0])[0] for k in range(3)]
+    b = S.seed_mean_bootstrap(runs, n_boot=200, seed=4)
+    for m in ("rho_own", "contact_auc_own", "clip_fall_auc_own"):
+        plain = np.mean([S.scorecard(r, 10, 0)[m]["value"] for r in runs])
+        assert b[m]["value"] == pytest.approx(plain, abs=1e-12)
+        assert b[m]["lo"] <= b[m]["value"] <= b[m]["hi"]
+    # the same seed means as the paired comparison's, and an interval that moves with the seed's draws
+    d = S.paired_clip_bootstrap(runs, runs[:1], n_boot=200, seed=4).set_index("metric")
+    assert d.loc["rho_own", "a_mean"] == pytest.approx(b["rho_own"]["value"])
+    assert S.seed_mean_bootstrap(runs, n_boot=200, seed=4) == b
+    assert S.seed_mean_bootstrap(runs, n_boot=200, seed=5)["rho_own"]["lo"] != b["rho_own"]["lo"]
+
+
 def test_missing_columns_and_mismatched_embeddings_are_refused():
     win, z = _real_windows()
     with pytest.raises(MetricError, match="subject"):

@@ -179,13 +179,11 @@ def scorecard(r: RealScores, n_boot: int = 1000, seed: int = 0, level: float = 0
     return out
 
 
-def paired_clip_bootstrap(runs_a: list[RealScores], runs_b: list[RealScores], n_boot: int = 1000, seed: int = 0,
-                          level: float = 0.95) -> pd.DataFrame:
-    """Method A − method B on every scorecard metric: the difference of their seed means, with a
-    percentile interval over shared clip resamples; one row per metric. Refused when the runs were
-    scored on different windows."""
-    ref = runs_a[0]
-    for r in runs_a[1:] + runs_b:
+def _resampled_seed_means(groups: list[list[RealScores]], n_boot: int, seed: int) -> tuple[list[dict], list[list[dict]]]:
+    """Each group's seed means of every metric on all clips, and on ``n_boot`` clip resamples shared by
+    every group (a clip drawn with all its windows). Refused when the runs were scored on different windows."""
+    ref = groups[0][0]
+    for r in (r for g in groups for r in g):
         if len(r.window_id) != len(ref.window_id) or not np.array_equal(r.window_id, ref.window_id):
             raise MetricError(f"{r.name} and {ref.name} were scored on different real windows")
     ci = _ClipIndex(ref.clip)
@@ -197,17 +195,32 @@ def paired_clip_bootstrap(runs_a: list[RealScores], runs_b: list[RealScores], n_
                 for m in METRICS}
 
     rows, draw = ci.draw(np.arange(n))
-    a0, b0 = mean_of(runs_a, rows, draw), mean_of(runs_b, rows, draw)
-    deltas = {m: [] for m in METRICS}
+    point = [mean_of(g, rows, draw) for g in groups]
+    draws: list[list[dict]] = [[] for _ in groups]
     gen = rng(seed, "sim-to-real-paired", n)
     for _ in range(int(n_boot)):
         rr, dd = ci.draw(gen.integers(0, n, n))
-        a, b = mean_of(runs_a, rr, dd), mean_of(runs_b, rr, dd)
-        for m in METRICS:
-            deltas[m].append(a[m] - b[m])
+        for k, g in enumerate(groups):
+            draws[k].append(mean_of(g, rr, dd))
+    return point, draws
+
+
+def paired_clip_bootstrap(runs_a: list[RealScores], runs_b: list[RealScores], n_boot: int = 1000, seed: int = 0,
+                          level: float = 0.95) -> pd.DataFrame:
+    """Method A − method B on every scorecard metric: the difference of their seed means, with a
+    percentile interval over shared clip resamples; one row per metric. Refused when the runs were
+    scored on different windows."""
+    (a0, b0), (da, db) = _resampled_seed_means([runs_a, runs_b], n_boot, seed)
     out = []
     for m in METRICS:
-        c = percentile_ci(deltas[m], level)
+        c = percentile_ci([a[m] - b[m] for a, b in zip(da, db)], level)
         out.append({"metric": m, "a_mean": a0[m], "b_mean": b0[m], "delta": a0[m] - b0[m], "lo": c["lo"],
                     "hi": c["hi"]})
     return pd.DataFrame(out)
+
+
+def seed_mean_bootstrap(runs: list[RealScores], n_boot: int = 1000, seed: int = 0, level: float = 0.95) -> dict:
+    """One method's seed mean of every scorecard metric with a percentile interval over clip resamples
+    (the draws :func:`paired_clip_bootstrap` uses): ``{metric: {"value", "lo", "hi"}}``."""
+    (p,), (d,) = _resampled_seed_means([runs], n_boot, seed)
+    return {m: {"value": p[m], **percentile_ci([x[m] for x in d], level)} for m in METRICS}

@@ -121,6 +121,19 @@ def scorecard_rows(cfg: Config, methods, seeds=None, datasets=None, target: str 
     return pd.DataFrame(rows), runs
 
 
+def summary_rows(runs: dict, n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
+    """One row per method of ``runs`` (as :func:`scorecard_rows` returns them): every scorecard metric's
+    seed mean with its interval over clip resamples (:func:`~pharl_lib.evaluation.sim_to_real.seed_mean_bootstrap`)."""
+    rows = []
+    for m, rs in runs.items():
+        b = S.seed_mean_bootstrap(rs, n_boot, seed)
+        row = {"method": m, "seeds": len(rs)}
+        for k in S.METRICS:
+            row.update({k: b[k]["value"], f"{k}_lo": b[k]["lo"], f"{k}_hi": b[k]["hi"]})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def paired_rows(runs: dict, method: str, others, n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
     """``method`` − each of ``others`` on every scorecard metric (seed means, shared clip resamples)."""
     out = [S.paired_clip_bootstrap(runs[method], runs[o], n_boot, seed).assign(method=method, other=o)
