@@ -116,7 +116,8 @@ if HAVE_REAL:
 # ## The scorecard
 #
 # Each run of the profile, trained on SimFall alone, scored on every real window. ρ and AUC are against the
-# real clips' own `union` labels; [lo, hi] is the 95 % interval over clips.
+# real clips' own `union` labels; [lo, hi] is the 95 % interval over clips. The table below it is the mean
+# over seeds, with its interval over the same clip resamples the paired comparison uses.
 
 # %%
 if HAVE_REAL:
@@ -125,8 +126,25 @@ if HAVE_REAL:
                        best={"rho_own": "max", "contact_auc_own": "max", "clip_fall_auc_own": "max",
                              "rho_loso": "max", "contact_auc_loso": "max", "clip_fall_auc_loso": "max"},
                        caption="Runs trained on SimFall, scored on real clips against their physics labels.")
-    summary = tables.aggregate_seeds(card, metrics=S.METRICS)
-    summary[["method", *[c for c in summary.columns if c != "method"]]].round(3)
+    summary = R.summary_rows(runs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
+    tables.write_table(summary, "07_scorecard_summary", digits=3,
+                       best={"rho_own": "max", "clip_fall_auc_own": "max", "rho_loso": "max"},
+                       caption="The scorecard, mean over seeds, with its 95% interval over clip resamples.")
+    summary[["method", "seeds", "rho_own", "rho_own_lo", "rho_own_hi", "clip_fall_auc_own", "rho_loso"]].round(3)
+
+# %% [markdown]
+# The same five methods before the transfer study (the `cpu` profile with background-subtraction crops and
+# SimFall's old looks; `python -m pharl_lib.studies.transfer --before` on the real selection clips), beside
+# the profile now, mean over seeds:
+
+# %%
+before_path = paths.REPO / "figures" / "07_scorecard_before.csv"
+if HAVE_REAL and before_path.exists():
+    keep = ["rho_own", "contact_auc_own", "clip_fall_auc_own", "rho_loso"]
+    side = pd.concat({"before": pd.read_csv(before_path).groupby("method", sort=False)[keep].mean(),
+                      "now": card.groupby("method", sort=False)[keep].mean()}, axis=1)
+    side = side.swaplevel(axis=1).sort_index(axis=1, level=0, sort_remaining=False)
+    side.round(3)
 
 # %% [markdown]
 # PHARL against each other method on the same windows: the difference of seed means, with its interval
