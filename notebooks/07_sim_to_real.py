@@ -44,6 +44,7 @@ from pharl_lib import load_config, paths, pipeline
 from pharl_lib.data.person_box import crop_statistics
 from pharl_lib.evaluation import plots, tables
 from pharl_lib.evaluation import sim_to_real as S
+from pharl_lib.outcomes import CLASS_NAMES
 from pharl_lib.pipeline import sim_to_real as R
 from pharl_lib.pose.blazepose import PoseUnavailable
 from pharl_lib.studies.selection import REAL_SELECTION_CLIPS
@@ -78,7 +79,7 @@ if HAVE_REAL:
     chosen_on = set(rlab.traj_id.astype(str)) & set(REAL_SELECTION_CLIPS)
     print(f"{len(chosen_on)} of {rlab.traj_id.nunique()} clips are real selection clips, where the transfer "
           f"settings were chosen" + (": on them this is not a held-out result" if chosen_on else ""))
-    counts = (rlab.assign(cls=rlab.union.map({0: "Supported", 1: "Trunk", 2: "Head"}))
+    counts = (rlab.assign(cls=rlab.union.map(dict(enumerate(CLASS_NAMES))))
               .groupby(["dataset", "subject", "cls"]).size().unstack(fill_value=0))
     print(f"{rlab.traj_id.nunique()} clips of {rlab.subject.nunique()} subjects, {len(rlab)} windows, "
           f"{int(rlab.label_flag.astype(str).str.contains('no_pose').sum())} flagged no_pose")
