@@ -43,7 +43,9 @@ def ship(profile: str, method: str, out: Path) -> Path:
 
     cfg = load_config(profile)
     seed = best_seed(method, cfg.train.seeds, ROOT / "figures" / "07_scorecard.csv")
-    pipeline.train(cfg, method, seed, progress=False)
+    if not pipeline.is_evaluated(cfg, method, seed):        # ship the run that was scored, never a new one
+        raise SystemExit(f"ship_checkpoint: no evaluated {method} seed {seed} run of profile {profile} under this "
+                         "config (run it with the PHARL_DATA_* settings of the make paper that scored it)")
     edir = pipeline.eval_dir(cfg, method, seed)
     rdir = edir.parent.parent
     tmp = out.with_name(out.name + ".partial")

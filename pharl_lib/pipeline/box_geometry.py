@@ -38,18 +38,35 @@ def box_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test"), o
     ordinal signal the person crop's box already carries before any pixel is encoded. With ``on`` a report
     world (:func:`.report.report_world`, opened for ``"box-geometry"``) its windows replace the
     development world's, and split ``world`` reads ``report``."""
-    index, lab = world(cfg, progress=False)
-    if on is None:
-        wcfg, wlab, _ = eval_world(cfg, progress=False)
-    else:
-        on.require(cfg, "box-geometry")
-        wcfg, wlab, _ = on
-        splits = tuple(on.split if s == "world" else s for s in splits)
+    index, lab, wcfg, wlab, splits = reference_worlds(cfg, "box-geometry", splits, on)
     both = pd.concat([lab, wlab], ignore_index=True)
     z = np.concatenate([box_features(cfg, lab, index), box_features(wcfg, wlab)])     # (N, F)
     tr = (both.split == "train").to_numpy()
     sd = z[tr].std(0)
     z = (z - z[tr].mean(0)) / np.where(sd > 0, sd, 1.0)
+    return score_reference(cfg, z, both, targets, splits)
+
+
+def reference_worlds(cfg: Config, name: str, splits, on=None):
+    """What a reference row without an encoder (``name``) is fitted and scored on: the training world's
+    ``(index, windows)``, the scored world's ``(config, windows)`` (the development world, or the report
+    world ``on`` after its check that ``name`` may be scored) and ``splits`` with ``world`` read as the
+    report world's split there."""
+    index, lab = world(cfg, progress=False)
+    if on is None:
+        wcfg, wlab, _ = eval_world(cfg, progress=False)
+    else:
+        on.require(cfg, name)
+        wcfg, wlab, _ = on
+        splits = tuple(on.split if s == "world" else s for s in splits)
+    return index, lab, wcfg, wlab, splits
+
+
+def score_reference(cfg: Config, z: np.ndarray, both: pd.DataFrame, targets, splits, extra: dict | None = None) -> dict:
+    """The evaluation protocol on a reference row's features ``z`` (N, F) of the windows ``both``:
+    ``{target: {split: result}}``, a split it cannot score holding ``{"error": ...}``; ``extra`` is added to
+    every entry."""
+    extra = extra or {}
     out = {}
     for target in [t for t in targets if t in both.columns]:
         out[target] = {}
@@ -57,8 +74,8 @@ def box_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test"), o
             try:
                 r = evaluate(z, both, target, cfg.evaluation, cfg.evaluation.seed, test_split=split, strict=False)
             except MetricError as exc:
-                out[target][split] = {"error": str(exc)}
+                out[target][split] = {"error": str(exc), **extra}
                 continue
             r.pop("scores", None)
-            out[target][split] = r
+            out[target][split] = {**r, **extra}
     return out

@@ -27,16 +27,13 @@ import pandas as pd
 import torch
 
 from ..config import Config
-from ..evaluation.metrics import MetricError
-from ..evaluation.protocol import evaluate
 from ..learning.supervised import class_weighted_ce
 from ..motion import J, fill_gaps, load_motion
 from ..outcomes import CLASSES
 from ..seeding import torch_generator
-from .evaluation_world import eval_world
+from .box_geometry import reference_worlds, score_reference
 from .runs import EVAL_TARGETS
 from .stages import benchmark, given, motion_dir
-from .stages import world as world_of
 
 NAME = "pose-reference"                  # its name in an access row of the report world
 TRAIN_LABEL = "union"
@@ -153,13 +150,7 @@ def pose_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test"), 
     (split ``world``). With ``on`` a report world (:func:`.report.report_world`, opened for
     ``"pose-reference"``) its windows replace the development world's, and split ``world`` reads ``report``.
     """
-    index, lab = world_of(cfg, progress=False)
-    if on is None:
-        wcfg, wlab, _ = eval_world(cfg, progress=False)
-    else:
-        on.require(cfg, NAME)
-        wcfg, wlab, _ = on
-        splits = tuple(on.split if s == "world" else s for s in splits)
+    index, lab, wcfg, wlab, splits = reference_worlds(cfg, NAME, splits, on)
     both = pd.concat([lab, wlab], ignore_index=True)
     x = np.concatenate([pose_features(cfg, lab, index), pose_features(wcfg, wlab)])   # (N, F)
     tr = (both.split == "train").to_numpy()
@@ -171,15 +162,4 @@ def pose_reference(cfg: Config, targets=EVAL_TARGETS, splits=("world", "test"), 
     z = embed(x)                                                                       # (N, 3)
     info = {**info, "seed": seed, "features": list(POSE_FEATURES), "train_label": TRAIN_LABEL,
             "windows_without_motion": {sp: int(missing[(both.split == sp).to_numpy()].sum()) for sp in splits}}
-    out = {}
-    for target in [t for t in targets if t in both.columns]:
-        out[target] = {}
-        for split in splits:
-            try:
-                r = evaluate(z, both, target, cfg.evaluation, cfg.evaluation.seed, test_split=split, strict=False)
-            except MetricError as exc:
-                out[target][split] = {"error": str(exc), "reference": info}
-                continue
-            r.pop("scores", None)
-            out[target][split] = {**r, "reference": info}
-    return out
+    return score_reference(cfg, z, both, targets, splits, {"reference": info})

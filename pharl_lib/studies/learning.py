@@ -29,7 +29,7 @@ import pandas as pd
 
 from .. import paths, pipeline
 from ..config import PAPER_COUNTS, load_config
-from .selection import SELECTION_WORLD_SEED, STUDY_LABELLING, deep_merge
+from .selection import SELECTION_WORLD_SEED, STUDY_LABELLING, deep_merge, failure_reason, job_arguments
 
 # The study's starting point, pinned so its runs keep their keys when the `cpu` profile moves on: the
 # paper's counts, two epochs (about the old profile's steps, 308), the lr and warm-ups the old profile had.
@@ -214,8 +214,7 @@ def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: 
                 continue
             out.append({**row, "status": "done", **summarise(pipeline.train(cfg, method, seed, progress=progress))})
         except Exception as err:                  # a failed row is reported, the study goes on
-            reason = f"{type(err).__name__}: {err}".splitlines()[0][:300]
-            out.append({**row, "status": "failed", "reason": reason})
+            out.append({**row, "status": "failed", "reason": failure_reason(err)})
             traceback.print_exc()
         r = out[-1]
         print(f"{variant:46s} {method:11s} s{seed} {r['status']:7s} rho {r.get('rho', np.nan):+.3f} "
@@ -248,14 +247,11 @@ def main(argv=None) -> int:
     from ..evaluation.tables import write_table
 
     ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.learning", description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default=None, help="run only variants whose name contains this text")
-    ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
-    ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished rows")
+    job_arguments(ap, "rows")
     ap.add_argument("--keep-written", action="store_true",
                     help="fill rows not run here from the written table (rows measured in another artifacts root)")
     args = ap.parse_args(argv)
-    k, n = (int(x) for x in args.part.split("/"))
+    k, n = args.part
     df = run_study(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
     if args.keep_written:
         df = keep_written(df, paths.figures_dir() / "03_learning_study.csv")

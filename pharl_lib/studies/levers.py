@@ -22,7 +22,7 @@ import pandas as pd
 from .. import pipeline
 from ..config import load_config
 from ..outcomes import CLASS_NAMES
-from .selection import SELECTION_WORLD_SEED, STUDY_LABELLING, deep_merge
+from .selection import SELECTION_WORLD_SEED, STUDY_LABELLING, deep_merge, job_arguments
 
 # The study's starting point, pinned so that its runs keep their keys when the `cpu` profile moves on
 # (the profile was set from this study: docs/design.md §9). The study is cumulative: the levers after the
@@ -128,14 +128,11 @@ def main(argv=None) -> int:
     from ..evaluation.tables import write_table
 
     ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.levers", description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default=None, help="run only variants whose name contains this text")
+    job_arguments(ap, "variants")
     ap.add_argument("--no-table", action="store_true", help="do not write figures/03_lever_study.*")
-    ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
-    ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished variants")
     ap.add_argument("--seed", type=int, default=0, help="training seed (the committed table is seed 0)")
     args = ap.parse_args(argv)
-    k, n = (int(x) for x in args.part.split("/"))
+    k, n = args.part
     df = run_levers(only=args.only, part=(k, n), threads=args.threads, collect=args.collect, seed=args.seed)
     if not args.no_table and args.only is None and n == 1 and args.seed == 0:
         write_table(df, "03_lever_study", best={"spearman_rho": "max", "poa_macro": "max", "rho_gt": "max", "same_traj_nn": "min"}, digits=3,

@@ -29,3 +29,25 @@ def deep_merge(a: dict, b: dict) -> dict:
 REAL_SELECTION_CLIPS = tuple(f"gmdcsa24-Subject_{s}-{c}" for s, c in (
     (1, "ADL-10"), (1, "ADL-16"), (1, "Fall-13"), (1, "Fall-14"), (1, "Fall-15"), (2, "ADL-23"), (2, "Fall-12"),
     (2, "Fall-13"), (2, "Fall-14"), (3, "ADL-19"), (4, "ADL-19"), (4, "Fall-01"), (4, "Fall-02"), (4, "Fall-03")))
+
+
+def job_arguments(ap, what: str = "variants", only_help: str | None = None):
+    """Add the training studies' shared flags to ``ap``: ``--only``, ``--part K/N``, ``--threads``, ``--collect``
+    (``what`` names the study's jobs in their help). Returns ``ap``."""
+    ap.add_argument("--only", default=None, help=only_help or f"run only {what} whose name contains this text")
+    ap.add_argument("--part", default="0/1", type=parse_part, metavar="K/N",
+                    help="run every N-th job starting at K (parallel processes)")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
+    ap.add_argument("--collect", action="store_true", help=f"train nothing; tabulate the finished {what}")
+    return ap
+
+
+def parse_part(text: str) -> tuple[int, int]:
+    """``"K/N"`` -> ``(K, N)``: this process runs every N-th job starting at the K-th."""
+    k, n = (int(x) for x in str(text).split("/"))
+    return k, n
+
+
+def failure_reason(err: BaseException) -> str:
+    """The one line a study's table keeps for a failed row: the exception's type and first line, 300 characters."""
+    return f"{type(err).__name__}: {err}".splitlines()[0][:300]

@@ -33,7 +33,7 @@ from .. import paths, pipeline
 from ..config import load_config
 from ..evaluation import sim_to_real as S
 from ..pipeline import sim_to_real as R
-from .selection import REAL_SELECTION_CLIPS, SELECTION_WORLD_SEED, deep_merge
+from .selection import REAL_SELECTION_CLIPS, SELECTION_WORLD_SEED, deep_merge, failure_reason, job_arguments
 
 METHODS = ("pharl", "supervised", "random")
 CROP = {"clips": {"person_source": "pose"}}              # real clips cut around BlazePose's landmarks
@@ -140,7 +140,7 @@ def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: 
                         "real_rho_own_lo": card["rho_own"]["lo"], "real_rho_own_hi": card["rho_own"]["hi"],
                         "real_windows": card["n_windows"]})
         except Exception as err:                  # a failed row is reported, the study goes on
-            out.append({**row, "status": "failed", "reason": f"{type(err).__name__}: {err}".splitlines()[0][:300]})
+            out.append({**row, "status": "failed", "reason": failure_reason(err)})
             traceback.print_exc()
         r = out[-1]
         print(f"{variant:52s} {method:10s} {r['status']:7s} sim {r.get('sim_rho', np.nan):+.3f} "
@@ -169,10 +169,7 @@ def main(argv=None) -> int:
     from ..evaluation.tables import write_table
 
     ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.transfer", description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default=None, help="run only variants whose name contains this text")
-    ap.add_argument("--part", default="0/1", help="K/N: run every N-th job starting at K (parallel processes)")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
-    ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished rows")
+    job_arguments(ap, "rows")
     ap.add_argument("--before", action="store_true",
                     help="score the profile before the study (3 seeds, five methods): figures/07_scorecard_before")
     args = ap.parse_args(argv)
@@ -182,7 +179,7 @@ def main(argv=None) -> int:
                     caption="Before the transfer study: the cpu profile's runs on the real selection clips.")
         print(card.groupby("method", sort=False)[list(S.METRICS)].mean().round(3).to_string())
         return 0
-    k, n = (int(x) for x in args.part.split("/"))
+    k, n = args.part
     df = run_study(only=args.only, part=(k, n), threads=args.threads, collect=args.collect)
     missing = int((df.status == "not run").sum())
     if missing:

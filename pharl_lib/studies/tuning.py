@@ -34,7 +34,7 @@ import pandas as pd
 
 from .. import paths, pipeline
 from ..config import load_config
-from .selection import SELECTION_WORLD_SEED, deep_merge
+from .selection import SELECTION_WORLD_SEED, deep_merge, failure_reason, job_arguments
 
 METHODS = ("vanilla", "hnm", "bt", "simsiam", "cd", "mgc", "vanilla-var", "pharl", "pharl-paper", "supervised")
 LRS = (1e-4, 1e-3)
@@ -125,8 +125,7 @@ def run_study(grid: list[Cell] | None = None, part: tuple[int, int] = (0, 1), th
                 continue
             out.append({**row, "status": "done", **summarise(pipeline.train(cfg, c.method, c.seed, progress=progress))})
         except Exception as err:                  # a failed cell is reported, the grid goes on
-            reason = f"{type(err).__name__}: {err}".splitlines()[0][:300]
-            out.append({**row, "status": "failed", "reason": reason})
+            out.append({**row, "status": "failed", "reason": failure_reason(err)})
             traceback.print_exc()
         r = out[-1]
         print(f"{c.label:44s} s{c.seed} {r['status']:7s} rho {r.get('rho', np.nan):+.3f} "
@@ -201,15 +200,11 @@ def write_tables(grid: pd.DataFrame, out_dir=None) -> pd.DataFrame:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pharl_lib.studies.tuning", description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default=None, help="run only cells whose label ('METHOD VARIANT lr LR epochs E') "
-                                                 "contains this text")
+    job_arguments(ap, "cells", only_help="run only cells whose label ('METHOD VARIANT lr LR epochs E') contains this text")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods (default: all ten)")
     ap.add_argument("--seeds", default=",".join(map(str, SEEDS)), help="comma-separated training seeds")
-    ap.add_argument("--part", default="0/1", help="K/N: run every N-th cell starting at K (parallel processes)")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads per process")
-    ap.add_argument("--collect", action="store_true", help="train nothing; tabulate the finished cells")
     args = ap.parse_args(argv)
-    k, n = (int(x) for x in args.part.split("/"))
+    k, n = args.part
     methods = [m for m in args.methods.split(",") if m]
     seeds = [int(s) for s in args.seeds.split(",") if s]
     df = run_study(cells(methods, seeds, args.only), part=(k, n), threads=args.threads, collect=args.collect)
