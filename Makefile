@@ -10,7 +10,7 @@ DATASETS ?= simfall
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL := egl
 
-.PHONY: help env pose-env test unit nbval smoke paper runs identical studies levers learning lab sync lock pose-lock clean
+.PHONY: help env pose-env test unit nbval smoke paper runs identical studies levers learning tuning lab sync lock pose-lock clean
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-9s %s\n", $$1, $$2}'
@@ -59,6 +59,10 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 # notebooks then find them cached. Seed-major, so the first seeds of every method finish first.
 RUN_METHODS ?= pharl,pharl-paper,vanilla,supervised,pharl-gt,random,vanilla-var,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
 RUN_SEEDS ?= 0,1,2
+# shared: every method on the profile's schedule; best: each tuned method at its chosen cell of the tuning
+# grid (figures/04_tuning_chosen.csv; the methods without one, and every method in a profile the grid did
+# not run on, are skipped)
+RUN_SCHEDULES ?= shared,best
 RUN_PARTS ?= 2
 # seconds per notebook cell in make paper (a cell that trains a missing run can be long)
 CELL_TIMEOUT ?= 7200
@@ -70,7 +74,7 @@ runs: env  ## train and evaluate every method the notebooks compare (RUN_PARTS p
 	@echo "== training runs ($(PROFILE)): $(RUN_METHODS) x seeds $(RUN_SEEDS); progress in artifacts/logs/runs_*.log ($$(date +%T))"
 	@pids=""; for k in $$(seq 0 $$(($(RUN_PARTS) - 1))); do \
 	  PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib train --profile $(PROFILE) --datasets $(DATASETS) \
-	    --method $(RUN_METHODS) --seed $(RUN_SEEDS) --part $$k/$(RUN_PARTS) --threads 1 \
+	    --method $(RUN_METHODS) --seed $(RUN_SEEDS) --schedule $(RUN_SCHEDULES) --part $$k/$(RUN_PARTS) --threads 1 \
 	    > artifacts/logs/runs_$$k.log 2>&1 & pids="$$pids $$!"; \
 	done; fail=0; for p in $$pids; do wait $$p || fail=1; done; \
 	cat artifacts/logs/runs_*.log | tr '\r' '\n' | grep -E "world rho|error" ; exit $$fail
@@ -130,6 +134,13 @@ levers: env  ## re-run the lever study that set the cpu profile (figures/03_leve
 
 learning: env  ## re-run the learning study that set the cpu profile's schedule (figures/03_learning_study.*; 105 rows)
 	$(PY) -m pharl_lib.studies.learning
+
+tuning: env  ## the tuning grid: every Table 2 method at lr x epochs x 2 seeds on the selection world (figures/04_tuning_*; 92 runs, RUN_PARTS processes)
+	@mkdir -p artifacts/logs
+	@pids=""; for k in $$(seq 0 $$(($(RUN_PARTS) - 1))); do \
+	  $(PY) -m pharl_lib.studies.tuning --part $$k/$(RUN_PARTS) --threads 1 > artifacts/logs/tuning_$$k.log 2>&1 & pids="$$pids $$!"; \
+	done; for p in $$pids; do wait $$p; done
+	$(PY) -m pharl_lib.studies.tuning --collect
 
 lab: env  ## open JupyterLab on the notebooks (jupytext saves each .ipynb and its .py pair together)
 	$(VENV)/bin/jupyter lab notebooks

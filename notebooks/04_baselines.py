@@ -39,6 +39,7 @@ methods = "vanilla,hnm,bt,simsiam,cd,mgc,pharl-paper,pharl"   # Table 2: the bas
 references = "random,supervised,pharl-gt"        # bounds, kept in their own block
 controls = "vanilla-var"                          # control rows, kept apart from both
 seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
+best_seeds = ""          # seeds of the rows at each method's chosen cell; empty: the same as seeds
 
 # %%
 import time
@@ -61,6 +62,7 @@ method_list = [m for m in methods.split(",") if m]
 ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
 control_list = [m for m in controls.split(",") if m]
 seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
+best_seeds = [int(s) for s in str(best_seeds).split(",") if s.strip()] or seeds
 baselines = [m for m in method_list if not m.startswith("pharl")]
 
 # %% [markdown]
@@ -204,8 +206,10 @@ side.round(3)
 
 # %%
 report_methods = method_list + ref_list + control_list
+no_encoder = ["box-geometry", "pose-reference"] if cfg.clips.crop == "person" else ["pose-reference"]
 try:
-    rw = pipeline.report_world(cfg, "notebook 04: Table 2, references and control", report_methods, progress=False)
+    rw = pipeline.report_world(cfg, "notebook 04: Table 2, references and control", report_methods + no_encoder,
+                               progress=False)
 except pipeline.SealRefused as err:
     rw = None
     print(f"report world not scored: {err}")
@@ -229,6 +233,121 @@ if rw is not None:
     display(rho_pairs[["target", "method", "other", "delta", "lo", "hi"]].round(3))
 
 # %% [markdown]
+# ## Beyond the box: two references without an encoder
+#
+# How much of the ordering is already in the inputs before any pixel is encoded? Two small models, scored
+# by the same protocol on the report world, no encoder:
+# - **box geometry**: nine numbers per window from the person track's box (height, width, aspect, centre,
+#   their change and the largest drop of the top; `pipeline/box_geometry.py`);
+# - **pose**: a small network on the motion stage's 3D joints per window (pelvis and head height and speed,
+#   trunk tilt, ...; `pipeline/pose_geometry.py`), trained on `union` of the training world's train split.
+#
+# The gap is each encoder's ρ minus the reference's (mean over seeds): above 0, the encoder orders the
+# windows better than the crop's box, or than the pose the labels were simulated from.
+
+# %%
+ref_report = None
+if rw is not None:
+    refs_now = {"box geometry": pipeline.box_reference(cfg, on=rw)} if "box-geometry" in no_encoder else {}
+    refs_now["pose"] = pipeline.pose_reference(cfg, on=rw)
+    ref_report = pd.DataFrame([{"reference": name, "target": t, **by["report"]["metrics"]}
+                               for name, r in refs_now.items() for t, by in r.items() if "metrics" in by.get("report", {})])
+    tables.write_table(ref_report, "04_references_report", best={},
+                       caption="References without an encoder on the report world: the person box's geometry and "
+                               "a small model on the estimated 3D pose (same protocol).")
+    gaps = []
+    for target, t in report_tables.items():
+        rho = t.set_index("method").spearman_rho
+        for name in refs_now:
+            ref_rho = ref_report[(ref_report.reference == name) & (ref_report.target == target)].spearman_rho
+            gaps += [{"method": m, "target": target, "reference": name, "encoder ρ": rho[m],
+                      "reference ρ": float(ref_rho.iloc[0]), "gap": rho[m] - float(ref_rho.iloc[0])}
+                     for m in method_list + ["supervised"] + control_list if m in rho]
+    gaps = pd.DataFrame(gaps)
+    tables.write_table(gaps, "04_reference_gaps", best={},
+                       caption="Each encoder's rho on the report world minus each reference's (mean over seeds).")
+    display(ref_report[["reference", "target", "spearman_rho", "poa_macro", "contact_auc"]].round(3))
+    display(gaps[gaps.target == "union"].pivot(index="method", columns="reference", values="gap")
+            .reindex(method_list + ["supervised"] + control_list).round(3))
+
+# %% [markdown]
+# ## Table 2 with each method at its best
+#
+# The shared schedule above (lr 1e-3, cosine, 2 epochs in `cpu`) was chosen for PHARL. Here every tuned
+# method trains at its own **chosen cell** of the tuning grid: lr {1e-4 (the paper's), 1e-3} × epochs {2, 6},
+# and Barlow Twins also its D, B or λ, each method's cell the one with the highest mean ρ over 2 seeds on the
+# *selection world*, never the development or report world (`python -m pharl_lib.studies.tuning`;
+# every cell in `figures/04_tuning_grid.csv`, docs/studies.md). The chosen cells are declared in the freeze
+# file as variants of the frozen profile (`python -m pharl_lib freeze --at-best`), so the report world may
+# score them; each distinct cell opens it with its own access row. Scored on the report world, over the
+# seeds `best_seeds` (the notebook's parameter; the caption says how many). A profile the grid was not run
+# on has no chosen cells and skips this section.
+
+# %%
+try:
+    chosen = pipeline.chosen_overrides(profile=cfg.profile)
+except ValueError as err:
+    chosen = {}
+    print(err)
+tuned = [m for m in method_list + ["supervised"] + control_list if m in chosen]
+if not tuned:
+    print(f"no chosen cells for the {cfg.profile} profile: the tuning grid ran on another profile")
+best_cfg = {m: pipeline.at_best(cfg, m, chosen) for m in tuned}
+cells_shown = pd.DataFrame([{"method": m, "lr": c.train.lr, "epochs": c.train.epochs,
+                             "settings": ", ".join(f"{k} {v}" for k, v in chosen[m]["train"].items()
+                                                   if k not in ("lr", "epochs")) or "its own"}
+                            for m, c in best_cfg.items()])
+cells_shown
+
+# %%
+best_report = None
+if tuned and rw is not None:
+    try:
+        rws = pipeline.report_worlds(best_cfg, "notebook 04: Table 2 with each method at its chosen cell", progress=False)
+    except pipeline.SealRefused as err:
+        rws = None
+        print(f"report world not scored at the chosen cells: {err}")
+    if rws is not None:
+        on_best = {m: {s: pipeline.evaluate_on_report(best_cfg[m], m, s, rws[m]) for s in best_seeds} for m in tuned}
+        best_report = {}
+        for target, suffix in (("union", ""), ("gt_union", "_gt")):
+            if target not in report_tables:
+                continue
+            t = tables.seed_table(on_best, "report", target)
+            tables.write_table(t, f"04_table2_report_best{suffix}",
+                               midrule_before=[len([m for m in tuned if m in method_list])],
+                               caption=f"Table 2 on the report world, each method at its chosen cell of the tuning "
+                                       f"grid ({target} labels; mean ± sd over {len(best_seeds)} seeds; below the rule: "
+                                       "supervised and the control).")
+            best_report[target] = t
+        # PHARL - each baseline (and the control, and the paper's PHARL), and the paper's PHARL - vanilla, all at
+        # their chosen cells; then each tuned baseline - random, its own initial weights
+        a_b = ([("pharl", m) for m in baselines + control_list + ["pharl-paper"] if m in tuned]
+               + [("pharl-paper", "vanilla")] + [(m, "random") for m in baselines + control_list if m in tuned])
+        a_b = [(a, b) for a, b in a_b if a in tuned and (b in tuned or b == "random")]
+        paired_best = pipeline.paired_table(cfg, [a for a, _ in a_b], [b for _, b in a_b], best_seeds,
+                                            on={**rws, "random": rw}, configs=best_cfg)
+        tables.write_table(paired_best, "04_paired_report_best", best={},
+                           caption="Paired trajectory bootstrap on the report world, each method at its chosen cell "
+                                   "(random: the untrained encoder; 95% intervals).")
+        display(Markdown(tables.render_markdown(best_report["union"])))
+
+# %% [markdown]
+# The two schedules side by side (ρ on the report world against `union`, mean over seeds), and the paired
+# differences that decide the comparison: PHARL against each tuned baseline, the paper's PHARL against
+# `vanilla`, and each tuned baseline against its own initial weights.
+
+# %%
+if best_report is not None:
+    shared_rho = report_tables["union"].set_index("method").spearman_rho
+    best_rho = best_report["union"].set_index("method").spearman_rho
+    both = pd.DataFrame({"ρ, shared schedule": shared_rho.reindex(tuned), "ρ, at its chosen cell": best_rho.reindex(tuned)})
+    both["cell"] = [f"lr {best_cfg[m].train.lr:g}, {best_cfg[m].train.epochs} epochs" for m in tuned]
+    display(both.round(3))
+    decide = paired_best[paired_best.metric == "spearman_rho"][["target", "method", "other", "delta", "lo", "hi"]]
+    display(decide.round(3))
+
+# %% [markdown]
 # ## Checks
 #
 # The notebook fails here if a table came out empty or with missing values.
@@ -244,4 +363,9 @@ if "random" in ref_list:
 if rw is not None:
     assert np.isfinite(report_tables["union"][["spearman_rho"]].to_numpy()).all()
     assert len(rho_pairs) and np.isfinite(rho_pairs.delta).all()
+if ref_report is not None:
+    assert len(ref_report) and np.isfinite(gaps.gap).all()
+if best_report is not None:
+    assert list(best_report["union"].method) == tuned and np.isfinite(best_report["union"].spearman_rho).all()
+    assert np.isfinite(paired_best.delta).all()
 print(f"notebook wall time {time.time() - t_start:.0f} s")

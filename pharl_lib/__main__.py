@@ -31,7 +31,7 @@ from .executors import check_executor
 from .learning.device import resolve_device
 from .learning.distributed import init_from_env, rank_device_spec
 from .learning.methods import get_method
-from .pipeline import seal
+from .pipeline import schedules, seal
 from .pose.stage import pose
 
 STAGES = ("benchmark", "windows", "pose", "motion", "contacts", "labels", "clips", "data", "train")
@@ -77,6 +77,9 @@ def freeze_main(argv: list[str]) -> int:
     ap.add_argument("--variant", action="append", default=[], metavar="'A=1;B=2'",
                     help="also freeze the profile with these --set items (';'-separated; repeatable), e.g. one "
                          "method's tuned cell")
+    ap.add_argument("--at-best", action="store_true",
+                    help="also freeze each method's chosen cell of the tuning grid (figures/04_tuning_chosen.csv) "
+                         "as a variant")
     ap.add_argument("--check", action="store_true", help="print the declaration in force and whether the "
                                                           "profile (with --set) is frozen by it; exit 1 if not")
     args = ap.parse_args(argv)
@@ -92,6 +95,15 @@ def freeze_main(argv: list[str]) -> int:
         print("error: a declaration needs --reason \"...\" (one line)", file=sys.stderr)
         return 2
     variants = [[x.strip() for x in v.split(";") if x.strip()] for v in args.variant]
+    if args.at_best:
+        try:
+            chosen = schedules.chosen_overrides(profile=cfg.profile)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        variants += [schedules.variant_sets(ov) for ov in chosen.values()]
+    variants = [v for v in dict.fromkeys(map(tuple, variants))
+                if seal.config_hash(load_config(cfg.profile, sets=[*args.sets, *v])) != seal.config_hash(cfg)]
     d = seal.declare(cfg.profile, args.reason, sets=args.sets, variants=variants)
     print(f"declaration {d.number}: profile {d.profile}, config hash {d.config_hash}"
           f"{''.join(f', variant {h}' for _, h in d.variants)}, report seed {d.report_seed}, {d.date}")
@@ -126,6 +138,10 @@ def _main(argv: list[str] | None = None) -> int:
                     help="train: run only every N-th (method, seed) job from the K-th, so N processes share a batch")
     ap.add_argument("--threads", type=int, default=None,
                     help="train: torch threads per process (train.num_threads; keys nothing)")
+    ap.add_argument("--schedule", default="shared", metavar="shared|best|shared,best",
+                    help="train: the profile's schedule for every method (shared, default), each method at its "
+                         "chosen cell of the tuning grid (best: figures/04_tuning_chosen.csv; methods without "
+                         "one are skipped), or both")
     ap.add_argument("--label-mode", default=None, help="train: union | window | continuation | trajectory")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                     help="override one config field (repeatable), e.g. --set train.epochs=3")
@@ -143,8 +159,8 @@ def _main(argv: list[str] | None = None) -> int:
     if args.threads:
         overrides.setdefault("train", {})["num_threads"] = args.threads
     try:
-        args.jobs = train_jobs(args.method, args.seed, args.part)
-        args.single = len(train_jobs(args.method, args.seed)) == 1   # one run asked for: its full metrics
+        args.jobs = train_jobs(args.method, args.seed, args.part, args.schedule)
+        args.single = len(train_jobs(args.method, args.seed, schedule=args.schedule)) == 1   # its full metrics
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -159,34 +175,66 @@ def _main(argv: list[str] | None = None) -> int:
         resolve_device(cfg.train.device)   # --device cuda without a GPU: say so before anything runs
     if args.stage == "train":   # a bad method name fails before any data stage runs
         try:
-            for method, _ in args.jobs:
+            for method, _, _ in args.jobs:
                 get_method(method)
         except KeyError as exc:
             print(f"error: {exc.args[0]}", file=sys.stderr)
             return 2
+        try:
+            args.jobs = job_configs(cfg, args.jobs)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     return _run(args, cfg)
 
 
-def train_jobs(methods: str, seeds: str, part: str = "0/1") -> list[tuple[str, int]]:
-    """The (method, seed) jobs of ``--method a,b --seed 0,1,2 --part K/N`` in seed-major order (all
-    methods of the first seed first); part K of N keeps every N-th job from the K-th."""
+SCHEDULES = ("shared", "best")
+
+
+def train_jobs(methods: str, seeds: str, part: str = "0/1", schedule: str = "shared") -> list[tuple[str, int, str]]:
+    """The (method, seed, schedule) jobs of ``--method a,b --seed 0,1,2 --part K/N --schedule shared,best``:
+    schedule-major (every shared job first), then seed-major (all methods of the first seed first); part K
+    of N keeps every N-th job from the K-th."""
     ms = [m.strip() for m in str(methods).split(",") if m.strip()]
+    scheds = [x.strip() for x in str(schedule).split(",") if x.strip()]
     try:
         ss = [int(x) for x in str(seeds).split(",") if x.strip()]
         k, n = (int(x) for x in str(part).split("/"))
     except ValueError:
         raise ValueError(f"--seed {seeds!r} / --part {part!r}: expected integers like 0,1,2 and K/N like 0/2")
+    bad = [x for x in scheds if x not in SCHEDULES]
+    if bad or not scheds:
+        raise ValueError(f"--schedule {schedule!r}: expected shared, best or shared,best")
     if not ms or not ss or not 0 <= k < n:
         raise ValueError(f"nothing to train: --method {methods!r} --seed {seeds!r} --part {part!r}")
-    jobs = [(m, s) for s in ss for m in ms]
+    jobs = [(m, s, x) for x in scheds for s in ss for m in ms]
     return jobs[k::n]
 
 
-def _summary_line(method: str, seed: int, m: dict) -> str:
+def job_configs(cfg, jobs) -> list[tuple[str, int, object]]:
+    """``(method, seed, config)`` per job: ``cfg``, or for a ``best`` job the method's chosen cell
+    (:mod:`pharl_lib.pipeline.schedules`). A ``best`` job is dropped when the method has no chosen cell for
+    this profile, or when its cell is the shared schedule (the shared job trains that run)."""
+    chosen = None
+    out = []
+    for method, seed, sched in jobs:
+        if sched == "shared":
+            out.append((method, seed, cfg))
+            continue
+        if chosen is None:
+            chosen = schedules.chosen_overrides(profile=cfg.profile)
+        best = schedules.at_best(cfg, method, chosen)
+        if method in chosen and best.section_hash("train") != cfg.section_hash("train"):
+            out.append((method, seed, best))
+    return out
+
+
+def _summary_line(method: str, seed: int, m: dict, at_best: bool = False) -> str:
     w = m["best"]["union"].get("world", {}).get("metrics", {})
     t = m["best"]["union"].get("test", {}).get("metrics", {})
     sec = m.get("seconds", {})
-    return (f"{method:>12s} seed {seed}: world rho {w.get('spearman_rho', float('nan')):+.3f} "
+    what = f"{method:>12s} seed {seed}" + (" (at its best)" if at_best else "")
+    return (f"{what}: world rho {w.get('spearman_rho', float('nan')):+.3f} "
             f"POA {w.get('poa_macro', float('nan')):.3f} | test rho {t.get('spearman_rho', float('nan')):+.3f} "
             f"POA {t.get('poa_macro', float('nan')):.3f} | train {sec.get('train', 0):.0f} s, "
             f"evaluate {sec.get('evaluate', 0):.0f} s")
@@ -229,8 +277,8 @@ def _run(args, cfg) -> int:
                 if ctx.is_main:   # rank 0 builds labels and clips once; the others then read them
                     pipeline.clips(cfg, *pipeline.world(cfg))
                 ctx.barrier()
-            for method, seed in args.jobs:
-                m = pipeline.train(cfg, method, seed, progress=ctx is None or ctx.is_main)
+            for method, seed, jcfg in args.jobs:
+                m = pipeline.train(jcfg, method, seed, progress=ctx is None or ctx.is_main)
                 if ctx is not None and not ctx.is_main:
                     continue
                 if args.single:
@@ -238,7 +286,7 @@ def _run(args, cfg) -> int:
                             for t in m["targets"] for sp in pipeline.EVAL_SPLITS}
                     print(json.dumps(rows, indent=1, default=str))
                 else:
-                    print(_summary_line(method, seed, m), flush=True)
+                    print(_summary_line(method, seed, m, jcfg is not cfg), flush=True)
         finally:
             if ctx is not None:
                 torch.distributed.destroy_process_group()

@@ -93,10 +93,12 @@ def test_command_line_rejects_a_bad_set_before_running(monkeypatch, capsys):
 
 def test_train_batches_split_into_parts_that_cover_every_job_once():
     parts = [cli.train_jobs("pharl,vanilla,bt", "0,1,2", f"{k}/2") for k in range(2)]
-    assert sorted(parts[0] + parts[1]) == sorted((m, s) for m in ("pharl", "vanilla", "bt") for s in (0, 1, 2))
+    assert sorted(parts[0] + parts[1]) == sorted((m, s, "shared") for m in ("pharl", "vanilla", "bt") for s in (0, 1, 2))
     assert not set(parts[0]) & set(parts[1])
-    assert cli.train_jobs("pharl", "0") == [("pharl", 0)]
-    for bad in (("pharl", "x", "0/1"), ("pharl", "0", "2/2"), ("", "0", "0/1")):
+    assert cli.train_jobs("pharl", "0") == [("pharl", 0, "shared")]
+    both = cli.train_jobs("pharl,bt", "0", schedule="shared,best")
+    assert both == [("pharl", 0, "shared"), ("bt", 0, "shared"), ("pharl", 0, "best"), ("bt", 0, "best")]
+    for bad in (("pharl", "x", "0/1"), ("pharl", "0", "2/2"), ("", "0", "0/1"), ("pharl", "0", "0/1", "tuned")):
         with pytest.raises(ValueError):
             cli.train_jobs(*bad)
 

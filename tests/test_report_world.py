@@ -3,6 +3,7 @@ the seed rule, the freeze file (parse errors and unknown fields with their line,
 config, re-declaration), the access log (atomic appends that never rewrite a row), and scoring on it end to
 end."""
 import multiprocessing
+import shutil
 import subprocess
 
 import numpy as np
@@ -10,7 +11,7 @@ import pandas as pd
 import pytest
 
 from pharl_lib import paths
-from pharl_lib.config import SECTIONS, load_config
+from pharl_lib.config import SECTIONS, load_config, with_overrides
 from pharl_lib.pipeline import report as RW
 from pharl_lib.pipeline import seal
 
@@ -252,6 +253,16 @@ def test_a_run_is_scored_on_the_report_world_beside_its_development_evaluation(s
     with pytest.raises(seal.SealRefused, match="not among"):
         pipeline.evaluate_on_report(cfg, "vanilla", 0, rw)
     assert len(seal.read_access(paths.artifacts_root() / "freeze" / seal.ACCESS_FILE)) == 1
+    # a method trained under another config (its chosen cell) is scored from that config's run, on a report
+    # world opened under it: here that run is the untrained encoder's, copied, so PHARL - random is exactly 0
+    variant = with_overrides(cfg, {"train": {"lr": cfg.train.lr / 10}})
+    shutil.copytree(pipeline.run_dir(cfg, "random", 0), pipeline.run_dir(variant, "pharl", 0))
+    rws = pipeline.report_worlds({"pharl": variant}, "test: a chosen cell", progress=False)
+    assert rws["pharl"].config_hash == seal.config_hash(variant) != rw.config_hash
+    tv = pipeline.paired_table(cfg, "pharl", ["random"], [0], on={**rws, "random": rw}, configs={"pharl": variant},
+                               n_boot=20)
+    assert set(tv.split) == {"report"} and (tv.delta == 0).all() and not (t.delta == 0).all()
+    assert len(seal.read_access(paths.artifacts_root() / "freeze" / seal.ACCESS_FILE)) == 2
 
 
 def test_the_freeze_command_declares_checks_and_refuses_in_one_line(freeze_folder, capsys):

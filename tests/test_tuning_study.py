@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from pharl_lib.config import load_config
-from pharl_lib.pipeline import eval_dir, eval_world_key
+from pharl_lib.pipeline import eval_dir, eval_world_key, schedules
 from pharl_lib.studies import tuning
 
 
@@ -19,7 +19,7 @@ def test_the_grid_is_every_method_at_every_cell_on_the_selection_world(monkeypat
     grid = tuning.cells()
     assert set(tuning.METHODS) == {"vanilla", "hnm", "bt", "simsiam", "cd", "mgc", "vanilla-var", "pharl",
                                    "pharl-paper", "supervised"}
-    assert len(grid) == (len(tuning.METHODS) + len(tuning.BT_VARIANTS)) * 2 * 2 * 2
+    assert len(grid) == len(tuning.METHODS) * 2 * 2 * 2 + len(tuning.BT_VARIANTS) * 2 * len(tuning.BT_VARIANT_EPOCHS) * 2
     assert {(c.lr, c.epochs) for c in grid} == {(1e-4, 2), (1e-4, 6), (1e-3, 2), (1e-3, 6)}
     assert [c.epochs for c in grid] == sorted(c.epochs for c in grid)             # the cheap half first
     cpu = load_config("cpu")
@@ -33,7 +33,7 @@ def test_the_grid_is_every_method_at_every_cell_on_the_selection_world(monkeypat
         moved = {k for k, v in dataclasses.asdict(cfg.train).items() if v != base[k]}
         allowed = {"lr", "epochs"} | ({"bt_dim", "bt_batch_size", "bt_lambda"} if c.method == "bt" else set())
         assert moved <= allowed, (c.label, moved)
-    assert len(tuning.cells(only="bt D 512")) == 4 * 2
+    assert len(tuning.cells(only="bt D 512")) == 2 * len(tuning.BT_VARIANT_EPOCHS) * 2
 
 
 def _grid(rows):
@@ -54,15 +54,15 @@ def test_the_chosen_cell_has_the_best_mean_rho_and_ties_go_to_the_papers_lr_then
     assert (ch.loc["b", "lr"], ch.loc["b", "epochs"], ch.loc["b", "seeds"]) == (1e-4, 2, 1)
     assert ch.loc["bt", "variant"] == "D 512" and ch.loc["c", "status"] == "no complete cell"
     tuning.write_tables(g, out_dir=tmp_path)
-    got = tuning.chosen_overrides(tmp_path / "04_tuning_chosen.csv")
+    got = schedules.chosen_overrides(tmp_path / "04_tuning_chosen.csv")
     assert got == {"a": {"train": {"lr": 1e-4, "epochs": 6}}, "b": {"train": {"lr": 1e-4, "epochs": 2}},
                    "bt": {"train": {"lr": 1e-4, "epochs": 2, "bt_dim": 512}}}
     assert tuning.cell_config(got["bt"]).train.bt_dim == 512
     with pytest.raises(ValueError, match="missing.csv: no chosen-cell table"):
-        tuning.chosen_overrides(tmp_path / "missing.csv")
+        schedules.chosen_overrides(tmp_path / "missing.csv")
     (tmp_path / "bad.csv").write_text("method,lr\na,0.1\n")
     with pytest.raises(ValueError, match=r"bad.csv: not a chosen-cell table"):
-        tuning.chosen_overrides(tmp_path / "bad.csv")
+        schedules.chosen_overrides(tmp_path / "bad.csv")
 
 
 def test_a_smoke_grid_runs_and_keeps_a_failed_cell_with_its_reason(smoke_run_session, tmp_path, monkeypatch):
@@ -87,6 +87,7 @@ def test_a_smoke_grid_runs_and_keeps_a_failed_cell_with_its_reason(smoke_run_ses
     # collecting trains nothing and finds both done cells
     again = tuning.run_study(grid, profile="smoke", collect=True)
     assert list(again.status) == ["done", "failed", "done", "failed"] and np.allclose(again.rho[[0, 2]], df.rho[[0, 2]])
-    chosen = tuning.write_tables(df, out_dir=tmp_path / "figures").set_index("method")
+    chosen = tuning.write_tables(df, out_dir=tmp_path / "figures", profile="smoke").set_index("method")
     assert chosen.loc["vanilla", "status"] == "chosen" and chosen.loc["no-such-method", "status"] == "no complete cell"
-    assert tuning.chosen_overrides(tmp_path / "figures" / "04_tuning_chosen.csv")["vanilla"]["train"]["epochs"] == 1
+    got = schedules.chosen_overrides(tmp_path / "figures" / "04_tuning_chosen.csv", profile="smoke")
+    assert got["vanilla"]["train"]["epochs"] == 1

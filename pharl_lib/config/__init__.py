@@ -9,14 +9,14 @@ field's type (:func:`parse_set`). Invalid values raise :class:`ConfigError` nami
 
 - :mod:`.sections`: the sections (one dataclass per part of the paper), :class:`Config`, the names a
   field may take, and what stage keys hash (:meth:`Config.section_hash`, :data:`NOT_HASHED`);
-- :mod:`.profiles`: the profiles' overrides and :func:`load_config`;
+- :mod:`.profiles`: the profiles' overrides, :func:`load_config` and :func:`with_overrides`;
 - :mod:`.checks`: :func:`validate`, every field's type and range;
 - :mod:`.sets`: :func:`parse_set`, the ``--set`` items.
 
 Every name is imported from here: ``from pharl_lib.config import Config, load_config``.
 """
 from .checks import validate
-from .profiles import load_config, resolve_profile
+from .profiles import load_config, resolve_profile, with_overrides
 from .sections import (AUGMENT_PRESETS, CHECKPOINT_RULES, CLIP_CROPS, CROP_FITS, DATASETS, PERSON_SOURCES, SIMFALL_LOOKS, DEFAULT_PROFILE, EMBED_FEATURES,
                        HASHED_UNLESS_DEFAULT, LOSS_FORMS, LR_SCHEDULES, NOT_HASHED, PAPER_COUNTS, PHYS_ANCHORS,
                        PROBE_MIN_WINDOWS, PROFILES, SECTIONS, SIMFALL_DOMAINS, TRAIN_LABEL_COLUMNS, ClipConfig,
@@ -29,4 +29,4 @@ __all__ = ["AUGMENT_PRESETS", "CHECKPOINT_RULES", "CLIP_CROPS", "DATASETS", "DEF
            "PROBE_MIN_WINDOWS", "PROFILES", "SECTIONS", "SIMFALL_DOMAINS", "TRAIN_LABEL_COLUMNS", "ClipConfig",
            "Config", "ConfigError", "DataConfig", "EvalConfig", "EvalWorldConfig", "MotionConfig", "PhysicsConfig",
            "SimFallConfig", "TrainConfig", "WindowConfig", "hashed_fields", "load_config", "parse_set",
-           "resolve_profile", "validate"]
+           "resolve_profile", "validate", "with_overrides"]

@@ -76,6 +76,13 @@ def _apply(obj: Any, overrides: dict, where: str) -> None:
             setattr(obj, key, copy.deepcopy(value))
 
 
+def with_overrides(cfg: Config, overrides: dict) -> Config:
+    """A copy of ``cfg`` with ``overrides`` (nested like :func:`load_config`'s) applied, validated."""
+    out = copy.deepcopy(cfg)
+    _apply(out, overrides, "")
+    return validate(out)
+
+
 def resolve_profile(profile: str | None = None) -> str:
     """The profile name in force: ``PHARL_PROFILE`` wins over the argument, which wins over ``cpu``."""
     name = os.environ.get("PHARL_PROFILE") or profile or DEFAULT_PROFILE

@@ -8,6 +8,7 @@
 - :mod:`.runs`: training runs, their evaluation and paired comparisons;
 - :mod:`.seal`: the freeze file and the access log that seal the report world;
 - :mod:`.report`: the sealed report world the reported tables come from, and scoring on it;
+- :mod:`.schedules`: Table 2's two schedules, the shared one and each method at its chosen cell;
 - :mod:`.figure1`: one trajectory through every stage (the panels of Figure 1);
 - :mod:`.box_geometry`: the person track's box geometry scored as a reference without an encoder;
 - :mod:`.pose_geometry`: the estimated 3D pose, a small model on it scored as a reference without an encoder.
@@ -22,7 +23,8 @@ from .evaluation_world import (EVAL_WORLD_SHARED, EvalWorldMismatch, check_eval_
 from .figure1 import pick_trajectory, trajectory_panels
 from .pose_geometry import POSE_FEATURES, pose_features, pose_reference
 from .report import (REPORT_SPLIT, ReportWorld, evaluate_on_report, report_dir, report_run_scores,
-                     report_world, report_world_config)
+                     report_world, report_world_config, report_worlds)
+from .schedules import at_best, chosen_overrides
 from .runs import (EVAL_SPLITS, EVAL_TARGETS, eval_dir, eval_key, eval_settings_key, evaluate_run, is_evaluated,
                    paired_table, run_dir, run_scores, stage_keys, train, train_seconds)
 from .seal import FreezeError, SealRefused, check_seal, config_hash, current_declaration, declare, read_freeze
@@ -37,6 +39,6 @@ __all__ = ["EVAL_SPLITS", "EVAL_TARGETS", "EVAL_WORLD_SHARED", "POSE_FEATURES", 
            "evaluate_on_report", "evaluate_run", "EvalWorldMismatch", "FreezeError", "gt_labels", "is_evaluated",
            "labels", "labels_key", "motion", "motion_dir", "motion_source", "paired_table", "pick_trajectory",
            "pose_features", "pose_reference", "read_contacts", "read_freeze", "read_windows", "report_dir",
-           "report_run_scores", "report_world", "report_world_config", "ReportWorld", "run_dir", "run_scores",
+           "report_run_scores", "report_world", "report_world_config", "report_worlds", "at_best", "chosen_overrides", "ReportWorld", "run_dir", "run_scores",
            "SealRefused", "simfall_ground_truth", "stage_keys", "train", "train_seconds", "trajectory_panels",
            "video_path_fn", "windows", "world"]

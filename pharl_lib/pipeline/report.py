@@ -111,6 +111,20 @@ def report_world(cfg: Config, purpose: str, methods, progress: bool = True) -> R
                        purpose=purpose.strip(), cfg_hash=h)
 
 
+def report_worlds(configs: dict[str, Config], purpose: str, progress: bool = True) -> dict[str, ReportWorld]:
+    """``{method: report world}`` for methods that each train under their own config (``{method: config}``,
+    e.g. at their chosen cells, :mod:`.schedules`): the world is opened once per distinct config (one seal
+    check and one access row each, naming the methods scored under it); the world itself is built once."""
+    groups: dict[str, list[str]] = {}
+    for m, c in configs.items():
+        groups.setdefault(config_hash(c), []).append(m)
+    out = {}
+    for ms in groups.values():
+        rw = report_world(configs[ms[0]], purpose, ms, progress)
+        out.update({m: rw for m in ms})
+    return out
+
+
 def report_eval_key(cfg: Config, lab: pd.DataFrame, rw: ReportWorld) -> str:
     """What a run's report-world metrics depend on besides its weights: the evaluation settings, the
     targets, the report world and the labelled windows of both worlds."""

@@ -199,14 +199,17 @@ def run_scores(cfg: Config, method: str, seeds=None, split: str = "world", targe
 
 
 def paired_table(cfg: Config, method, others, seeds=None, splits=("world", "test"), targets=EVAL_TARGETS,
-                 n_boot: int | None = None, on=None) -> pd.DataFrame:
+                 n_boot: int | None = None, on=None, configs: dict | None = None) -> pd.DataFrame:
     """``method`` − each of ``others`` on every split and target: the paired trajectory bootstrap of
     :func:`pharl_lib.evaluation.compare.paired_difference` over ``seeds`` (default the profile's), one row
     per (split, target, other, metric). ``method`` may also be a list, one per entry of ``others`` (then
     row i compares ``method[i]`` with ``others[i]``; column ``method`` says which). Targets a benchmark
     lacks (``gt_union`` off SimFall) are skipped. The training world is read once; every run is resampled
     once, however many comparisons it is in, in ``evaluation.workers`` processes. ``on``: a report world
-    (what :func:`.report.report_world` returns) to compare on instead, on its one split ``report``."""
+    (what :func:`.report.report_world` returns) to compare on instead, on its one split ``report``, or
+    ``{method: report world}`` when the methods were opened under different configs. ``configs``:
+    ``{method: config}`` for methods trained under another config than ``cfg`` (e.g. each at its chosen
+    cell, :mod:`.schedules`); they must share ``cfg``'s training world."""
     seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
     n_boot = cfg.evaluation.bootstrap if n_boot is None else n_boot
     others = list(others)
@@ -215,14 +218,25 @@ def paired_table(cfg: Config, method, others, seeds=None, splits=("world", "test
         raise ValueError(f"paired_table: {len(method)} methods for {len(others)} others")
     index, lab = world(cfg, progress=False)
     methods = list(dict.fromkeys(x for p in pairs for x in p))
-    scores = run_scores if on is None else on.run_scores
+    configs = configs or {}
+    worlds = on if isinstance(on, dict) else {m: on for m in methods}
     if on is not None:
-        splits = (on.split,)
+        missing = [m for m in methods if worlds.get(m) is None]
+        if missing:
+            raise ValueError(f"paired_table: no report world for {missing}")
+        splits = (next(iter(worlds.values())).split,)
+
+    def scores(m, split, target):
+        mcfg, rw = configs.get(m, cfg), worlds.get(m)
+        if rw is None:
+            return run_scores(mcfg, m, seeds, split, target, index=index, lab=lab)
+        return rw.run_scores(mcfg, m, seeds, split, target, index=index, lab=lab)
+
     plan = []                                   # (split, target, a, b, runs of a, runs of b)
     for split in splits:
         for target in targets:
             try:
-                got = {m: scores(cfg, m, seeds, split, target, index=index, lab=lab) for m in methods}
+                got = {m: scores(m, split, target) for m in methods}
             except ComparisonError:     # this benchmark has no such target
                 continue
             plan += [(split, target, a, b, got[a], got[b]) for a, b in pairs]

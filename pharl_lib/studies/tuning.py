@@ -6,15 +6,15 @@ Each method of :data:`METHODS` (the six baselines, ``vanilla-var``, PHARL's ``cp
 *selection world* as its evaluation world (:data:`~.selection.SELECTION_WORLD_SEED`; never the evaluation
 world, ``eval_world.seed``). A cell overrides ``train.lr`` and ``train.epochs`` only. Barlow Twins also
 trains :data:`BT_VARIANTS`, a small extra grid on its own settings (projector dimension D, batch size B,
-lambda; one moved at a time, ``learning/baselines/bt.py``), at the same cells. Measured per cell: Spearman
+lambda; one moved at a time, ``learning/baselines/bt.py``), at the 2-epoch cells (:data:`BT_VARIANT_EPOCHS`). Measured per cell: Spearman
 rho against ``union`` (with its bootstrap interval) and ``gt_union`` on the selection world, the best
 epoch, the training seconds. A cell whose run fails is kept as ``failed`` with its reason; the others go on.
 
 Each method's chosen cell (:func:`choose`) has the highest mean selection-world rho against ``union`` over
 the seeds, among the cells whose every seed is done; means equal to :data:`TIE_DIGITS` decimals are a tie,
 broken towards the paper's lr 1e-4, then fewer epochs, then the method's own settings (for Barlow Twins).
-:func:`chosen_overrides` returns them as config overrides: what notebook 04 trains Table 2's "each method
-at its best" rows with.
+:func:`pharl_lib.pipeline.schedules.chosen_overrides` returns them as config overrides: what Table 2's
+"each method at its best" rows train with (notebook 04; ``python -m pharl_lib train --at-best``).
 
 ``python -m pharl_lib.studies.tuning`` runs the missing cells (cached like every run) and writes
 ``figures/04_tuning_grid.{csv,md,tex}`` (every cell) and ``figures/04_tuning_chosen.{csv,md,tex}`` (each
@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import paths, pipeline
+from .. import pipeline
 from ..config import load_config
+from ..pipeline.schedules import CHOSEN_COLUMNS
 from .selection import SELECTION_WORLD_SEED, deep_merge, failure_reason, job_arguments
 
 METHODS = ("vanilla", "hnm", "bt", "simsiam", "cd", "mgc", "vanilla-var", "pharl", "pharl-paper", "supervised")
@@ -47,11 +48,12 @@ BASE_VARIANT = "own settings"
 # B = batch_size 32, lambda = 1/D): 4x the projector width, 2x the batch, the original's lambda (tuned at D 8192)
 BT_VARIANTS = (("D 512", {"train": {"bt_dim": 512}}), ("B 64", {"train": {"bt_batch_size": 64}}),
                ("lambda 5e-3", {"train": {"bt_lambda": 5e-3}}))
+# the epochs Barlow Twins' variants train at: the 2-epoch cells only, so the grid fits one working session on
+# two cores (the 6-epoch half is three quarters of its cost)
+BT_VARIANT_EPOCHS = (2,)
 
 GRID_COLUMNS = ["method", "variant", "lr", "epochs", "seed", "status", "rho", "rho_lo", "rho_hi", "rho_gt",
                 "best_epoch", "train_s", "reason"]
-CHOSEN_COLUMNS = ["method", "variant", "lr", "epochs", "seeds", "status", "rho", "rho_std", "rho_gt",
-                  "rho_gt_std", "overrides"]
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,7 @@ def cells(methods=METHODS, seeds=SEEDS, only: str | None = None) -> list[Cell]:
     for epochs in EPOCHS:
         for lr in LRS:
             for m in methods:
-                variants = ((BASE_VARIANT, {}),) + (BT_VARIANTS if m == "bt" else ())
+                variants = ((BASE_VARIANT, {}),) + (BT_VARIANTS if m == "bt" and epochs in BT_VARIANT_EPOCHS else ())
                 out += [Cell(m, lr, epochs, int(s), v, ov) for v, ov in variants for s in seeds]
     return [c for c in out if not only or only in c.label]
 
@@ -137,10 +139,10 @@ def _variant_overrides(method: str, variant: str) -> dict:
     return dict(BT_VARIANTS).get(variant, {}) if method == "bt" else {}
 
 
-def choose(grid: pd.DataFrame, methods=None) -> pd.DataFrame:
-    """Each method's chosen cell of a grid table (:data:`GRID_COLUMNS`): the highest mean rho over seeds
-    among cells whose every seed is done (the module docstring's tie rule), with its overrides as JSON.
-    A method without a complete cell gets a ``no complete cell`` row."""
+def choose(grid: pd.DataFrame, methods=None, profile: str = "cpu") -> pd.DataFrame:
+    """Each method's chosen cell of a grid table (:data:`GRID_COLUMNS`) trained from ``profile``: the highest
+    mean rho over seeds among cells whose every seed is done (the module docstring's tie rule), with its
+    overrides as JSON. A method without a complete cell gets a ``no complete cell`` row."""
     methods = list(dict.fromkeys(grid.method)) if methods is None else list(methods)
     rows = []
     for m in methods:
@@ -154,45 +156,22 @@ def choose(grid: pd.DataFrame, methods=None) -> pd.DataFrame:
             if best is None or key < best[0]:
                 best = (key, variant, float(lr), int(epochs), c)
         if best is None:
-            rows.append({"method": m, "status": "no complete cell"})
+            rows.append({"method": m, "status": "no complete cell", "profile": profile})
             continue
         _, variant, lr, epochs, c = best
         ov = deep_merge({"train": {"lr": lr, "epochs": epochs}}, _variant_overrides(m, variant))
         rows.append({"method": m, "variant": variant, "lr": lr, "epochs": epochs, "seeds": len(c), "status": "chosen",
                      "rho": c.rho.mean(), "rho_std": c.rho.std(ddof=1), "rho_gt": c.rho_gt.mean(),
-                     "rho_gt_std": c.rho_gt.std(ddof=1), "overrides": json.dumps(ov, sort_keys=True)})
+                     "rho_gt_std": c.rho_gt.std(ddof=1), "profile": profile,
+                     "overrides": json.dumps(ov, sort_keys=True)})
     return pd.DataFrame(rows, columns=CHOSEN_COLUMNS)
 
 
-def chosen_overrides(table: pd.DataFrame | str | Path | None = None) -> dict[str, dict]:
-    """``{method: overrides}``: each method's chosen cell (``figures/04_tuning_chosen.csv``, or the table or
-    file given) as overrides of the profile, e.g. ``{"train": {"lr": 0.001, "epochs": 6}}`` (with Barlow
-    Twins' own setting where its variant won); ``load_config(profile, overrides)`` trains that method at it.
-    Methods without a chosen cell are left out. A missing or malformed file raises ``ValueError`` naming it."""
-    where = "table"
-    if not isinstance(table, pd.DataFrame):
-        path = Path(table) if table is not None else paths.figures_dir() / "04_tuning_chosen.csv"
-        where = paths.relpath(path)
-        if not path.exists():
-            raise ValueError(f"{where}: no chosen-cell table; run `python -m pharl_lib.studies.tuning` first")
-        table = pd.read_csv(path, keep_default_na=False)
-    missing = [c for c in ("method", "status", "overrides") if c not in table.columns]
-    if missing:
-        raise ValueError(f"{where}: not a chosen-cell table, no column {missing} (expected {CHOSEN_COLUMNS})")
-    out = {}
-    for i, r in table[table.status == "chosen"].iterrows():
-        try:
-            out[str(r["method"])] = json.loads(r["overrides"])
-        except (TypeError, json.JSONDecodeError) as err:
-            raise ValueError(f"{where}: row {i + 2} ({r['method']}): overrides are not JSON: {err}") from None
-    return out
-
-
-def write_tables(grid: pd.DataFrame, out_dir=None) -> pd.DataFrame:
+def write_tables(grid: pd.DataFrame, out_dir=None, profile: str = "cpu") -> pd.DataFrame:
     """``figures/04_tuning_grid.*`` (every cell) and ``figures/04_tuning_chosen.*``; returns the chosen table."""
     from ..evaluation.tables import write_table
 
-    chosen = choose(grid)
+    chosen = choose(grid, profile=profile)
     write_table(grid, "04_tuning_grid", best={"rho": "max", "rho_gt": "max"}, groups=None, out_dir=out_dir)
     write_table(chosen, "04_tuning_chosen", best={"rho": "max", "rho_gt": "max"}, groups=None, out_dir=out_dir)
     return chosen
