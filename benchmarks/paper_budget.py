@@ -2,8 +2,10 @@
 
 Each run's ``metrics.json`` keeps the seconds it spent training (``train.history[*].time_s``) and
 evaluating (``seconds.evaluate``), measured when it ran. This sums them over the runs `make runs` trains
-(the Makefile's RUN_METHODS x the profile's seeds), says which runs are missing, and divides by the number
-of processes `make runs` uses side by side. It is a ledger of measured parts, not a wall-clock measurement
+(the Makefile's RUN_METHODS x the profile's seeds x RUN_SCHEDULES: the shared schedule, and each tuned method
+at its chosen cell, ``pharl_lib/pipeline/schedules.py``), says which runs are missing
+(estimated from the median measured seconds per epoch), and divides by the number of processes `make runs`
+uses side by side. It is a ledger of measured parts, not a wall-clock measurement
 of `make paper`: the runs were timed under whatever load the machine had then, and the data stages and
 notebooks come on top (their own lines below).
 
@@ -18,27 +20,34 @@ import numpy as np
 import pandas as pd
 
 from pharl_lib import load_config, pipeline
+from pharl_lib.pipeline import schedules
 from pharl_lib.paths import REPO, read_json
 
 
-def run_methods() -> list[str]:
-    """RUN_METHODS from the Makefile (the one list `make runs` trains)."""
-    m = re.search(r"^RUN_METHODS \?= (.+)$", (REPO / "Makefile").read_text(), re.M)
+def make_list(name: str) -> list[str]:
+    """A comma-separated ``NAME ?= a,b`` of the Makefile (RUN_METHODS, RUN_SCHEDULES: what `make runs` trains)."""
+    m = re.search(rf"^{name} \?= (.+)$", (REPO / "Makefile").read_text(), re.M)
     return m.group(1).strip().split(",")
 
 
 def ledger(cfg) -> pd.DataFrame:
-    """One row per (method, seed) of `make runs`: its recorded training and evaluation seconds (NaN when
-    it has not run under ``cfg``'s evaluation settings)."""
+    """One row per (schedule, method, seed) of `make runs`: its recorded training and evaluation seconds (NaN
+    when it has not run under ``cfg``'s evaluation settings) and its epochs."""
     lab = pipeline.labels(cfg, progress=False)
+    scheds = make_list("RUN_SCHEDULES")
+    chosen = schedules.chosen_overrides(profile=cfg.profile) if "best" in scheds else {}
     rows = []
-    for method in run_methods():
-        for seed in cfg.train.seeds:
-            f = pipeline.eval_dir(cfg, method, seed, lab) / "metrics.json"
-            m = read_json(f) if f.exists() else None
-            rows.append({"method": method, "seed": seed,
-                         "train_s": pipeline.train_seconds(m) if m else np.nan,
-                         "evaluate_s": m["seconds"]["evaluate"] if m else np.nan})
+    for sched in scheds:
+        for method in make_list("RUN_METHODS"):
+            mcfg = schedules.schedule_config(cfg, method, sched, chosen)
+            if mcfg is None:
+                continue
+            for seed in cfg.train.seeds:
+                f = pipeline.eval_dir(mcfg, method, seed, lab) / "metrics.json"
+                m = read_json(f) if f.exists() else None
+                rows.append({"schedule": sched, "method": method, "seed": seed, "epochs": mcfg.train.epochs,
+                             "train_s": pipeline.train_seconds(m) if m else np.nan,
+                             "evaluate_s": m["seconds"]["evaluate"] if m else np.nan})
     return pd.DataFrame(rows)
 
 
@@ -49,16 +58,18 @@ def main() -> None:
     args = ap.parse_args()
     cfg = load_config(args.profile)
     t = ledger(cfg)
-    per = t.groupby("method", sort=False)[["train_s", "evaluate_s"]].median().round(0)
+    per = t.groupby(["schedule", "method", "epochs"], sort=False)[["train_s", "evaluate_s"]].median().round(0)
     print(f"profile {args.profile}: {len(t)} runs ({t.train_s.notna().sum()} measured), median seconds per run:")
     print(per.to_string())
     missing = t[t.train_s.isna()]
     if len(missing):
-        print("not yet run:", ", ".join(f"{r.method}/{r.seed}" for r in missing.itertuples()))
+        print("not yet run:", ", ".join(f"{r.method}/{r.seed} ({r.schedule})" for r in missing.itertuples()))
     done = t.dropna()
     total = float((done.train_s + done.evaluate_s).sum())
-    est = total + (len(missing) * float((done.train_s + done.evaluate_s).median()) if len(done) else 0.0)
-    print(f"measured run seconds: {total / 60:.0f} min on one core; with the missing runs at the median: "
+    # a missing run: its epochs at the median measured seconds per epoch, plus the median scoring
+    per_epoch = float((done.train_s / done.epochs).median()) if len(done) else np.nan
+    est = total + float((missing.epochs * per_epoch + done.evaluate_s.median()).sum()) if len(missing) else total
+    print(f"measured run seconds: {total / 60:.0f} min on one core; with the missing runs at the median per epoch: "
           f"{est / 60:.0f} min; over {args.parts} processes side by side: {est / 60 / args.parts:.0f} min")
 
 

@@ -188,9 +188,6 @@ def _main(argv: list[str] | None = None) -> int:
     return _run(args, cfg)
 
 
-SCHEDULES = ("shared", "best")
-
-
 def train_jobs(methods: str, seeds: str, part: str = "0/1", schedule: str = "shared") -> list[tuple[str, int, str]]:
     """The (method, seed, schedule) jobs of ``--method a,b --seed 0,1,2 --part K/N --schedule shared,best``:
     schedule-major (every shared job first), then seed-major (all methods of the first seed first); part K
@@ -202,7 +199,7 @@ def train_jobs(methods: str, seeds: str, part: str = "0/1", schedule: str = "sha
         k, n = (int(x) for x in str(part).split("/"))
     except ValueError:
         raise ValueError(f"--seed {seeds!r} / --part {part!r}: expected integers like 0,1,2 and K/N like 0/2")
-    bad = [x for x in scheds if x not in SCHEDULES]
+    bad = [x for x in scheds if x not in schedules.SCHEDULES]
     if bad or not scheds:
         raise ValueError(f"--schedule {schedule!r}: expected shared, best or shared,best")
     if not ms or not ss or not 0 <= k < n:
@@ -212,20 +209,17 @@ def train_jobs(methods: str, seeds: str, part: str = "0/1", schedule: str = "sha
 
 
 def job_configs(cfg, jobs) -> list[tuple[str, int, object]]:
-    """``(method, seed, config)`` per job: ``cfg``, or for a ``best`` job the method's chosen cell
-    (:mod:`pharl_lib.pipeline.schedules`). A ``best`` job is dropped when the method has no chosen cell for
-    this profile, or when its cell is the shared schedule (the shared job trains that run)."""
+    """``(method, seed, config)`` per job (:func:`pharl_lib.pipeline.schedules.schedule_config`): ``cfg`` for a
+    shared job; a ``best`` job is dropped when the method has no chosen cell for this profile, or when its
+    cell is the shared schedule (the shared job trains that run)."""
     chosen = None
     out = []
     for method, seed, sched in jobs:
-        if sched == "shared":
-            out.append((method, seed, cfg))
-            continue
-        if chosen is None:
+        if sched == "best" and chosen is None:
             chosen = schedules.chosen_overrides(profile=cfg.profile)
-        best = schedules.at_best(cfg, method, chosen)
-        if method in chosen and best.section_hash("train") != cfg.section_hash("train"):
-            out.append((method, seed, best))
+        c = schedules.schedule_config(cfg, method, sched, chosen)
+        if c is not None:
+            out.append((method, seed, c))
     return out
 
 

@@ -63,6 +63,22 @@ def at_best(cfg: Config, method: str, chosen: dict[str, dict]) -> Config:
     return with_overrides(cfg, chosen[method]) if method in chosen else cfg
 
 
+SCHEDULES = ("shared", "best")
+
+
+def schedule_config(cfg: Config, method: str, schedule: str, chosen: dict[str, dict] | None = None) -> Config | None:
+    """The config ``method`` trains under in ``schedule``: ``cfg`` for ``shared``; for ``best`` its chosen
+    cell (``chosen``, default :func:`chosen_overrides` for ``cfg``'s profile), or ``None`` when it has none
+    or when the cell is the shared schedule itself (then the shared run is that run)."""
+    if schedule not in SCHEDULES:
+        raise ValueError(f"unknown schedule {schedule!r}: expected one of {SCHEDULES}")
+    if schedule == "shared":
+        return cfg
+    chosen = chosen_overrides(profile=cfg.profile) if chosen is None else chosen
+    best = at_best(cfg, method, chosen)
+    return best if best.section_hash("train") != cfg.section_hash("train") else None
+
+
 def variant_sets(overrides: dict) -> list[str]:
     """A cell's overrides as ``--set`` items, e.g. ``["train.epochs=6", "train.lr=0.0001"]`` (sorted)."""
     def items(d: dict, prefix: str):
