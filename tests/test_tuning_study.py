@@ -48,11 +48,13 @@ def test_the_chosen_cell_has_the_best_mean_rho_and_ties_go_to_the_papers_lr_then
                ("a", own, 1e-3, 6, 0, "done", 0.90, 0.9), ("a", own, 1e-3, 6, 1, "failed", np.nan, np.nan),
                ("b", own, 1e-4, 6, 0, "done", 0.4, 0.3), ("b", own, 1e-4, 2, 0, "done", 0.4, 0.3),      # tie: 2 epochs
                ("bt", own, 1e-4, 2, 0, "done", 0.1, 0.1), ("bt", "D 512", 1e-4, 2, 0, "done", 0.2, 0.1),
-               ("c", own, 1e-4, 2, 0, "failed", np.nan, np.nan)])
+               ("c", own, 1e-4, 2, 0, "failed", np.nan, np.nan),
+               (tuning.REFERENCE, "untrained", np.nan, 0, 0, "done", 0.95, 0.9)])
     ch = tuning.choose(g).set_index("method")
     assert (ch.loc["a", "lr"], ch.loc["a", "epochs"]) == (1e-4, 6)            # the incomplete 0.9 cell is out
     assert (ch.loc["b", "lr"], ch.loc["b", "epochs"], ch.loc["b", "seeds"]) == (1e-4, 2, 1)
     assert ch.loc["bt", "variant"] == "D 512" and ch.loc["c", "status"] == "no complete cell"
+    assert tuning.REFERENCE not in ch.index                                   # a reference, not a method
     tuning.write_tables(g, out_dir=tmp_path)
     got = schedules.chosen_overrides(tmp_path / "04_tuning_chosen.csv")
     assert got == {"a": {"train": {"lr": 1e-4, "epochs": 6}}, "b": {"train": {"lr": 1e-4, "epochs": 2}},
@@ -87,7 +89,11 @@ def test_a_smoke_grid_runs_and_keeps_a_failed_cell_with_its_reason(smoke_run_ses
     # collecting trains nothing and finds both done cells
     again = tuning.run_study(grid, profile="smoke", collect=True)
     assert list(again.status) == ["done", "failed", "done", "failed"] and np.allclose(again.rho[[0, 2]], df.rho[[0, 2]])
+    ref = tuning.reference_rows([0], profile="smoke", threads=1)                # the untrained encoder beside it
+    assert list(ref.status) == ["done"] and ref.rho.between(-1, 1).all() and ref.epochs.tolist() == [0]
+    df = pd.concat([df, ref], ignore_index=True)
     chosen = tuning.write_tables(df, out_dir=tmp_path / "figures", profile="smoke").set_index("method")
     assert chosen.loc["vanilla", "status"] == "chosen" and chosen.loc["no-such-method", "status"] == "no complete cell"
+    assert tuning.REFERENCE not in chosen.index
     got = schedules.chosen_overrides(tmp_path / "figures" / "04_tuning_chosen.csv", profile="smoke")
     assert got["vanilla"]["train"]["epochs"] == 1

@@ -6,9 +6,10 @@ Each method of :data:`METHODS` (the six baselines, ``vanilla-var``, PHARL's ``cp
 *selection world* as its evaluation world (:data:`~.selection.SELECTION_WORLD_SEED`; never the evaluation
 world, ``eval_world.seed``). A cell overrides ``train.lr`` and ``train.epochs`` only. Barlow Twins also
 trains :data:`BT_VARIANTS`, a small extra grid on its own settings (projector dimension D, batch size B,
-lambda; one moved at a time, ``learning/baselines/bt.py``), at the 2-epoch cells (:data:`BT_VARIANT_EPOCHS`). Measured per cell: Spearman
-rho against ``union`` (with its bootstrap interval) and ``gt_union`` on the selection world, the best
-epoch, the training seconds. A cell whose run fails is kept as ``failed`` with its reason; the others go on.
+lambda; one moved at a time, ``learning/baselines/bt.py``), at the 2-epoch cells (:data:`BT_VARIANT_EPOCHS`).
+Measured per cell: Spearman rho against ``union`` (with its bootstrap interval) and ``gt_union`` on the
+selection world, the best epoch, the training seconds. A cell whose run fails is kept as ``failed`` with its
+reason; the others go on. The untrained encoder (:data:`REFERENCE`) is scored beside the grid, per seed.
 
 Each method's chosen cell (:func:`choose`) has the highest mean selection-world rho against ``union`` over
 the seeds, among the cells whose every seed is done; means equal to :data:`TIE_DIGITS` decimals are a tie,
@@ -52,6 +53,9 @@ BT_VARIANTS = (("D 512", {"train": {"bt_dim": 512}}), ("B 64", {"train": {"bt_ba
 # two cores (the 6-epoch half is three quarters of its cost)
 BT_VARIANT_EPOCHS = (2,)
 
+# the untrained encoder, scored once per seed beside the grid (no cell: it trains nothing): the initial
+# weights every method starts from, on the same selection world
+REFERENCE = "random"
 GRID_COLUMNS = ["method", "variant", "lr", "epochs", "seed", "status", "rho", "rho_lo", "rho_hi", "rho_gt",
                 "best_epoch", "train_s", "reason"]
 
@@ -135,6 +139,20 @@ def run_study(grid: list[Cell] | None = None, part: tuple[int, int] = (0, 1), th
     return pd.DataFrame(out, columns=GRID_COLUMNS)
 
 
+def reference_rows(seeds=SEEDS, profile: str = "cpu", threads: int | None = None) -> pd.DataFrame:
+    """:data:`REFERENCE` (the untrained encoder) on the selection world, one row per seed (lr empty and
+    epochs 0: nothing is trained, so ``--collect`` scores it too)."""
+    cfg = cell_config({}, profile, threads)
+    rows = []
+    for s in seeds:
+        row = {"method": REFERENCE, "variant": "untrained", "lr": np.nan, "epochs": 0, "seed": int(s)}
+        try:
+            rows.append({**row, "status": "done", **summarise(pipeline.train(cfg, REFERENCE, int(s), progress=False))})
+        except Exception as err:                  # reported like a failed cell
+            rows.append({**row, "status": "failed", "reason": failure_reason(err)})
+    return pd.DataFrame(rows, columns=GRID_COLUMNS)
+
+
 def _variant_overrides(method: str, variant: str) -> dict:
     return dict(BT_VARIANTS).get(variant, {}) if method == "bt" else {}
 
@@ -142,8 +160,9 @@ def _variant_overrides(method: str, variant: str) -> dict:
 def choose(grid: pd.DataFrame, methods=None, profile: str = "cpu") -> pd.DataFrame:
     """Each method's chosen cell of a grid table (:data:`GRID_COLUMNS`) trained from ``profile``: the highest
     mean rho over seeds among cells whose every seed is done (the module docstring's tie rule), with its
-    overrides as JSON. A method without a complete cell gets a ``no complete cell`` row."""
-    methods = list(dict.fromkeys(grid.method)) if methods is None else list(methods)
+    overrides as JSON. A method without a complete cell gets a ``no complete cell`` row; the reference row
+    (:data:`REFERENCE`) is not a method and gets none."""
+    methods = [m for m in dict.fromkeys(grid.method) if m != REFERENCE] if methods is None else list(methods)
     rows = []
     for m in methods:
         g = grid[grid.method == m]
@@ -187,6 +206,8 @@ def main(argv=None) -> int:
     methods = [m for m in args.methods.split(",") if m]
     seeds = [int(s) for s in args.seeds.split(",") if s]
     df = run_study(cells(methods, seeds, args.only), part=(k, n), threads=args.threads, collect=args.collect)
+    if args.only is None and k == 0:         # the untrained encoder beside the grid, in the first part
+        df = pd.concat([df, reference_rows(seeds, threads=args.threads)], ignore_index=True)
     missing = int((df.status == "not run").sum())
     if missing:          # a partial table never replaces the written one
         print(f"{missing} of {len(df)} cells not run: figures/04_tuning_* left as they are")
