@@ -59,10 +59,12 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 # notebooks then find them cached. Seed-major, so the first seeds of every method finish first.
 RUN_METHODS ?= pharl,pharl-paper,vanilla,supervised,pharl-gt,random,vanilla-var,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
 RUN_SEEDS ?= 0,1,2
-# shared: every method on the profile's schedule; best: each tuned method at its chosen cell of the tuning
-# grid (figures/04_tuning_chosen.csv; the methods without one, and every method in a profile the grid did
-# not run on, are skipped)
-RUN_SCHEDULES ?= shared,best
+# Table 2's second schedule: each tuned method at its chosen cell of the tuning grid
+# (figures/04_tuning_chosen.csv), for RUN_BEST_SEEDS (notebook 04's best_seeds); the methods without a
+# chosen cell, or whose cell is the shared schedule, and every method in a profile the grid did not run on,
+# are skipped. Empty: none. One seed keeps make paper within its 90 minutes on two cores (docs/timings.md);
+# RUN_BEST_SEEDS=0,1,2 with notebook 04's best_seeds gives the at-best rows three (about 20 minutes more).
+RUN_BEST_SEEDS ?= 0
 RUN_PARTS ?= 2
 # seconds per notebook cell in make paper (a cell that trains a missing run can be long)
 CELL_TIMEOUT ?= 7200
@@ -71,11 +73,13 @@ runs: env  ## train and evaluate every method the notebooks compare (RUN_PARTS p
 	@mkdir -p artifacts/logs
 	@echo "== data stages ($(PROFILE)): SimFall, motion, labels, clips, evaluation world ($$(date +%T))"
 	PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib data --profile $(PROFILE) --datasets $(DATASETS)
-	@echo "== training runs ($(PROFILE)): $(RUN_METHODS) x seeds $(RUN_SEEDS); progress in artifacts/logs/runs_*.log ($$(date +%T))"
+	@echo "== training runs ($(PROFILE)): $(RUN_METHODS) x seeds $(RUN_SEEDS), at their chosen cells x seeds $(RUN_BEST_SEEDS); progress in artifacts/logs/runs_*.log ($$(date +%T))"
 	@pids=""; for k in $$(seq 0 $$(($(RUN_PARTS) - 1))); do \
-	  PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib train --profile $(PROFILE) --datasets $(DATASETS) \
-	    --method $(RUN_METHODS) --seed $(RUN_SEEDS) --schedule $(RUN_SCHEDULES) --part $$k/$(RUN_PARTS) --threads 1 \
-	    > artifacts/logs/runs_$$k.log 2>&1 & pids="$$pids $$!"; \
+	  { PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib train --profile $(PROFILE) --datasets $(DATASETS) \
+	      --method $(RUN_METHODS) --seed $(RUN_SEEDS) --part $$k/$(RUN_PARTS) --threads 1 && \
+	    if [ -n "$(RUN_BEST_SEEDS)" ]; then PHARL_PROFILE=$(PROFILE) $(PY) -m pharl_lib train --profile $(PROFILE) \
+	      --datasets $(DATASETS) --method $(RUN_METHODS) --seed $(RUN_BEST_SEEDS) --schedule best \
+	      --part $$k/$(RUN_PARTS) --threads 1; fi; } > artifacts/logs/runs_$$k.log 2>&1 & pids="$$pids $$!"; \
 	done; fail=0; for p in $$pids; do wait $$p || fail=1; done; \
 	cat artifacts/logs/runs_*.log | tr '\r' '\n' | grep -E "world rho|error" ; exit $$fail
 

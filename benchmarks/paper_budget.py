@@ -2,8 +2,8 @@
 
 Each run's ``metrics.json`` keeps the seconds it spent training (``train.history[*].time_s``) and
 evaluating (``seconds.evaluate``), measured when it ran. This sums them over the runs `make runs` trains
-(the Makefile's RUN_METHODS x the profile's seeds x RUN_SCHEDULES: the shared schedule, and each tuned method
-at its chosen cell, ``pharl_lib/pipeline/schedules.py``), says which runs are missing
+(the Makefile's RUN_METHODS x the profile's seeds on the shared schedule, and each tuned method at its chosen
+cell x RUN_BEST_SEEDS, ``pharl_lib/pipeline/schedules.py``), says which runs are missing
 (estimated from the median measured seconds per epoch), and divides by the number of processes `make runs`
 uses side by side. It is a ledger of measured parts, not a wall-clock measurement
 of `make paper`: the runs were timed under whatever load the machine had then, and the data stages and
@@ -25,24 +25,25 @@ from pharl_lib.paths import REPO, read_json
 
 
 def make_list(name: str) -> list[str]:
-    """A comma-separated ``NAME ?= a,b`` of the Makefile (RUN_METHODS, RUN_SCHEDULES: what `make runs` trains)."""
-    m = re.search(rf"^{name} \?= (.+)$", (REPO / "Makefile").read_text(), re.M)
-    return m.group(1).strip().split(",")
+    """A comma-separated ``NAME ?= a,b`` of the Makefile (RUN_METHODS, RUN_BEST_SEEDS: what `make runs` trains)."""
+    m = re.search(rf"^{name} \?=(.*)$", (REPO / "Makefile").read_text(), re.M)
+    return [x for x in m.group(1).strip().split(",") if x]
 
 
 def ledger(cfg) -> pd.DataFrame:
     """One row per (schedule, method, seed) of `make runs`: its recorded training and evaluation seconds (NaN
-    when it has not run under ``cfg``'s evaluation settings) and its epochs."""
+    when it has not run under ``cfg``'s evaluation settings) and its epochs. The shared schedule for the
+    profile's seeds, each method's chosen cell for RUN_BEST_SEEDS."""
     lab = pipeline.labels(cfg, progress=False)
-    scheds = make_list("RUN_SCHEDULES")
-    chosen = schedules.chosen_overrides(profile=cfg.profile) if "best" in scheds else {}
+    best_seeds = [int(s) for s in make_list("RUN_BEST_SEEDS") if s.strip()]
+    chosen = schedules.chosen_overrides(profile=cfg.profile) if best_seeds else {}
     rows = []
-    for sched in scheds:
+    for sched, seeds in (("shared", list(cfg.train.seeds)), ("best", best_seeds)):
         for method in make_list("RUN_METHODS"):
             mcfg = schedules.schedule_config(cfg, method, sched, chosen)
             if mcfg is None:
                 continue
-            for seed in cfg.train.seeds:
+            for seed in seeds:
                 f = pipeline.eval_dir(mcfg, method, seed, lab) / "metrics.json"
                 m = read_json(f) if f.exists() else None
                 rows.append({"schedule": sched, "method": method, "seed": seed, "epochs": mcfg.train.epochs,

@@ -39,7 +39,7 @@ methods = "vanilla,hnm,bt,simsiam,cd,mgc,pharl-paper,pharl"   # Table 2: the bas
 references = "random,supervised,pharl-gt"        # bounds, kept in their own block
 controls = "vanilla-var"                          # control rows, kept apart from both
 seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
-best_seeds = ""          # seeds of the rows at each method's chosen cell; empty: the same as seeds
+best_seeds = "0"         # seeds of the rows at each method's chosen cell (the Makefile's RUN_BEST_SEEDS)
 
 # %%
 import time
@@ -62,7 +62,7 @@ method_list = [m for m in methods.split(",") if m]
 ref_list = [m for m in references.split(",") if m and ("simfall" in cfg.data.datasets or m != "pharl-gt")]
 control_list = [m for m in controls.split(",") if m]
 seeds = [int(s) for s in str(seeds).split(",") if s.strip()] or list(cfg.train.seeds)
-best_seeds = [int(s) for s in str(best_seeds).split(",") if s.strip()] or seeds
+best_seeds = [int(s) for s in str(best_seeds).split(",") if s.strip()]
 baselines = [m for m in method_list if not m.startswith("pharl")]
 
 # %% [markdown]
@@ -280,8 +280,9 @@ if rw is not None:
 # every cell in `figures/04_tuning_grid.csv`, docs/studies.md). The chosen cells are declared in the freeze
 # file as variants of the frozen profile (`python -m pharl_lib freeze --at-best`), so the report world may
 # score them; each distinct cell opens it with its own access row. Scored on the report world, over the
-# seeds `best_seeds` (the notebook's parameter; the caption says how many). A profile the grid was not run
-# on has no chosen cells and skips this section.
+# seeds `best_seeds`: one by default (seed 0), so that `make paper` keeps to its 90 minutes; the paired
+# intervals below resample trajectories, not seeds. A profile the grid was not run on has no chosen cells
+# and skips this section.
 
 # %%
 try:
@@ -289,7 +290,7 @@ try:
 except ValueError as err:
     chosen = {}
     print(err)
-tuned = [m for m in method_list + ["supervised"] + control_list if m in chosen]
+tuned = [m for m in method_list + ["supervised"] + control_list if m in chosen] if best_seeds else []
 if not tuned:
     print(f"no chosen cells for the {cfg.profile} profile: the tuning grid ran on another profile")
 best_cfg = {m: pipeline.at_best(cfg, m, chosen) for m in tuned}
@@ -317,7 +318,7 @@ if tuned and rw is not None:
             tables.write_table(t, f"04_table2_report_best{suffix}",
                                midrule_before=[len([m for m in tuned if m in method_list])],
                                caption=f"Table 2 on the report world, each method at its chosen cell of the tuning "
-                                       f"grid ({target} labels; mean ± sd over {len(best_seeds)} seeds; below the rule: "
+                                       f"grid ({target} labels; mean ± sd over {len(best_seeds)} seed(s); below the rule: "
                                        "supervised and the control).")
             best_report[target] = t
         # PHARL - each baseline (and the control, and the paper's PHARL), and the paper's PHARL - vanilla, all at
