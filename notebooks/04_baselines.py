@@ -334,13 +334,15 @@ if tuned and rw is not None:
         display(Markdown(tables.render_markdown(best_report["union"])))
 
 # %% [markdown]
-# The two schedules side by side (ρ on the report world against `union`, mean over seeds), and the paired
+# The two schedules side by side (ρ on the report world against `union`, mean over the same seeds
+# `best_seeds`, so a method whose chosen cell is the shared one shows the same number twice), and the paired
 # differences that decide the comparison: PHARL against each tuned baseline, the paper's PHARL against
 # `vanilla`, and each tuned baseline against its own initial weights.
 
 # %%
 if best_report is not None:
-    shared_rho = report_tables["union"].set_index("method").spearman_rho
+    same_seeds = {m: {s: pipeline.evaluate_on_report(cfg, m, s, rw) for s in best_seeds} for m in tuned}   # cached
+    shared_rho = tables.seed_table(same_seeds, "report", "union").set_index("method").spearman_rho
     best_rho = best_report["union"].set_index("method").spearman_rho
     both = pd.DataFrame({"ρ, shared schedule": shared_rho.reindex(tuned), "ρ, at its chosen cell": best_rho.reindex(tuned)})
     both["cell"] = [f"lr {best_cfg[m].train.lr:g}, {best_cfg[m].train.epochs} epochs" for m in tuned]
