@@ -35,7 +35,7 @@ def ledger(cfg) -> pd.DataFrame:
     when it has not run under ``cfg``'s evaluation settings) and its epochs. The shared schedule for the
     profile's seeds, each method's chosen cell for RUN_BEST_SEEDS."""
     lab = pipeline.labels(cfg, progress=False)
-    best_seeds = [int(s) for s in make_list("RUN_BEST_SEEDS") if s.strip()]
+    best_seeds = [int(s) for s in make_list("RUN_BEST_SEEDS")]
     chosen = schedules.chosen_overrides(profile=cfg.profile) if best_seeds else {}
     rows = []
     for sched, seeds in (("shared", list(cfg.train.seeds)), ("best", best_seeds)):

@@ -102,8 +102,6 @@ def freeze_main(argv: list[str]) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         variants += [schedules.variant_sets(ov) for ov in chosen.values()]
-    variants = [v for v in dict.fromkeys(map(tuple, variants))
-                if seal.config_hash(load_config(cfg.profile, sets=[*args.sets, *v])) != seal.config_hash(cfg)]
     d = seal.declare(cfg.profile, args.reason, sets=args.sets, variants=variants)
     print(f"declaration {d.number}: profile {d.profile}, config hash {d.config_hash}"
           f"{''.join(f', variant {h}' for _, h in d.variants)}, report seed {d.report_seed}, {d.date}")

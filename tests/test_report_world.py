@@ -119,7 +119,8 @@ def test_another_config_is_refused_until_re_declared(freeze_folder):
 
 
 def test_a_variant_freezes_one_more_config(freeze_folder):
-    d = seal.declare("cpu", "tuned cells", variants=[["train.lr=1e-4", "train.epochs=6"]])
+    d = seal.declare("cpu", "tuned cells", variants=[["train.lr=1e-4", "train.epochs=6"], ["train.epochs=2"],
+                                                     ["train.epochs=6", "train.lr=0.0001"]])   # base, repeat: left out
     tuned = load_config("cpu", sets=["train.lr=1e-4", "train.epochs=6"])
     assert seal.check_seal(tuned) == d == seal.check_seal(load_config("cpu"))
     with pytest.raises(seal.SealRefused, match="1 variant"):

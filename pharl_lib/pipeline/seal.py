@@ -250,8 +250,9 @@ def _toml_str(s: str) -> str:
 def declare(profile: str, reason: str, sets=(), variants=(), date: str | None = None,
             path: Path | str | None = None) -> Declaration:
     """Append a declaration freezing ``load_config(profile, sets=sets)`` (and each variant: ``sets`` plus
-    its own items) to the freeze file; the earlier declarations stay as they are. Its report seed is the
-    previous declaration's, or :data:`REPORT_WORLD_SEED` for the first."""
+    its own items) to the freeze file; the earlier declarations stay as they are. A variant that freezes no
+    other config (its hash is the declaration's own or an earlier variant's) is left out. Its report seed is
+    the previous declaration's, or :data:`REPORT_WORLD_SEED` for the first."""
     path = Path(path or freeze_dir() / FREEZE_FILE)
     reason = (reason or "").strip()
     if not reason or "\n" in reason:
@@ -262,14 +263,20 @@ def declare(profile: str, reason: str, sets=(), variants=(), date: str | None = 
     old = path.read_text() if path.is_file() else ""
     seed = read_freeze(path)[-1].report_seed if old else REPORT_WORLD_SEED
     date = date or dt.datetime.now(dt.timezone.utc).date().isoformat()
+    base = config_hash(cfg)
+    frozen = {base}                                # a variant freezing one of these again is left out
     block = [f"[[declaration]]", f"date = {date}", f"profile = {_toml_str(cfg.profile)}",
-             f"config_hash = {_toml_str(config_hash(cfg))}", f"report_seed = {seed}", f"reason = {_toml_str(reason)}"]
+             f"config_hash = {_toml_str(base)}", f"report_seed = {seed}", f"reason = {_toml_str(reason)}"]
     if sets:
         block.insert(3, f"# with --set {' '.join(sets)}")
     for v in variants:
         items = [*sets, *v]
+        h = config_hash(load_config(profile, sets=items))
+        if h in frozen:
+            continue
+        frozen.add(h)
         block += ["", "[[declaration.variant]]", f"sets = [{', '.join(_toml_str(s) for s in items)}]",
-                  f"config_hash = {_toml_str(config_hash(load_config(profile, sets=items)))}"]
+                  f"config_hash = {_toml_str(h)}"]
     head = "" if old else ("# The sealed report world (docs/design.md §10; freeze/README.md). One [[declaration]]\n"
                            "# per freeze, appended by python -m pharl_lib freeze; the last one is in force.\n\n")
     text = old + ("\n" if old and not old.endswith("\n\n") else "") + head + "\n".join(block) + "\n"

@@ -124,15 +124,7 @@ def run_study(grid: list[Cell] | None = None, part: tuple[int, int] = (0, 1), th
             continue
         row = {"method": c.method, "variant": c.variant, "lr": float(c.lr), "epochs": int(c.epochs), "seed": c.seed}
         t0 = time.time()
-        try:
-            cfg = cell_config(c.overrides(), profile, threads)
-            if collect and not pipeline.is_evaluated(cfg, c.method, c.seed):
-                out.append({**row, "status": "not run"})
-                continue
-            out.append({**row, "status": "done", **summarise(pipeline.train(cfg, c.method, c.seed, progress=progress))})
-        except Exception as err:                  # a failed cell is reported, the grid goes on
-            out.append({**row, "status": "failed", "reason": failure_reason(err)})
-            traceback.print_exc()
+        out.append(_scored(row, c.overrides(), profile, threads, collect, progress))
         r = out[-1]
         print(f"{c.label:44s} s{c.seed} {r['status']:7s} rho {r.get('rho', np.nan):+.3f} "
               f"gt {r.get('rho_gt', np.nan):+.3f} ({time.time() - t0:.0f} s)", flush=True)
@@ -142,15 +134,23 @@ def run_study(grid: list[Cell] | None = None, part: tuple[int, int] = (0, 1), th
 def reference_rows(seeds=SEEDS, profile: str = "cpu", threads: int | None = None) -> pd.DataFrame:
     """:data:`REFERENCE` (the untrained encoder) on the selection world, one row per seed (lr empty and
     epochs 0: nothing is trained, so ``--collect`` scores it too)."""
-    cfg = cell_config({}, profile, threads)
-    rows = []
-    for s in seeds:
-        row = {"method": REFERENCE, "variant": "untrained", "lr": np.nan, "epochs": 0, "seed": int(s)}
-        try:
-            rows.append({**row, "status": "done", **summarise(pipeline.train(cfg, REFERENCE, int(s), progress=False))})
-        except Exception as err:                  # reported like a failed cell
-            rows.append({**row, "status": "failed", "reason": failure_reason(err)})
+    rows = [_scored({"method": REFERENCE, "variant": "untrained", "lr": np.nan, "epochs": 0, "seed": int(s)},
+                    {}, profile, threads) for s in seeds]
     return pd.DataFrame(rows, columns=GRID_COLUMNS)
+
+
+def _scored(row: dict, overrides: dict, profile: str, threads: int | None, collect: bool = False,
+            progress: bool = False) -> dict:
+    """``row`` (method, seed, ...) with its run's columns on the selection world under ``overrides`` (trained
+    when missing; with ``collect``, ``not run`` instead), or ``failed`` with its reason."""
+    try:
+        cfg = cell_config(overrides, profile, threads)
+        if collect and not pipeline.is_evaluated(cfg, row["method"], row["seed"]):
+            return {**row, "status": "not run"}
+        return {**row, "status": "done", **summarise(pipeline.train(cfg, row["method"], row["seed"], progress=progress))}
+    except Exception as err:                  # a failed cell is reported, the grid goes on
+        traceback.print_exc()
+        return {**row, "status": "failed", "reason": failure_reason(err)}
 
 
 def _variant_overrides(method: str, variant: str) -> dict:
