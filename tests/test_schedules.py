@@ -72,3 +72,11 @@ def test_best_jobs_train_the_chosen_cells_and_skip_what_the_shared_jobs_train(ch
     assert all(c is cpu for _, _, c in jobs[:4])
     assert (jobs[4][2].train.lr, jobs[4][2].train.epochs, jobs[5][2].train.bt_dim) == (1e-4, 6, 512)
     assert cli.job_configs(load_config("smoke"), cli.train_jobs("vanilla", "0", schedule="best")) == []
+
+
+def test_a_figures_folder_without_the_chosen_table_reads_the_committed_one(chosen_table, tmp_path, monkeypatch):
+    """A notebook re-run into a scratch figures folder (make identical) still finds the committed cells; a folder
+    the tuning study wrote into reads its own."""
+    assert schedules.chosen_path() == chosen_table
+    monkeypatch.setenv("PHARL_FIGURES", str(tmp_path / "scratch"))
+    assert schedules.chosen_path() == schedules.paths.REPO / "figures" / schedules.CHOSEN_TABLE

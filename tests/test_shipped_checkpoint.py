@@ -41,3 +41,34 @@ def test_shipped_run_loads_without_artifacts_and_scores_a_video(shipped, tmp_pat
     table = E.embed_video(tmp_path / "walk.mp4", run, pose_dir=tmp_path / "pose")
     assert len(table) >= 1 and np.isfinite(table.score).all()
     assert isinstance(table, pd.DataFrame) and {"start_s", "end_s", "score", "person"} <= set(table.columns)
+
+
+def _ship_tool():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("ship_checkpoint", SHIPPED.parents[1] / "tools" / "ship_checkpoint.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_shipped_run_is_the_best_scored_one_over_both_schedules(smoke_run, restore_torch_globals, tmp_path,
+                                                                      monkeypatch):
+    """The tool picks the (schedule, seed) with the highest own-axis real rho in notebook 07's two scorecards,
+    as notebook 07 writes them (scorecard_rows, then tables.write_table)."""
+    from pharl_lib.evaluation import tables
+    from pharl_lib.pipeline import sim_to_real as R
+    from as_real import as_real
+
+    tool = _ship_tool()
+    monkeypatch.setenv("PHARL_FIGURES", str(tmp_path / "figures"))
+    figures = tmp_path / "figures"
+    assert tool.best_run("pharl", figures) == ("shared", 0)          # nothing scored yet
+    _, lab, arr = as_real(smoke_run.cfg)
+    lab.attrs["clips_key"] = "smoke-as-real"
+    card, _ = R.scorecard_rows(smoke_run.cfg, ["pharl"], [0], world=(smoke_run.cfg, lab, arr), n_boot=20)
+    tables.write_table(card, "07_scorecard", digits=3, best=None)
+    assert tool.best_run("pharl", figures) == ("shared", 0)
+    better = card.assign(seed=4, rho_own=card.rho_own + 0.1)        # another seed, at its chosen cell, scored higher
+    tables.write_table(better, "07_scorecard_best", digits=3, best=None)
+    assert tool.best_run("pharl", figures) == ("best", 4)
+    assert tool.best_run("supervised", figures) == ("shared", 0)     # a method neither table scores

@@ -7,6 +7,8 @@ import pytest
 from pharl_lib.evaluation import sim_to_real as S
 from pharl_lib.evaluation.metrics import MetricError, roc_auc, spearman_rho
 
+from as_real import as_real
+
 
 def _real_windows(n_clips=8, per_clip=6, seed=0):
     """Clips of 4 subjects: even clips falls (Supported, then Trunk / Head windows), odd clips daily activity."""
@@ -114,22 +116,11 @@ def test_missing_columns_and_mismatched_embeddings_are_refused():
 
 # ------------------------------------------------------------------- the pipeline: runs scored on "real" windows
 
-def _as_real(cfg):
-    """The smoke world's own labelled windows and clips dressed as a real benchmark (subjects from the clips)."""
-    from pharl_lib import pipeline
-
-    index = pipeline.benchmark(cfg, progress=False)
-    lab = pipeline.labels(cfg, index, progress=False)
-    arr = pipeline.clips(cfg, index, lab)
-    subj = {t: f"s{i % 3}" for i, t in enumerate(sorted(lab.traj_id.unique()))}
-    return cfg, lab.assign(subject=lab.traj_id.map(subj)), arr
-
-
 def test_run_real_scores_use_the_runs_own_axis_and_cache_the_embedding(smoke_run, restore_torch_globals):
     from pharl_lib.learning.inference import embed_clips, load_encoder
     from pharl_lib.pipeline import sim_to_real as R
 
-    _, lab, arr = _as_real(smoke_run.cfg)
+    _, lab, arr = as_real(smoke_run.cfg)
     lab.attrs["clips_key"] = "smoke-as-real"
     rs, notes = R.run_real_scores(smoke_run.cfg, "pharl", 0, lab, arr)
     axis = np.asarray(smoke_run.metrics["best"]["union"]["train"]["axis"])
@@ -150,7 +141,7 @@ def test_run_real_scores_use_the_runs_own_axis_and_cache_the_embedding(smoke_run
 def test_finetuned_runs_never_see_the_subject_they_score(smoke_run, restore_torch_globals, monkeypatch):
     from pharl_lib.pipeline import sim_to_real as R
 
-    _, lab, arr = _as_real(smoke_run.cfg)
+    _, lab, arr = as_real(smoke_run.cfg)
     lab.attrs["clips_key"] = "smoke-as-real"
     seen = []
     import pharl_lib.learning.train as T
@@ -171,3 +162,28 @@ def test_finetuned_runs_never_see_the_subject_they_score(smoke_run, restore_torc
     assert np.isfinite(rs.s_own).any() and np.array_equal(rs.s_own, rs.s_loso, equal_nan=True)
     with pytest.raises(ValueError, match="start must be"):
         R.finetune_scores(smoke_run.cfg, "pharl", 0, lab, arr, start="imagenet")
+
+
+def test_scorecard_scores_a_method_from_the_config_it_was_routed_to(smoke_run, restore_torch_globals, monkeypatch):
+    """A method given its own config (its chosen cell) is scored from that config's run, on the same windows."""
+    from pharl_lib.config import with_overrides
+    from pharl_lib.pipeline import sim_to_real as R
+
+    _, lab, arr = as_real(smoke_run.cfg)
+    lab.attrs["clips_key"] = "smoke-as-real"
+    other = with_overrides(smoke_run.cfg, {"train": {"lr": smoke_run.cfg.train.lr * 10}})   # no run trained
+    trained = smoke_run.cfg.section_hash("train")
+    real_train = R.train
+
+    def only_the_trained_run(cfg, *a, **k):
+        assert cfg.section_hash("train") == trained, "scored a config the method was not routed to"
+        return real_train(cfg, *a, **k)
+
+    monkeypatch.setattr(R, "train", only_the_trained_run)
+    card, runs = R.scorecard_rows(other, ["pharl"], [0], world=(other, lab, arr), n_boot=50,
+                                  configs={"pharl": smoke_run.cfg})
+    direct, _ = R.run_real_scores(smoke_run.cfg, "pharl", 0, lab, arr)
+    np.testing.assert_array_equal(runs["pharl"][0].s_own, direct.s_own)
+    assert list(card.method) == ["pharl"] and np.isfinite(card.rho_own).all()
+    with pytest.raises(AssertionError, match="not routed"):
+        R.scorecard_rows(other, ["pharl"], [0], world=(other, lab, arr), n_boot=50)

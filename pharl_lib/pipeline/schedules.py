@@ -26,7 +26,11 @@ CHOSEN_COLUMNS = ["method", "variant", "lr", "epochs", "seeds", "status", "rho",
 
 
 def chosen_path() -> Path:
-    return paths.figures_dir() / CHOSEN_TABLE
+    """The tuning study's chosen-cell table: under ``PHARL_FIGURES`` when that folder holds one (the study was
+    run there), else the repository's ``figures/`` (a notebook re-run into a scratch folder, as
+    ``make identical`` does, still reads the committed cells)."""
+    here = paths.figures_dir() / CHOSEN_TABLE
+    return here if here.exists() else paths.REPO / "figures" / CHOSEN_TABLE
 
 
 def chosen_overrides(table: pd.DataFrame | str | Path | None = None, profile: str | None = None) -> dict[str, dict]:

@@ -99,9 +99,13 @@ def run_real_scores(cfg: Config, method: str, seed: int, lab: pd.DataFrame, arr,
 
 
 def scorecard_rows(cfg: Config, methods, seeds=None, datasets=None, target: str = "union", n_boot: int | None = None,
-                   world=None) -> tuple[pd.DataFrame, dict]:
+                   world=None, configs: dict[str, Config] | None = None) -> tuple[pd.DataFrame, dict]:
     """One row per (method, seed): every scorecard metric with its clip-bootstrap interval; and the runs'
-    :class:`~pharl_lib.evaluation.sim_to_real.RealScores` by method (for :func:`paired_rows`)."""
+    :class:`~pharl_lib.evaluation.sim_to_real.RealScores` by method (for :func:`paired_rows`).
+
+    ``configs`` maps a method to the config its runs train under (e.g. its chosen cell of the tuning grid,
+    :func:`~pharl_lib.pipeline.schedules.at_best`); the others train under ``cfg``. The real windows are
+    ``cfg``'s either way (a cell changes training settings only)."""
     seeds = list(cfg.train.seeds) if seeds is None else list(seeds)
     n_boot = cfg.evaluation.bootstrap if n_boot is None else n_boot
     _, lab, arr = real_world(cfg, datasets) if world is None else world
@@ -111,7 +115,7 @@ def scorecard_rows(cfg: Config, methods, seeds=None, datasets=None, target: str 
     rows, runs = [], {}
     for m in methods:
         for s in seeds:
-            r, _ = run_real_scores(cfg, m, s, lab, arr, target)
+            r, _ = run_real_scores((configs or {}).get(m, cfg), m, s, lab, arr, target)
             runs.setdefault(m, []).append(r)
             card = S.scorecard(r, n_boot, cfg.evaluation.seed)
             row = {"method": m, "seed": s, "windows": card["n_windows"], "clips": card["n_clips"]}
