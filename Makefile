@@ -60,10 +60,10 @@ smoke: env  ## run every notebook in the smoke profile (copies under artifacts/,
 RUN_METHODS ?= pharl,pharl-paper,vanilla,supervised,pharl-gt,random,vanilla-var,hnm,bt,simsiam,cd,mgc,pharl-binary,pharl-window,pharl-continuation,pharl-trajectory
 RUN_SEEDS ?= 0,1,2
 # Table 2's second schedule: each tuned method at its chosen cell of the tuning grid
-# (figures/04_tuning_chosen.csv), for RUN_BEST_SEEDS (notebook 04's best_seeds); the methods without a
+# (figures/04_tuning_chosen.csv), for RUN_BEST_SEEDS (notebooks 04 and 07's best_seeds); the methods without a
 # chosen cell, or whose cell is the shared schedule, and every method in a profile the grid did not run on,
 # are skipped. Empty: none. One seed keeps make paper within its 90 minutes on two cores (docs/timings.md);
-# RUN_BEST_SEEDS=0,1,2 with notebook 04's best_seeds gives the at-best rows three (about 20 minutes more).
+# RUN_BEST_SEEDS=0,1,2 with notebooks 04 and 07's best_seeds gives the at-best rows three (about 20 minutes more).
 RUN_BEST_SEEDS ?= 0
 RUN_PARTS ?= 2
 # seconds per notebook cell in make paper (a cell that trains a missing run can be long)

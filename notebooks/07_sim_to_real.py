@@ -31,6 +31,7 @@ real = ""                # comma-separated real datasets to score on; empty: eve
 methods = "pharl,supervised,random,vanilla,vanilla-var"
 finetune = "pharl"       # methods also trained on the real clips (from scratch, and from their SimFall run)
 seeds = ""               # comma-separated seeds; empty: the profile's (train.seeds)
+best_seeds = "0"         # seeds of the runs at each method's chosen cell (the Makefile's RUN_BEST_SEEDS); empty: none
 
 # %%
 import os
@@ -59,6 +60,7 @@ run_note(cfg);
 real_list = [d for d in real.split(",") if d] or R.real_datasets(cfg)
 method_list = [m for m in methods.split(",") if m]
 seed_list = [int(s) for s in seeds.split(",") if s] or list(cfg.train.seeds)
+best_seed_list = [int(s) for s in str(best_seeds).split(",") if s.strip()]
 HAVE_REAL = bool(real_list)
 print("real datasets:", ", ".join(real_list) if HAVE_REAL else "none (set PHARL_DATA_<DATASET>): nothing to score")
 
@@ -160,12 +162,66 @@ if HAVE_REAL and "pharl" in runs:
     paired[paired.metric.isin(["rho_own", "clip_fall_auc_own", "rho_loso"])].round(3)
 
 # %% [markdown]
+# ## Each method at its chosen cell
+#
+# Notebook 04's tuning grid chose each method's learning rate and epochs on the SimFall selection world alone
+# (`figures/04_tuning_chosen.csv`; no real clip took part). The same methods at those cells, scored on the
+# real windows as above, over the seeds `best_seeds` (one by default, the one `make paper` trains; `make paper
+# RUN_BEST_SEEDS=0,1,2` with `-p best_seeds 0,1,2` gives three). A method whose cell is the shared schedule is
+# its shared run; `random` has no cell.
+
+# %%
+best_card, at_cell = None, {}
+if HAVE_REAL and best_seed_list:
+    try:
+        chosen = pipeline.chosen_overrides(profile=cfg.profile)
+    except ValueError as err:
+        chosen = {}
+        print(err)
+    at_cell = {m: pipeline.at_best(cfg, m, chosen) for m in method_list if m in chosen}
+    if at_cell:
+        best_card, best_runs = R.scorecard_rows(cfg, list(at_cell), best_seed_list, real_list,
+                                                world=(rcfg, rlab, rclips), configs=at_cell)
+        best_card.insert(1, "lr", [at_cell[m].train.lr for m in best_card.method])
+        best_card.insert(2, "epochs", [at_cell[m].train.epochs for m in best_card.method])
+        tables.write_table(best_card, "07_scorecard_best", digits=3,
+                           best={"rho_own": "max", "contact_auc_own": "max", "clip_fall_auc_own": "max",
+                                 "rho_loso": "max"},
+                           caption="Runs trained on SimFall at each method's chosen cell of the tuning grid, scored "
+                                   "on real clips against their physics labels.")
+        best_summary = R.summary_rows(best_runs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
+        tables.write_table(best_summary, "07_scorecard_best_summary", digits=3,
+                           best={"rho_own": "max", "clip_fall_auc_own": "max", "rho_loso": "max"},
+                           caption="The scorecard at each method's chosen cell, mean over seeds, with its 95% "
+                                   "interval over clip resamples.")
+        if "pharl" in best_runs:
+            # PHARL at its cell - each method at its cell; and - PHARL's shared run and the untrained encoder (no
+            # cell), same seeds
+            same = {label: [r for r in runs.get(m, []) if int(r.name.split("/")[1]) in best_seed_list]
+                    for label, m in (("pharl (shared)", "pharl"), ("random", "random"))}
+            pool = {**best_runs, **{k: v for k, v in same.items() if len(v) == len(best_runs["pharl"])}}
+            paired_best = R.paired_rows(pool, "pharl", [m for m in pool if m != "pharl"],
+                                        n_boot=cfg.evaluation.bootstrap, seed=cfg.evaluation.seed)
+            tables.write_table(paired_best, "07_paired_best", digits=3, best=None,
+                               caption="PHARL at its chosen cell − each method at its cell, − PHARL's shared "
+                                       "schedule and − the untrained encoder, on the real clips (paired bootstrap "
+                                       "over clips).")
+    else:
+        print(f"no chosen cells for the {cfg.profile} profile: the tuning grid ran on another profile")
+if best_card is not None:
+    display(best_summary[["method", "seeds", "rho_own", "rho_own_lo", "rho_own_hi", "clip_fall_auc_own",
+                          "rho_loso"]].round(3))
+    if "pharl" in best_runs:
+        display(paired_best[paired_best.metric.isin(["rho_own", "clip_fall_auc_own"])].round(3))
+
+# %% [markdown]
 # ## A few real videos of one's own
 #
 # A user with a handful of unlabelled videos can run the pipeline on them and train on its physics labels.
 # Three ways, each scored on subjects it never saw (leave one subject out): SimFall alone (the run above,
 # its own axis), the real clips alone (from the seed's initial weights), and SimFall then the real clips
-# (fine-tuned from the SimFall run). The real-trained runs' axis is Eq. 8 on their own training windows.
+# (fine-tuned from the SimFall run); then SimFall alone and SimFall then real again from the run at its chosen
+# cell (seeds `best_seeds`). The real-trained runs' axis is Eq. 8 on their own training windows.
 
 # %%
 if HAVE_REAL and finetune:
@@ -177,6 +233,14 @@ if HAVE_REAL and finetune:
             for how, rs in (("SimFall only", own),
                             ("real only", R.finetune_scores(cfg, m, s, rlab, rclips, start="scratch")),
                             ("SimFall, then real", R.finetune_scores(cfg, m, s, rlab, rclips, start="simfall"))):
+                c = S.scorecard(rs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
+                ft_rows.append({"method": m, "seed": s, "training": how,
+                                **{k: c[k]["value"] for k in ("rho_own", "contact_auc_own", "clip_fall_auc_own")}})
+        for s in best_seed_list if m in at_cell and best_card is not None else []:   # from its run at its chosen cell
+            own = next(r for r in best_runs[m] if r.name == f"{m}/{s}")
+            for how, rs in (("SimFall at its cell only", own),
+                            ("SimFall at its cell, then real", R.finetune_scores(at_cell[m], m, s, rlab, rclips,
+                                                                                 start="simfall"))):
                 c = S.scorecard(rs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
                 ft_rows.append({"method": m, "seed": s, "training": how,
                                 **{k: c[k]["value"] for k in ("rho_own", "contact_auc_own", "clip_fall_auc_own")}})
@@ -198,6 +262,18 @@ study_path = paths.REPO / "figures" / "07_transfer_study.csv"
 study = pd.read_csv(study_path) if study_path.exists() else pd.DataFrame()
 cols = ["variant", "method", "sim_rho", "real_rho_own", "real_clip_fall_auc_own", "real_rho_loso"]
 study[[c for c in cols if c in study]].round(3) if len(study) else "the transfer study has not been run"
+
+# %% [markdown]
+# Its stage 3 (`python -m pharl_lib.studies.transfer --seeds`) checks the kept renders against each neighbour
+# alone at 3 seeds, with PHARL at its chosen cell of the tuning grid, since one seed's real score moved with the
+# thread count about as much as between seeds. Mean over seeds, the interval over the same clip resamples:
+
+# %%
+seeds_path = paths.REPO / "figures" / "07_transfer_seeds_summary.csv"
+seeds_table = pd.read_csv(seeds_path) if seeds_path.exists() else pd.DataFrame()
+cols = ["variant", "seeds", "sim_rho", "real_rho_own", "real_rho_own_lo", "real_rho_own_hi",
+        "real_clip_fall_auc_own", "real_rho_loso", "real_rho_own_seeds"]
+seeds_table[[c for c in cols if c in seeds_table]].round(3) if len(seeds_table) else "stage 3 has not been run"
 
 # %% [markdown]
 # ## One real fall, window by window
@@ -223,4 +299,7 @@ if HAVE_REAL:
     assert len(card) == len(method_list) * len(seed_list), len(card)
     assert np.isfinite(card[["rho_own", "contact_auc_own"]].to_numpy()).all()
     assert (crop_stats.windows > 0).all()
+if best_card is not None:
+    assert len(best_card) == len(at_cell) * len(best_seed_list), len(best_card)
+    assert np.isfinite(best_card[["rho_own", "contact_auc_own"]].to_numpy()).all()
 print(f"notebook wall time {time.time() - t_start:.0f} s")
