@@ -106,7 +106,8 @@ def confirm_rows() -> list[tuple[int, str, str, dict, dict, tuple[str, ...]]]:
 
 # rows whose lever is how the encoder meets the real clips (leave one subject out): "real only" trains on the
 # other subjects' real windows from the seed's initial weights, "SimFall, then real" fine-tunes the row's
-# SimFall run on them (pipeline.sim_to_real.finetune_scores); their SimFall columns are the SimFall run's
+# SimFall run on them (pipeline.sim_to_real.finetune_scores); their SimFall columns are the SimFall run's, left
+# empty for "real only", whose encoder never saw SimFall
 FINETUNE_LEVERS = {"real only": "scratch", "SimFall, then real": "simfall"}
 
 COLUMNS = ["stage", "lever", "variant", "method", "seed", "status", "sim_rho", "sim_rho_gt",
@@ -192,7 +193,10 @@ def run_study(only: str | None = None, part: tuple[int, int] = (0, 1), threads: 
             card = S.scorecard(rs, n_boot, cfg.evaluation.seed)
             if scores is not None:
                 scores.setdefault((variant, method), []).append(rs)
-            out.append({**row, "status": "done", **_sim_metrics(m),
+            sim = _sim_metrics(m)
+            if FINETUNE_LEVERS.get(lever) == "scratch":
+                sim.update(sim_rho=np.nan, sim_rho_gt=np.nan)
+            out.append({**row, "status": "done", **sim,
                         **{f"real_{k}": card[k]["value"] for k in S.METRICS},
                         "real_rho_own_lo": card["rho_own"]["lo"], "real_rho_own_hi": card["rho_own"]["hi"],
                         "real_windows": card["n_windows"]})
