@@ -225,25 +225,23 @@ if best_card is not None:
 
 # %%
 if HAVE_REAL and finetune:
-    ft_rows = []
+    ways = []                                                    # (method, seed, training, scores)
     for m in [x for x in finetune.split(",") if x]:
         for s in seed_list:
             own = next(r for r in runs[m] if r.name == f"{m}/{s}") if m in runs else R.run_real_scores(
                 cfg, m, s, rlab, rclips)[0]
-            for how, rs in (("SimFall only", own),
-                            ("real only", R.finetune_scores(cfg, m, s, rlab, rclips, start="scratch")),
-                            ("SimFall, then real", R.finetune_scores(cfg, m, s, rlab, rclips, start="simfall"))):
-                c = S.scorecard(rs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
-                ft_rows.append({"method": m, "seed": s, "training": how,
-                                **{k: c[k]["value"] for k in ("rho_own", "contact_auc_own", "clip_fall_auc_own")}})
+            ways += [(m, s, "SimFall only", own),
+                     (m, s, "real only", R.finetune_scores(cfg, m, s, rlab, rclips, start="scratch")),
+                     (m, s, "SimFall, then real", R.finetune_scores(cfg, m, s, rlab, rclips, start="simfall"))]
         for s in best_seed_list if m in at_cell and best_card is not None else []:   # from its run at its chosen cell
-            own = next(r for r in best_runs[m] if r.name == f"{m}/{s}")
-            for how, rs in (("SimFall at its cell only", own),
-                            ("SimFall at its cell, then real", R.finetune_scores(at_cell[m], m, s, rlab, rclips,
-                                                                                 start="simfall"))):
-                c = S.scorecard(rs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
-                ft_rows.append({"method": m, "seed": s, "training": how,
-                                **{k: c[k]["value"] for k in ("rho_own", "contact_auc_own", "clip_fall_auc_own")}})
+            ways += [(m, s, "SimFall at its cell only", next(r for r in best_runs[m] if r.name == f"{m}/{s}")),
+                     (m, s, "SimFall at its cell, then real",
+                      R.finetune_scores(at_cell[m], m, s, rlab, rclips, start="simfall"))]
+    ft_rows = []
+    for m, s, how, rs in ways:
+        c = S.scorecard(rs, cfg.evaluation.bootstrap, cfg.evaluation.seed)
+        ft_rows.append({"method": m, "seed": s, "training": how,
+                        **{k: c[k]["value"] for k in ("rho_own", "contact_auc_own", "clip_fall_auc_own")}})
     finetuned = pd.DataFrame(ft_rows).rename(columns={"rho_own": "rho", "contact_auc_own": "contact_auc",
                                                       "clip_fall_auc_own": "clip_fall_auc"})
     tables.write_table(finetuned, "07_finetune", digits=3, best=None,

@@ -146,10 +146,6 @@ def _sim_metrics(m: dict) -> dict:
     return {"sim_rho": rho("union"), "sim_rho_gt": rho("gt_union"), "train_s": pipeline.train_seconds(m)}
 
 
-STAGES = (1, 2, 3)
-TABLES = {(1, 2): "07_transfer_study", (3,): "07_transfer_seeds"}      # the stages each table holds
-
-
 def jobs(only: str | None = None, stages=(1, 2)) -> list[tuple]:
     """(stage, lever, variant, overrides, real overrides, method, seed) for the rows of ``stages``: stages 1-2
     from :data:`ROWS` (seed 0), stage 3 from :func:`confirm_rows` (every seed of :data:`CONFIRM_SEEDS`,
@@ -269,7 +265,8 @@ def main(argv=None) -> int:
     missing = int((df.status == "not run").sum())
     best = {"sim_rho": "max", "real_rho_own": "max", "real_rho_loso": "max", "real_clip_fall_auc_own": "max"}
     if missing:
-        print(f"{missing} of {len(df)} rows not run: figures/{TABLES[stages]}.* left as they are")
+        table = "07_transfer_seeds" if args.seeds else "07_transfer_study"
+        print(f"{missing} of {len(df)} rows not run: figures/{table}.* left as they are")
     elif args.only is None and n == 1 and not args.seeds:
         write_table(df.drop(columns=["stage"]), "07_transfer_study", digits=3, groups=None, best=best)
     elif args.only is None and n == 1:
